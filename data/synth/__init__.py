@@ -1,0 +1,1 @@
+"""Synthetic RGB-D staircases with exact ground truth (numpy + OpenCV only)."""

@@ -1,0 +1,226 @@
+"""The ``stairloc`` command line.
+
+User mistakes (bad files, fields, arguments) print ``stairloc: error: ...`` on one line and exit
+with status 2; a frame without a staircase is a normal result (exit 0, ``"detected": false``).
+Commands that need torch (export) import it only when run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from stairloc import __version__
+from stairloc.inference.errors import InputError, StairlocError
+
+log = logging.getLogger("stairloc")
+
+_IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
+
+
+def _frame_from_args(args: argparse.Namespace):
+    from stairloc.inference.frames import parse_vector, read_extrinsics
+    from stairloc.inference.geometry.gravity import (
+        ground_frame_from_extrinsics,
+        ground_frame_from_gravity,
+    )
+
+    if args.extrinsics:
+        if args.gravity:
+            raise InputError("--gravity and --extrinsics both set the gravity: give one")
+        T, base_height = read_extrinsics(args.extrinsics)
+        frame = ground_frame_from_extrinsics(T, base_height)
+        if args.camera_height is not None:
+            frame = ground_frame_from_gravity(frame.gravity, args.camera_height)
+        return frame
+    gravity = parse_vector(args.gravity, 3, "--gravity") if args.gravity else (0.0, 1.0, 0.0)
+    return ground_frame_from_gravity(gravity, args.camera_height)
+
+
+def cmd_localize(args: argparse.Namespace) -> int:
+    from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
+    from stairloc.inference.frames import parse_roi, read_depth, read_intrinsics, read_rgb
+    from stairloc.inference.pipeline import Pipeline
+    from stairloc.inference.visualize import draw_overlay, encode_png
+
+    rgb = read_rgb(args.rgb)
+    depth = read_depth(args.depth, args.depth_scale)
+    intr = read_intrinsics(args.intrinsics)
+    roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi else None
+    frame = _frame_from_args(args)
+    pipeline = Pipeline.from_files(args.config, args.lines, args.detector, args.threads)
+    result = pipeline.localize(rgb, depth, intr, frame=frame, roi=roi)
+    record = result.to_json()
+    record["inputs"] = {"rgb": str(args.rgb), "depth": str(args.depth),
+                        "intrinsics": str(args.intrinsics)}
+    if args.json:
+        write_json_atomic(args.json, record)
+    if args.vis:
+        write_bytes_atomic(args.vis, encode_png(draw_overlay(rgb, result, intr)))
+    if not args.json:
+        print(json.dumps(record, indent=2))
+    elif result.detected:
+        e = result.estimate
+        print(f"stair {e.direction}: first step {[round(v, 3) for v in e.first_step_m]} m, "
+              f"yaw {e.yaw_deg:.1f} deg, {e.n_steps} step(s) [{result.line_backend}]")
+    else:
+        print(f"no stair: {result.reason} [{result.line_backend}]")
+    return 0
+
+
+def _image_files(source: Path) -> list[Path]:
+    if source.is_dir():
+        files = sorted(p for p in source.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
+        if not files:
+            raise InputError(f"{source}: no images ({', '.join(sorted(_IMAGE_SUFFIXES))}) in it")
+        return files
+    if not source.exists():
+        raise InputError(f"{source}: no such file or folder")
+    return [source]
+
+
+def cmd_lines(args: argparse.Namespace) -> int:
+    from stairloc.inference.atomic import write_json_atomic
+    from stairloc.inference.config import load_config
+    from stairloc.inference.frames import parse_roi, read_rgb
+    from stairloc.inference.lines.base import detect_in_roi
+    from stairloc.inference.pipeline import make_line_detector
+    from tqdm import tqdm
+
+    cfg = load_config(args.config)
+    detector = make_line_detector(args.lines or cfg.lines.backend, cfg, args.threads)
+    images = []
+    for path in tqdm(_image_files(Path(args.source)), desc="lines", unit="img",
+                     disable=not sys.stderr.isatty()):
+        rgb = read_rgb(path)
+        roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi else None
+        seg = detect_in_roi(detector, rgb, roi)
+        images.append({"file": path.name, "width": rgb.shape[1], "height": rgb.shape[0],
+                       "roi": list(roi) if roi else None,
+                       "segments_xyxy": [[round(float(v), 3) for v in s] for s in seg.xyxy],
+                       "scores": [round(float(v), 5) for v in seg.scores]})
+    write_json_atomic(args.json, {"line_backend": detector.name, "images": images,
+                                  "stairloc_version": __version__})
+    total = sum(len(i["scores"]) for i in images)
+    print(f"{total} segments in {len(images)} image(s) [{detector.name}] -> {args.json}")
+    return 0
+
+
+def _needs_torch() -> None:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        raise StairlocError("this command needs torch: pip install 'stairloc[train]'") from None
+
+
+def cmd_export_mlsd(args: argparse.Namespace) -> int:
+    _needs_torch()
+    from stairloc.export.mlsd import export_mlsd
+
+    report = export_mlsd(args.weights, args.out, args.img)
+    print(f"wrote {report.path}: onnxruntime vs torch max abs diff {report.max_abs_diff:.2e} "
+          f"({report.relative_diff:.1e} of the output range; centre logits "
+          f"{report.max_abs_diff_center:.2e}); {report.segments_onnx} segments on the test "
+          f"pattern, end points within {report.max_endpoint_diff_px:.4f} px")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from stairloc.data.synth.demo import format_table, run_demo
+    from stairloc.inference.pipeline import Pipeline
+
+    pipeline = Pipeline.from_files(args.config, args.lines, None, args.threads)
+    rows = run_demo(args.out, pipeline, seed=args.seed)
+    print(f"line backend: {pipeline.lines.name}; frames, overlays and results.json in {args.out}")
+    print(format_table(rows))
+    return 0
+
+
+def _add_frame_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--camera-height", type=float, default=None, metavar="H",
+                   help="camera height above the floor under it, metres (enables height_m)")
+    p.add_argument("--gravity", default=None, metavar="GX,GY,GZ",
+                   help="gravity (down) in the camera frame; default 0,1,0 (camera +y)")
+    p.add_argument("--extrinsics", default=None, metavar="BASE_FROM_CAMERA.yaml",
+                   help="camera pose in the robot base frame (z up): gives gravity and height")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stairloc", description="Staircase localization from one RGB-D camera.")
+    parser.add_argument("--version", action="version", version=f"stairloc {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress (INFO)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("localize", help="localize a staircase in one RGB-D frame")
+    p.add_argument("--rgb", required=True, help="colour image")
+    p.add_argument("--depth", required=True,
+                   help="aligned depth: 16-bit PNG (units of --depth-scale) or .npy (metres)")
+    p.add_argument("--intrinsics", required=True, metavar="CAM.yaml",
+                   help="fx fy cx cy width height, or a ROS camera_info YAML")
+    p.add_argument("--depth-scale", type=float, default=0.001,
+                   help="metres per depth unit of a PNG (default 0.001: millimetres)")
+    p.add_argument("--roi", default=None, metavar="X0,Y0,X1,Y1",
+                   help="region of interest in pixels (x1, y1 exclusive); overrides --detector")
+    p.add_argument("--detector", default=None, metavar="DET.onnx",
+                   help="YOLOv5-format stair detector ONNX giving the ROI")
+    p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd",
+                   help="line backend (default: the config's, 'lsd')")
+    _add_frame_args(p)
+    p.add_argument("--config", default=None, help="pipeline YAML (default: configs/pipeline.yaml)")
+    p.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
+    p.add_argument("--json", default=None, metavar="OUT.json", help="write the result here")
+    p.add_argument("--vis", default=None, metavar="OUT.png", help="write an overlay image here")
+    p.set_defaults(func=cmd_localize)
+
+    p = sub.add_parser("lines", help="line segments of images, for debugging a line model")
+    p.add_argument("--source", required=True, metavar="IMG|DIR")
+    p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    p.add_argument("--roi", default=None, metavar="X0,Y0,X1,Y1")
+    p.add_argument("--config", default=None)
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--json", required=True, metavar="OUT.json")
+    p.set_defaults(func=cmd_lines)
+
+    p = sub.add_parser("demo", help="render synthetic RGB-D staircases, localize, compare")
+    p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
+    p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    p.add_argument("--config", default=None)
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("export", help="export models to ONNX (needs the [train] extra)")
+    ex = p.add_subparsers(dest="what", required=True, metavar="WHAT")
+    q = ex.add_parser("mlsd", help="official M-LSD-tiny weights -> one ONNX file")
+    q.add_argument("--weights", required=True, metavar="PTH")
+    q.add_argument("--out", required=True, metavar="FILE.onnx")
+    q.add_argument("--img", type=int, default=512, help="input size (default 512)")
+    q.set_defaults(func=cmd_export_mlsd)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    for noisy in ("onnx_ir", "onnxscript", "torch.onnx"):
+        logging.getLogger(noisy).setLevel(logging.WARNING)
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except StairlocError as exc:
+        print(f"stairloc: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("stairloc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

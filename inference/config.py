@@ -1,0 +1,166 @@
+"""The pipeline configuration: one YAML file (``configs/pipeline.yaml`` is the default).
+
+Sections map onto the dataclasses of the modules they configure; an unknown key, a value of the
+wrong type, or an out-of-range number is a :class:`ConfigError` naming ``section.field``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+from stairloc.inference.errors import ConfigError
+from stairloc.inference.geometry.depth import DepthSamplingConfig
+from stairloc.inference.geometry.stair import StairGeometryConfig
+from stairloc.inference.lines.mlsd import MLSDDecodeConfig
+
+
+@dataclass(frozen=True)
+class LinesConfig:
+    """Line stage: the backend ('lsd' or an M-LSD ONNX path), the joining of collinear pieces,
+    and the shortest segment kept (after joining)."""
+
+    backend: str = "lsd"
+    min_length_px: float = 15.0
+    merge: bool = True
+    merge_angle_deg: float = 2.0
+    merge_distance_px: float = 2.0
+    merge_gap_px: float = 12.0
+    mlsd: MLSDDecodeConfig = field(default_factory=MLSDDecodeConfig)
+
+
+@dataclass(frozen=True)
+class ParallelConfig:
+    """RANSAC for the parallel majority: 'vanishing_point' or 'angle'; tolerance in degrees.
+
+    ``max_hypotheses`` > 1 tries the next consensus among the remaining segments when the first
+    one does not give a consistent staircase (e.g. a railing's parallel lines outnumber nosings).
+    """
+
+    method: str = "vanishing_point"
+    tolerance_deg: float = 3.0
+    iterations: int = 500
+    seed: int = 0
+    max_hypotheses: int = 2
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Detector stage: thresholds, and the margin (fraction of the box) added around it."""
+
+    conf_threshold: float = 0.25
+    iou_threshold: float = 0.45
+    roi_margin: float = 0.05
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    depth: DepthSamplingConfig = field(default_factory=DepthSamplingConfig)
+    lines: LinesConfig = field(default_factory=LinesConfig)
+    parallel: ParallelConfig = field(default_factory=ParallelConfig)
+    geometry: StairGeometryConfig = field(default_factory=StairGeometryConfig)
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+
+    def validate(self) -> PipelineConfig:
+        _check_positive(self, "")
+        if self.parallel.method not in ("angle", "vanishing_point"):
+            raise ConfigError(f"parallel.method: expected 'angle' or 'vanishing_point', "
+                              f"got {self.parallel.method!r}")
+        if self.depth.min_range_m >= self.depth.max_range_m:
+            raise ConfigError("depth.min_range_m must be below depth.max_range_m")
+        for name in ("rise_range_m", "run_range_m"):
+            lo, hi = getattr(self.geometry, name)
+            if not 0 < lo < hi:
+                raise ConfigError(f"geometry.{name}: expected 0 < low < high, got [{lo}, {hi}]")
+        if not 0 <= self.detector.conf_threshold <= 1 or not 0 <= self.detector.iou_threshold <= 1:
+            raise ConfigError("detector.conf_threshold and detector.iou_threshold must be in "
+                              "[0, 1]")
+        return self
+
+
+#: Fields that may be zero or negative (everything else numeric must be positive).
+_MAY_BE_ZERO = {"seed", "roi_margin", "conf_threshold", "iou_threshold", "min_depth_fraction",
+                "brink_min_fraction", "score_threshold", "min_length_px", "length_threshold",
+                "min_range_m"}
+
+
+def _check_positive(obj: Any, prefix: str) -> None:
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        name = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(v):
+            _check_positive(v, name + ".")
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            zero_ok = f.name in _MAY_BE_ZERO
+            if not math.isfinite(v) or (v < 0 if zero_ok else v <= 0):
+                kind = "non-negative" if zero_ok else "positive"
+                raise ConfigError(f"{name}: expected a {kind} number, got {v}")
+
+
+def _build(cls: type, data: Any, where: str) -> Any:
+    if data is None:
+        return cls()
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where or 'config'}: expected a mapping, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        name = f"{where}.{key}" if where else str(key)
+        if key not in fields:
+            raise ConfigError(f"{name}: unknown field (expected one of {', '.join(fields)})")
+        default = getattr(cls(), key)
+        kwargs[key] = _convert(default, value, name)
+    return cls(**kwargs)
+
+
+def _convert(default: Any, value: Any, name: str) -> Any:
+    if dataclasses.is_dataclass(default):
+        return _build(type(default), value, name)
+    try:
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise TypeError
+            return value
+        if isinstance(default, int):
+            if isinstance(value, bool) or float(value) != int(value):
+                raise TypeError
+            return int(value)
+        if isinstance(default, float):
+            if isinstance(value, bool):
+                raise TypeError
+            return float(value)
+        if isinstance(default, tuple):
+            out = tuple(type(d)(v) for d, v in zip(default, value, strict=True))
+            return out
+        if isinstance(default, str):
+            if not isinstance(value, str):
+                raise TypeError
+            return value
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}: expected {type(default).__name__} like {default!r}, "
+                          f"got {value!r}") from None
+    return value
+
+
+def default_config_path() -> Path:
+    return Path(str(resources.files("stairloc") / "configs" / "pipeline.yaml"))
+
+
+def load_config(path: str | Path | None = None) -> PipelineConfig:
+    """Read a pipeline YAML (the packaged default when ``path`` is None) and validate it."""
+    path = Path(path) if path is not None else default_config_path()
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such file (expected a pipeline config YAML)")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    try:
+        return _build(PipelineConfig, data, "").validate()
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None

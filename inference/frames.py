@@ -1,0 +1,217 @@
+"""Reading RGB-D frames, intrinsics and extrinsics from files, with one-line errors.
+
+Depth: a 16-bit PNG in depth units (millimetres by default, ``depth_scale`` metres per unit), or
+a ``.npy`` float array in metres (an integer ``.npy`` is scaled like a PNG). Depth is z-depth
+in the camera frame (OpenCV optical), aligned to the colour image.
+
+Intrinsics YAML, either plain ``{fx, fy, cx, cy, width, height[, dist]}`` or ROS layouts:
+``camera_calibration``'s ``{image_width, image_height, camera_matrix: {data},
+distortion_coefficients: {data}}`` and the ``sensor_msgs/CameraInfo`` message
+``{width, height, K|k, D|d}``.
+
+Extrinsics YAML (base_T_camera, metres, base z up): ``{matrix: 4x4}`` or ``{translation: [x, y, z],
+rotation_xyzw: [x, y, z, w]}``, optionally ``base_height_m`` (height of the base origin above the
+floor, default 0).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+from stairloc.inference.errors import InputError
+from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.gravity import quaternion_to_matrix
+
+
+def read_rgb(path: str | Path) -> np.ndarray:
+    """An image file as RGB uint8 (H, W, 3)."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (expected an RGB image)")
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise InputError(f"{path}: cannot be read as an image")
+    return np.ascontiguousarray(img[:, :, ::-1])
+
+
+def read_depth(path: str | Path, depth_scale: float = 0.001) -> np.ndarray:
+    """A depth file as float32 (H, W) metres; holes are 0. See the module docstring."""
+    path = Path(path)
+    if not (math.isfinite(depth_scale) and depth_scale > 0):
+        raise InputError(f"--depth-scale: expected a positive number of metres per unit, "
+                         f"got {depth_scale}")
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (expected a 16-bit PNG or .npy depth image)")
+    if path.suffix.lower() == ".npy":
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except (ValueError, OSError) as exc:
+            raise InputError(f"{path}: cannot be read as a .npy array ({exc})") from None
+        if arr.ndim == 3 and arr.shape[2] == 1:
+            arr = arr[:, :, 0]
+        if arr.ndim != 2:
+            raise InputError(f"{path}: expected a 2-D depth array, found shape {arr.shape}")
+        if np.issubdtype(arr.dtype, np.floating):
+            depth = arr.astype(np.float32)
+        elif np.issubdtype(arr.dtype, np.unsignedinteger) or np.issubdtype(arr.dtype, np.integer):
+            depth = arr.astype(np.float32) * np.float32(depth_scale)
+        else:
+            raise InputError(f"{path}: expected float metres or integer depth units, "
+                             f"found dtype {arr.dtype}")
+    else:
+        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if raw is None:
+            raise InputError(f"{path}: cannot be read as an image")
+        if raw.dtype != np.uint16 or raw.ndim != 2:
+            raise InputError(f"{path}: expected a single-channel 16-bit depth PNG, found "
+                             f"{raw.dtype} with shape {raw.shape}")
+        depth = raw.astype(np.float32) * np.float32(depth_scale)
+    depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+    return depth
+
+
+def _load_yaml(path: Path, what: str) -> dict[str, Any]:
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (expected {what} YAML)")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a mapping of {what} fields")
+    return data
+
+
+def _numbers(path: Path, field: str, value: Any, n: int | None = None) -> list[float]:
+    if isinstance(value, dict) and "data" in value:
+        value = value["data"]
+    try:
+        out = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: field {field}: expected a list of numbers") from None
+    if n is not None and len(out) != n:
+        raise InputError(f"{path}: field {field}: expected {n} numbers, found {len(out)}")
+    return out
+
+
+def intrinsics_from_dict(data: dict[str, Any], source: str = "intrinsics") -> Intrinsics:
+    """Intrinsics from a parsed YAML mapping in any of the accepted layouts."""
+    path = Path(source)
+    try:
+        if "camera_matrix" in data:            # camera_calibration output
+            k = _numbers(path, "camera_matrix", data["camera_matrix"], 9)
+            width, height = data["image_width"], data["image_height"]
+            dist = data.get("distortion_coefficients", [])
+        elif "K" in data or "k" in data:         # sensor_msgs/CameraInfo
+            k = _numbers(path, "K", data.get("K", data.get("k")), 9)
+            width, height = data["width"], data["height"]
+            dist = data.get("D", data.get("d", []))
+        else:
+            k = [data["fx"], 0, data["cx"], 0, data["fy"], data["cy"], 0, 0, 1]
+            width, height = data["width"], data["height"]
+            dist = data.get("dist", data.get("distortion", []))
+    except KeyError as exc:
+        raise InputError(f"{path}: missing field {exc.args[0]} (expected fx fy cx cy width "
+                         "height, or a ROS camera_info layout)") from None
+    dist_vals = _numbers(path, "distortion", dist or [])
+    fx, fy, cx, cy = (float(v) for v in (k[0], k[4], k[2], k[5]))
+    for name, v in (("fx", fx), ("fy", fy)):
+        if not (math.isfinite(v) and v > 0):
+            raise InputError(f"{path}: field {name}: expected a positive focal length in "
+                             f"pixels, got {v}")
+    for name, v in (("cx", cx), ("cy", cy)):
+        if not math.isfinite(v):
+            raise InputError(f"{path}: field {name}: expected a finite number, got {v}")
+    try:
+        w, h = int(width), int(height)
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: width and height must be whole numbers of pixels") from None
+    if w <= 0 or h <= 0 or w != float(width) or h != float(height):
+        raise InputError(f"{path}: width and height must be positive whole numbers, got "
+                         f"{width} x {height}")
+    if not all(math.isfinite(v) for v in dist_vals) or len(dist_vals) not in (0, 4, 5, 8, 12, 14):
+        raise InputError(f"{path}: field distortion: expected 4, 5, 8, 12 or 14 finite OpenCV "
+                         f"coefficients, found {len(dist_vals)}")
+    return Intrinsics(fx, fy, cx, cy, w, h, tuple(dist_vals))
+
+
+def read_intrinsics(path: str | Path) -> Intrinsics:
+    """Intrinsics YAML (see the module docstring)."""
+    path = Path(path)
+    return intrinsics_from_dict(_load_yaml(path, "intrinsics"), str(path))
+
+
+def read_extrinsics(path: str | Path) -> tuple[np.ndarray, float]:
+    """(base_T_camera 4x4, base_height_m) from an extrinsics YAML (see the module docstring)."""
+    path = Path(path)
+    data = _load_yaml(path, "extrinsics")
+    if "matrix" in data:
+        m = data["matrix"]
+        flat = _numbers(path, "matrix", [v for row in m for v in row] if m and isinstance(
+            m[0], list) else m, 16)
+        T = np.asarray(flat).reshape(4, 4)
+    elif "translation" in data and ("rotation_xyzw" in data or "quaternion_xyzw" in data):
+        t = _numbers(path, "translation", data["translation"], 3)
+        q = _numbers(path, "rotation_xyzw", data.get("rotation_xyzw",
+                                                     data.get("quaternion_xyzw")), 4)
+        T = np.eye(4)
+        T[:3, :3] = quaternion_to_matrix(np.asarray(q))
+        T[:3, 3] = t
+    else:
+        raise InputError(f"{path}: expected 'matrix' (4x4) or 'translation' and 'rotation_xyzw'")
+    try:
+        base_height = float(data.get("base_height_m", 0.0))
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: field base_height_m: expected a number of metres") from None
+    return T, base_height
+
+
+def check_frame(rgb: np.ndarray, depth: np.ndarray, intr: Intrinsics,
+                names: tuple[str, str, str] = ("rgb", "depth", "intrinsics")) -> None:
+    """RGB, depth and intrinsics must agree in size; depth must be float metres."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise InputError(f"{names[0]}: expected an RGB uint8 image (H, W, 3), found "
+                         f"{rgb.dtype} {rgb.shape}")
+    if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.floating):
+        raise InputError(f"{names[1]}: expected float depth in metres (H, W), found "
+                         f"{depth.dtype} {depth.shape}")
+    if rgb.shape[:2] != depth.shape:
+        raise InputError(f"{names[1]}: size {depth.shape[1]}x{depth.shape[0]} differs from the "
+                         f"RGB image's {rgb.shape[1]}x{rgb.shape[0]} (depth must be aligned)")
+    if (intr.width, intr.height) != (rgb.shape[1], rgb.shape[0]):
+        raise InputError(f"{names[2]}: size {intr.width}x{intr.height} differs from the image's "
+                         f"{rgb.shape[1]}x{rgb.shape[0]}")
+
+
+def parse_roi(text: str, width: int, height: int) -> tuple[int, int, int, int]:
+    """'x0,y0,x1,y1' (pixels, x1 and y1 exclusive) -> a tuple inside a width x height image."""
+    try:
+        x0, y0, x1, y1 = (int(round(float(v))) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--roi: expected x0,y0,x1,y1 in pixels, got {text!r}") from None
+    return check_roi((x0, y0, x1, y1), width, height)
+
+
+def check_roi(roi: tuple[int, int, int, int], width: int, height: int) -> tuple[int, int, int, int]:
+    x0, y0, x1, y1 = roi
+    if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height):
+        raise InputError(f"--roi: {x0},{y0},{x1},{y1} is empty or outside the "
+                         f"{width}x{height} image (need 0 <= x0 < x1 <= width, "
+                         "0 <= y0 < y1 <= height)")
+    return roi
+
+
+def parse_vector(text: str, n: int, what: str) -> np.ndarray:
+    """'a,b,c' -> a finite float vector of length n."""
+    try:
+        v = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        raise InputError(f"{what}: expected {n} comma-separated numbers, got {text!r}") from None
+    if len(v) != n or not np.all(np.isfinite(v)):
+        raise InputError(f"{what}: expected {n} finite comma-separated numbers, got {text!r}")
+    return v

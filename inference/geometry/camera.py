@@ -1,0 +1,78 @@
+"""Pinhole projection and unprojection, with optional OpenCV lens distortion.
+
+Camera frame: OpenCV optical (x right, y down, z forward), metres. Pixels: (u, v) = (column,
+row) with the centre of the top-left pixel at (0, 0). Depth is the z coordinate (what an aligned
+RealSense/ROS depth image holds), not the range along the ray.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of an image of ``width`` x ``height`` pixels.
+
+    ``dist`` are OpenCV distortion coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6]]); empty or all
+    zero means an undistorted (rectified) image.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    dist: tuple[float, ...] = field(default=())
+
+    @property
+    def K(self) -> np.ndarray:
+        """The 3x3 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def distorted(self) -> bool:
+        return any(c != 0.0 for c in self.dist)
+
+
+def normalized_rays(pixels: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """Pixels (N, 2) -> normalised image coordinates (N, 2) = (x/z, y/z), undistorting if needed."""
+    pixels = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    if intr.distorted and len(pixels):
+        und = cv2.undistortPoints(pixels.reshape(-1, 1, 2), intr.K, np.asarray(intr.dist))
+        return und.reshape(-1, 2)
+    return np.column_stack(((pixels[:, 0] - intr.cx) / intr.fx, (pixels[:, 1] - intr.cy) / intr.fy))
+
+
+def unproject(pixels: np.ndarray, depth: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """Pixels (N, 2) with z-depths (N,) in metres -> points (N, 3) in the camera frame, metres.
+
+    The paper's P = d K^-1 [u, v, 1]^T, with lens distortion removed first when ``intr`` has it.
+    """
+    xy = normalized_rays(pixels, intr)
+    d = np.asarray(depth, dtype=np.float64).reshape(-1)
+    return np.column_stack((xy[:, 0] * d, xy[:, 1] * d, d))
+
+
+def project(points: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """Points (N, 3) in the camera frame (metres, z > 0) -> pixels (N, 2), distortion applied.
+
+    The paper's p~ = K P / d. Points at or behind the camera plane give non-finite pixels.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(pts[:, 2] > 0, pts[:, 2], np.nan)
+        x, y = pts[:, 0] / z, pts[:, 1] / z
+    if intr.distorted:
+        k = list(intr.dist) + [0.0] * (8 - len(intr.dist))
+        k1, k2, p1, p2, k3, k4, k5, k6 = k[:8]
+        r2 = x * x + y * y
+        radial = (1 + k1 * r2 + k2 * r2**2 + k3 * r2**3) / (1 + k4 * r2 + k5 * r2**2 + k6 * r2**3)
+        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        x, y = xd, yd
+    return np.column_stack((intr.fx * x + intr.cx, intr.fy * y + intr.cy))

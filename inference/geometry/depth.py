@@ -1,0 +1,146 @@
+"""Depth sampled along an image segment, robust to holes and to flying pixels at depth edges.
+
+A stair nosing is an image edge. Across it the depth either jumps (the nosing stands in front of
+the next riser, or of the lower flight behind a brink) or bends (riser meets tread). Pixels right
+on the edge are unreliable: depth cameras interpolate "flying pixels" between the two surfaces.
+So each sample along the segment looks at a short run of pixels on each side of it,
+``min_offset .. min_offset + window - 1`` pixels away along the segment normal (skipping the
+pixel next to the edge, where flying pixels sit), and extrapolates each side's surface back to
+the edge with a robust (Theil-Sen) slope. Where the two sides disagree by more than a depth
+jump, the nearer side is the nosing (the edge belongs to the foreground surface); where they
+agree, the side whose depth changes least across the edge (the surface facing the camera) is
+used.
+
+Pixels: (u, v) = (column, row). Depths: metres along camera z; 0, NaN, inf, or values outside
+[min_range, max_range] are holes.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DepthSamplingConfig:
+    """How depth is read along a segment. Distances in pixels, depths in metres."""
+
+    window_px: int = 5
+    min_offset_px: int = 2
+    min_range_m: float = 0.1
+    max_range_m: float = 10.0
+    min_side_valid: int = 3
+    #: A depth jump is at least this many metres, or this fraction of the depth.
+    jump_abs_m: float = 0.04
+    jump_rel: float = 0.03
+
+
+def valid_depth_mask(depth: np.ndarray, min_range_m: float, max_range_m: float) -> np.ndarray:
+    """True where a depth value (metres) is finite and within [min_range_m, max_range_m]."""
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(depth) & (depth >= min_range_m) & (depth <= max_range_m)
+
+
+def segment_samples(segment: np.ndarray, spacing_px: float = 1.0) -> np.ndarray:
+    """Points (n, 2) about ``spacing_px`` apart along segment [u0, v0, u1, v1], ends included."""
+    u0, v0, u1, v1 = (float(c) for c in segment)
+    n = max(2, int(np.ceil(np.hypot(u1 - u0, v1 - v0) / spacing_px)) + 1)
+    t = np.linspace(0.0, 1.0, n)
+    return np.column_stack((u0 + t * (u1 - u0), v0 + t * (v1 - v0)))
+
+
+def _nanmedian(a: np.ndarray, axis: int) -> np.ndarray:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(a, axis=axis)
+
+
+def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Extrapolate one side's depths (n, w) at ``offsets`` (w,) px back to offset 0.
+
+    Returns (depth at the edge, |slope| in metres per pixel, median of a side with too few
+    values), NaN where not defined. The edge depth needs ``min_valid`` of the w values; it is a
+    Theil-Sen fit (the median of pairwise slopes), so a stray value does not tilt it.
+    """
+    i, j = np.triu_indices(len(offsets), k=1)
+    slopes = (values[:, j] - values[:, i]) / (offsets[j] - offsets[i])
+    slope = _nanmedian(slopes, axis=1)
+    intercept = _nanmedian(values - slope[:, None] * offsets[None, :], axis=1)
+    n_valid = np.sum(np.isfinite(values), axis=1)
+    # A side whose pixels do not lie on one smooth surface (the window crosses another edge)
+    # cannot be extrapolated: its median residual must stay within a few millimetres.
+    resid = _nanmedian(np.abs(values - intercept[:, None] - slope[:, None] * offsets[None, :]),
+                       axis=1)
+    smooth = resid <= np.maximum(0.005, 0.002 * intercept)
+    enough = (n_valid >= min_valid) & smooth
+    intercept = np.where(enough & np.isfinite(slope), intercept, np.nan)
+    # A side with a few valid pixels is evidence of a surface there, not enough to measure it.
+    partial = np.where((n_valid > 0) & ~enough, _nanmedian(values, axis=1), np.nan)
+    return intercept, np.abs(slope), partial
+
+
+def sample_segment_depth(depth: np.ndarray, segment: np.ndarray,
+                         cfg: DepthSamplingConfig = DepthSamplingConfig()
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Robust depth at ~1 px steps along an image segment.
+
+    Args:
+        depth: (H, W) depth image, metres (z), holes as 0 / NaN / out of range.
+        segment: [u0, v0, u1, v1] in pixels of that image.
+    Returns:
+        (pixels (n, 2), depth (n,)) for the samples that got a depth; both may be empty.
+    """
+    h, w = depth.shape
+    pts = segment_samples(segment)
+    d = pts[-1] - pts[0]
+    normal = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9)
+    offsets = np.arange(cfg.min_offset_px, cfg.min_offset_px + cfg.window_px, dtype=np.float64)
+    valid = valid_depth_mask(depth, cfg.min_range_m, cfg.max_range_m)
+
+    sides = []
+    for sign in (1.0, -1.0):
+        q = pts[:, None, :] + sign * offsets[None, :, None] * normal[None, None, :]
+        col = np.rint(q[..., 0]).astype(np.int64)
+        row = np.rint(q[..., 1]).astype(np.int64)
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        col, row = np.clip(col, 0, w - 1), np.clip(row, 0, h - 1)
+        vals = np.where(inside & valid[row, col], depth[row, col], np.nan).astype(np.float64)
+        sides.append(_side_at_edge(vals, offsets, cfg.min_side_valid))
+    (da, sa, pa), (db, sb, pb) = sides
+
+    jump = np.maximum(cfg.jump_abs_m, cfg.jump_rel * np.fmin(da, db))
+    near = np.fmin(da, db)  # fmin: the other side where one is NaN
+    flatter = np.where(sa <= sb, da, db)
+    flatter = np.where(np.isfinite(flatter), flatter, near)
+    with np.errstate(invalid="ignore"):
+        out = np.where(np.abs(da - db) > jump, near, flatter)
+        # One side measured, the other only glimpsed: if the glimpse is nearer, the measured side
+        # may be the background; the sample is undecided and dropped.
+        glimpse = np.fmin(pa, pb)
+        out = np.where(np.isfinite(glimpse) & (glimpse < out - jump), np.nan, out)
+        ok = np.isfinite(out) & (out >= cfg.min_range_m) & (out <= cfg.max_range_m)
+    return pts[ok], out[ok]
+
+
+def sample_behind(depth: np.ndarray, segment: np.ndarray, direction: np.ndarray,
+                  distance_px: tuple[int, int], cfg: DepthSamplingConfig = DepthSamplingConfig()
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Valid depths in a band beside a segment, ``distance_px`` = (near, far) pixels away.
+
+    ``direction`` is the unit image vector pointing to the side to look at. Used to measure the
+    drop behind a brink. Returns (pixels (n, 2), depths (n,)) of the valid pixels only.
+    """
+    h, w = depth.shape
+    pts = segment_samples(segment, spacing_px=2.0)
+    offs = np.arange(distance_px[0], distance_px[1] + 1, dtype=np.float64)
+    q = pts[:, None, :] + offs[None, :, None] * np.asarray(direction)[None, None, :]
+    q = q.reshape(-1, 2)
+    col, row = np.rint(q[:, 0]).astype(np.int64), np.rint(q[:, 1]).astype(np.int64)
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    col, row, q = col[inside], row[inside], q[inside]
+    vals = depth[row, col].astype(np.float64)
+    ok = valid_depth_mask(vals, cfg.min_range_m, cfg.max_range_m)
+    return q[ok], vals[ok]

@@ -1,0 +1,137 @@
+"""The gravity-aligned ground frame, from a gravity vector, an IMU quaternion or extrinsics.
+
+Ground frame G, expressed in the camera frame (OpenCV optical: x right, y down, z forward):
+``y_G`` = gravity (down), ``x_G`` = camera x made horizontal (right), ``z_G = x_G x y_G``
+(horizontal, forward). With the default gravity, camera +y, G is the camera frame itself and
+the paper's projection onto the ground is pi(x, y, z) = (x, z). Heights are measured up, i.e.
+height = -y_G, in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from stairloc.inference.errors import InputError
+
+
+def _unit(v: np.ndarray, what: str) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64).reshape(3)
+    n = float(np.linalg.norm(v))
+    if not np.all(np.isfinite(v)) or n < 1e-9:
+        raise InputError(f"{what}: expected a finite, non-zero 3-vector, got {v.tolist()}")
+    return v / n
+
+
+def quaternion_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (x, y, z, w); the quaternion is normalised first."""
+    x, y, z, w = _unit_quaternion(q_xyzw)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _unit_quaternion(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, dtype=np.float64).reshape(4)
+    n = float(np.linalg.norm(q))
+    if not np.all(np.isfinite(q)) or n < 1e-9:
+        raise InputError(f"quaternion: expected 4 finite values x y z w, got {q.tolist()}")
+    return q / n
+
+
+def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w), w >= 0, of a 3x3 rotation matrix."""
+    R = np.asarray(R, dtype=np.float64)
+    tr = np.trace(R)
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = [(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
+    q = np.asarray(q)
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 else q
+
+
+@dataclass(frozen=True)
+class GroundFrame:
+    """Gravity-aligned frame G (see module docstring) and the camera's height above the floor.
+
+    ``R`` has the axes of G as its columns, in camera coordinates: p_G = R.T @ p_camera.
+    ``camera_height_m`` is the height of the camera centre above the floor under it, or None.
+    """
+
+    R: np.ndarray
+    camera_height_m: float | None = None
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Unit gravity (down) in the camera frame."""
+        return self.R[:, 1]
+
+    def to_ground(self, points_cam: np.ndarray) -> np.ndarray:
+        """Camera-frame points (N, 3) -> G coordinates (N, 3): x right, y down, z forward."""
+        return np.asarray(points_cam, dtype=np.float64).reshape(-1, 3) @ self.R
+
+    def to_camera(self, points_g: np.ndarray) -> np.ndarray:
+        """G coordinates (N, 3) -> camera-frame points (N, 3)."""
+        return np.asarray(points_g, dtype=np.float64).reshape(-1, 3) @ self.R.T
+
+    def height_above_floor(self, points_cam: np.ndarray) -> np.ndarray | None:
+        """Height (metres, up) of camera-frame points above the floor, or None without a height."""
+        if self.camera_height_m is None:
+            return None
+        return self.camera_height_m - self.to_ground(points_cam)[:, 1]
+
+
+def ground_frame_from_gravity(gravity_cam: np.ndarray = (0.0, 1.0, 0.0),
+                              camera_height_m: float | None = None) -> GroundFrame:
+    """G from the gravity direction (any length, pointing down) in the camera frame."""
+    g = _unit(gravity_cam, "gravity")
+    x = np.array([1.0, 0.0, 0.0]) - g[0] * g
+    if np.linalg.norm(x) < 1e-6:  # camera x vertical (rolled 90 deg): use camera z instead
+        z = np.array([0.0, 0.0, 1.0]) - g[2] * g
+        z /= np.linalg.norm(z)
+        x = np.cross(g, z)
+    x /= np.linalg.norm(x)
+    z = np.cross(x, g)
+    if camera_height_m is not None and not (np.isfinite(camera_height_m) and camera_height_m > 0):
+        raise InputError(f"camera height: expected a positive number of metres, "
+                         f"got {camera_height_m}")
+    return GroundFrame(np.column_stack((x, g, z)), camera_height_m)
+
+
+def ground_frame_from_imu(world_q_camera_xyzw: np.ndarray,
+                          camera_height_m: float | None = None) -> GroundFrame:
+    """G from an IMU/SLAM orientation: world_R_camera as a quaternion, world z pointing up."""
+    R_wc = quaternion_to_matrix(world_q_camera_xyzw)
+    return ground_frame_from_gravity(R_wc.T @ np.array([0.0, 0.0, -1.0]), camera_height_m)
+
+
+def ground_frame_from_extrinsics(base_T_camera: np.ndarray,
+                                 base_height_m: float = 0.0) -> GroundFrame:
+    """G from the camera pose in the robot base frame (4x4, metres).
+
+    The base frame is ROS-style: z up and level, its origin ``base_height_m`` above the floor
+    (0 for ``base_footprint``). Gravity is base -z; the camera height is base z of the camera.
+    """
+    T = np.asarray(base_T_camera, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InputError(f"extrinsics: expected a finite 4x4 transform, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-3) or np.linalg.det(R) < 0:
+        raise InputError("extrinsics: the rotation part is not a rotation matrix")
+    height = float(T[2, 3]) + base_height_m
+    if height <= 0:
+        raise InputError(f"extrinsics: the camera is {height:.3f} m above the floor; "
+                         "expected a positive height (is the base frame z up?)")
+    return ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), height)

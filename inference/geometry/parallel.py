@@ -1,0 +1,176 @@
+"""RANSAC selection of the parallel majority among image segments (the paper's hypothesis 1).
+
+Two consensus models, both scored by the total length of their inlier segments:
+
+* ``angle``: one image direction; a segment is an inlier when its angle modulo 180 deg is within
+  the tolerance (the paper's slope RANSAC).
+* ``vanishing_point``: one homogeneous vanishing point, finite or at infinity; a segment is an
+  inlier when its own line points at it. Parallel 3D nosings seen obliquely converge in the image,
+  so this keeps them where a single angle cannot; a vanishing point at infinity is the angle model.
+
+Segments are (N, 4) arrays of [u0, v0, u1, v1] pixels.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+
+def segment_angles(segments: np.ndarray) -> np.ndarray:
+    """Axial angle of each segment in radians, in [0, pi) (the image y axis points down)."""
+    s = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    return np.mod(np.arctan2(s[:, 3] - s[:, 1], s[:, 2] - s[:, 0]), np.pi)
+
+
+def segment_lengths(segments: np.ndarray) -> np.ndarray:
+    s = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    return np.hypot(s[:, 2] - s[:, 0], s[:, 3] - s[:, 1])
+
+
+def axial_difference(a: np.ndarray, b: np.ndarray | float) -> np.ndarray:
+    """|a - b| for axial angles (theta and theta + pi are the same line), radians in [0, pi/2]."""
+    d = np.mod(np.asarray(a) - b, np.pi)
+    return np.minimum(d, np.pi - d)
+
+
+def _hypotheses(n: int, k: int, iterations: int, rng: np.random.Generator) -> list[tuple[int, ...]]:
+    """All k-subsets of range(n) when there are few, else ``iterations`` random ones."""
+    total = 1
+    for i in range(k):
+        total = total * (n - i) // (i + 1)
+    if total <= iterations:
+        return list(combinations(range(n), k))
+    return [tuple(rng.choice(n, size=k, replace=False)) for _ in range(iterations)]
+
+
+def ransac_parallel_angle(segments: np.ndarray, tolerance_rad: float, iterations: int = 500,
+                          seed: int = 0) -> np.ndarray:
+    """Boolean inlier mask of the longest-total set of segments sharing one image angle."""
+    n = len(segments)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    ang, length = segment_angles(segments), segment_lengths(segments)
+    rng = np.random.default_rng(seed)
+    best, best_score = np.zeros(n, dtype=bool), -1.0
+    for (i,) in _hypotheses(n, 1, iterations, rng):
+        inl = axial_difference(ang, ang[i]) <= tolerance_rad
+        score = float(length[inl].sum())
+        if score > best_score:
+            best, best_score = inl, score
+    # Refit on the consensus (length-weighted axial mean) and take its inliers once more.
+    mean = 0.5 * np.angle(np.sum(length[best] * np.exp(2j * ang[best])))
+    refit = axial_difference(ang, mean) <= tolerance_rad
+    return refit if length[refit].sum() >= best_score else best
+
+
+def _homogeneous_lines(segments: np.ndarray) -> np.ndarray:
+    s = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    p = np.column_stack((s[:, 0], s[:, 1], np.ones(len(s))))
+    q = np.column_stack((s[:, 2], s[:, 3], np.ones(len(s))))
+    lines = np.cross(p, q)
+    return lines / np.linalg.norm(lines[:, :2], axis=1, keepdims=True).clip(1e-12)
+
+
+def vanishing_point_residual(segments: np.ndarray, vp: np.ndarray) -> np.ndarray:
+    """Angle (radians, [0, pi/2]) between each segment and the ray from its midpoint to ``vp``.
+
+    ``vp`` is homogeneous (x, y, w); w = 0 is a direction at infinity.
+    """
+    s = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    mid = 0.5 * (s[:, :2] + s[:, 2:])
+    to_vp = np.column_stack((vp[0] - vp[2] * mid[:, 0], vp[1] - vp[2] * mid[:, 1]))
+    seg_dir = s[:, 2:] - s[:, :2]
+    cross = np.abs(seg_dir[:, 0] * to_vp[:, 1] - seg_dir[:, 1] * to_vp[:, 0])
+    dot = np.abs(np.sum(seg_dir * to_vp, axis=1))
+    return np.arctan2(cross, dot)
+
+
+def ransac_vanishing_point(segments: np.ndarray, tolerance_rad: float, iterations: int = 500,
+                           seed: int = 0) -> np.ndarray:
+    """Boolean inlier mask of the longest-total set of segments through one vanishing point."""
+    n = len(segments)
+    if n < 2:
+        return np.ones(n, dtype=bool)
+    lines, length = _homogeneous_lines(segments), segment_lengths(segments)
+    rng = np.random.default_rng(seed)
+    best, best_score = np.zeros(n, dtype=bool), -1.0
+    for i, j in _hypotheses(n, 2, iterations, rng):
+        vp = np.cross(lines[i], lines[j])
+        if not np.any(vp):
+            continue
+        inl = vanishing_point_residual(segments, vp / np.linalg.norm(vp)) <= tolerance_rad
+        score = float(length[inl].sum())
+        if score > best_score:
+            best, best_score = inl, score
+    if best.sum() >= 2:
+        # Least-squares vanishing point of the consensus: the smallest singular vector of the
+        # length-weighted line matrix; keep it only if it does not lose support.
+        a = lines[best] * length[best, None]
+        vp = np.linalg.svd(a)[2][-1]
+        refit = vanishing_point_residual(segments, vp) <= tolerance_rad
+        if length[refit].sum() >= best_score:
+            return refit
+    return best
+
+
+def select_parallel(segments: np.ndarray, method: str, tolerance_deg: float,
+                    iterations: int = 500, seed: int = 0) -> np.ndarray:
+    """Inlier mask of the parallel majority by ``method`` ('angle' or 'vanishing_point')."""
+    tol = np.deg2rad(tolerance_deg)
+    if method == "angle":
+        return ransac_parallel_angle(segments, tol, iterations, seed)
+    if method == "vanishing_point":
+        return ransac_vanishing_point(segments, tol, iterations, seed)
+    raise ValueError(f"parallel method must be 'angle' or 'vanishing_point', not {method!r}")
+
+
+def merge_collinear(segments: np.ndarray, angle_tolerance_deg: float = 2.0,
+                    distance_px: float = 2.0, gap_px: float = 12.0
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Join segments that continue one another (LSD and M-LSD split long edges at texture).
+
+    Two segments merge when their angles differ by at most ``angle_tolerance_deg`` (more for a
+    piece so short that its own angle is uncertain), both ends of
+    the shorter lie within ``distance_px`` of the longer one's line, and the gap between them
+    along it is at most ``gap_px``. The merged segment spans the extreme projections of all
+    ends onto the longest member's line. Repeats until nothing merges.
+
+    Returns (merged (M, 4), label (N,)): input segment k is part of merged segment label[k].
+    """
+    arr0 = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    segs = arr0.copy()
+    label = np.arange(len(arr0))
+    tol = np.deg2rad(angle_tolerance_deg)
+    while len(segs) > 1:
+        order = np.argsort(-segment_lengths(segs), kind="stable")
+        ang, length = segment_angles(segs), segment_lengths(segs)
+        group = np.full(len(segs), -1)
+        out = []
+        for i in order:
+            if group[i] >= 0:
+                continue
+            group[i] = len(out)
+            p0, d = segs[i, :2], (segs[i, 2:] - segs[i, :2]) / max(length[i], 1e-9)
+            normal = np.array([-d[1], d[0]])
+            t_lo, t_hi = 0.0, float(length[i])
+            # A short piece's angle is uncertain: allow what ``distance_px`` at its ends implies.
+            tol_j = np.maximum(tol, np.arctan2(2.0 * distance_px, np.maximum(length, 1e-9)))
+            free = np.flatnonzero((group < 0) & (axial_difference(ang, ang[i]) <= tol_j))
+            for j in free:
+                ends = segs[j].reshape(2, 2) - p0
+                if np.max(np.abs(ends @ normal)) > distance_px:
+                    continue
+                t = ends @ d
+                if t.min() > t_hi + gap_px or t.max() < t_lo - gap_px:
+                    continue
+                t_lo, t_hi = min(t_lo, float(t.min())), max(t_hi, float(t.max()))
+                group[j] = group[i]
+            out.append(np.concatenate([p0 + t_lo * d, p0 + t_hi * d]))
+        label = group[label]
+        done = len(out) == len(segs)
+        segs = np.asarray(out)
+        if done:
+            break
+    return segs.reshape(-1, 4), label

@@ -1,0 +1,455 @@
+"""Stair pose, direction and step geometry from parallel image segments and an aligned depth image.
+
+The paper's localization module, made robust: each segment's pixels get a depth (holes and flying
+pixels rejected), are unprojected to the camera frame and fitted with a 3D line; lines that are not
+horizontal are dropped; the rest are projected onto the ground, fitted by total least squares and
+filtered by RANSAC on their ground angle. The stair angle is the circular mean of those axial
+directions. Lines at the same distance along the run are one nosing (its highest line: the
+others are riser bottoms). A regular step model over the nosings gives rise, run and the count
+of steps, and a stair is only reported when that model is consistent (or when a descending
+flight's brink has a measured drop behind it).
+
+All points are in the camera frame (OpenCV optical: x right, y down, z forward), metres; the
+ground frame is :class:`~stairloc.inference.geometry.gravity.GroundFrame`. Angles are radians
+inside, degrees in :class:`StairEstimate`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from stairloc.inference.geometry.camera import Intrinsics, project, unproject
+from stairloc.inference.geometry.depth import (
+    DepthSamplingConfig,
+    sample_behind,
+    sample_segment_depth,
+)
+from stairloc.inference.geometry.fitting import (
+    LineFit,
+    axial_mean,
+    fit_line,
+    fit_line_robust,
+    ransac_axial,
+    wrap_axial,
+)
+from stairloc.inference.geometry.gravity import GroundFrame, matrix_to_quaternion
+from stairloc.inference.geometry.steps import StepModel, fit_step_model
+
+
+@dataclass(frozen=True)
+class StairGeometryConfig:
+    """Thresholds of the stair geometry. Metres, pixels and degrees as named."""
+
+    min_points_per_segment: int = 8
+    min_depth_fraction: float = 0.3
+    line_outlier_m: float = 0.03
+    line_outlier_rel: float = 0.01
+    max_tilt_deg: float = 12.0
+    ground_angle_tolerance_deg: float = 6.0
+    same_nosing_distance_m: float = 0.08
+    same_nosing_height_m: float = 0.06
+    min_nosings: int = 3
+    rise_range_m: tuple[float, float] = (0.08, 0.25)
+    run_range_m: tuple[float, float] = (0.18, 0.45)
+    step_tolerance_m: float = 0.05
+    step_tolerance_rel: float = 0.015
+    direction_epsilon_m: float = 0.05
+    brink_drop_min_m: float = 0.10
+    brink_band_px: tuple[int, int] = (4, 24)
+    brink_min_fraction: float = 0.25
+    #: Pixel uncertainty of a segment end, for the errors of widths and midpoints.
+    endpoint_sigma_px: float = 1.5
+    #: How far (metres) a nosing may be grown past its detected ends where depth still shows it.
+    max_extension_m: float = 1.0
+
+
+@dataclass
+class Nosing:
+    """One stair nosing: the merged 3D points of the image segments that lie on it."""
+
+    points: np.ndarray              # (n, 3) camera frame, metres
+    segment_ids: list[int]
+    line: LineFit                   # 3D TLS line in the camera frame
+    s: float                        # distance along the run axis (ground frame), metres
+    h: float                        # height relative to the camera (up), metres
+    s_se: float
+    h_se: float
+
+
+@dataclass
+class StairEstimate:
+    """A localized staircase. Camera frame, metres, degrees; ``std`` holds 1-sigma errors."""
+
+    position_m: list[float]
+    first_step_m: list[float]
+    yaw_deg: float
+    quaternion_xyzw: list[float]
+    direction: str
+    height_m: float | None
+    rise_m: float | None
+    run_m: float | None
+    width_m: float
+    n_steps: int
+    std: dict[str, float | list[float] | None]
+    direction_from_height: str | None = None
+    direction_from_trend: str | None = None
+    kind: str = "steps"             # "steps" (a consistent step model) or "brink"
+
+
+@dataclass
+class GeometryResult:
+    """The estimate, or None with the reason; plus which input segments ended up as nosings."""
+
+    estimate: StairEstimate | None
+    reason: str | None
+    kept_segments: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    nosing_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+def _no_stair(reason: str) -> GeometryResult:
+    return GeometryResult(None, reason)
+
+
+@dataclass
+class _SegmentLine:
+    seg_id: int
+    points: np.ndarray   # camera frame
+    line: LineFit        # camera frame
+    ground_angle: float  # radians, axial, ground frame
+
+
+def _segment_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
+                   cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig
+                   ) -> tuple[list[_SegmentLine], dict[str, int]]:
+    """3D line per segment; drops those with too little depth or that are not horizontal."""
+    lines, dropped = [], {"depth": 0, "not_straight": 0, "not_horizontal": 0}
+    max_tilt = math.sin(math.radians(cfg.max_tilt_deg))
+    for k, seg in enumerate(segments):
+        px, d = sample_segment_depth(depth, seg, depth_cfg)
+        n_samples = max(2, math.ceil(math.hypot(seg[2] - seg[0], seg[3] - seg[1])) + 1)
+        if len(d) < max(cfg.min_points_per_segment, cfg.min_depth_fraction * n_samples):
+            dropped["depth"] += 1
+            continue
+        pts = unproject(px, d, intr)
+        thr = max(cfg.line_outlier_m, cfg.line_outlier_rel * float(np.median(d)))
+        fit, inl = fit_line_robust(pts, thr)
+        if inl.sum() < max(cfg.min_points_per_segment, 0.5 * len(pts)):
+            dropped["not_straight"] += 1
+            continue
+        if abs(float(fit.direction @ frame.gravity)) > max_tilt:
+            dropped["not_horizontal"] += 1
+            continue
+        g = frame.to_ground(pts[inl])
+        ground = fit_line(g[:, [0, 2]])
+        angle = wrap_axial(math.atan2(ground.direction[1], ground.direction[0]))
+        lines.append(_SegmentLine(k, pts[inl], fit, angle))
+    return lines, dropped
+
+
+def _nosings(lines: list[_SegmentLine], frame: GroundFrame, run_axis_g: np.ndarray,
+             cfg: StairGeometryConfig) -> list[Nosing]:
+    """Group lines by distance along the run; the highest line(s) of a group are its nosing."""
+    s = np.array([float(np.mean(frame.to_ground(ln.points) @ run_axis_g)) for ln in lines])
+    h = np.array([-float(np.mean(frame.to_ground(ln.points)[:, 1])) for ln in lines])
+    order = np.argsort(s)
+    groups: list[list[int]] = []
+    for i in order:
+        if groups and s[i] - s[groups[-1][-1]] <= cfg.same_nosing_distance_m:
+            groups[-1].append(int(i))
+        else:
+            groups.append([int(i)])
+    nosings = []
+    for grp in groups:
+        top = max(h[i] for i in grp)
+        members = [i for i in grp if h[i] >= top - cfg.same_nosing_height_m]
+        pts = np.concatenate([lines[i].points for i in members])
+        g = frame.to_ground(pts)
+        fit = fit_line(pts)
+        # Standard error of the mean s and h: the residual spread of the points about their line,
+        # over the square root of their count.
+        sigma = max(fit.rms, 1e-4) / math.sqrt(len(pts))
+        nosings.append(Nosing(pts, [lines[i].seg_id for i in members], fit,
+                              float(np.mean(g @ run_axis_g)), -float(np.mean(g[:, 1])),
+                              sigma, sigma))
+    return nosings
+
+
+def _extend_by_depth(nosing: Nosing, depth: np.ndarray, intr: Intrinsics,
+                     cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig) -> Nosing:
+    """Grow a nosing's 3D extent along its line while the depth image still shows it there.
+
+    Line detectors often stop short of an edge's ends where contrast fades; the depth does not.
+    From each end, step along the 3D line by one pixel's worth; a step is supported when a pixel
+    within ``depth_cfg.window_px`` of its projection (across the line) has a depth within the
+    line tolerance of the step's z. Three unsupported steps in a row end the growth.
+    """
+    line = nosing.line
+    h, w = depth.shape
+    z_mid = float(line.midpoint[2])
+    step = max(z_mid / intr.fx, 1e-3)                         # metres per pixel at the nosing
+    max_steps = int(cfg.max_extension_m / step)
+    if max_steps <= 0:
+        return nosing
+    ends = list(line.extent)
+    win = np.arange(-depth_cfg.window_px, depth_cfg.window_px + 1)
+    for side, sign in ((1, 1.0), (0, -1.0)):
+        t = sign * np.arange(1, max_steps + 1) * step + ends[side]
+        pts = line.centroid + t[:, None] * line.direction
+        ok_z = pts[:, 2] > depth_cfg.min_range_m
+        px = project(np.where(ok_z[:, None], pts, line.midpoint), intr)
+        d_img = project(np.stack([line.midpoint, line.midpoint + 0.01 * line.direction]), intr)
+        along = d_img[1] - d_img[0]
+        normal = np.array([-along[1], along[0]]) / max(float(np.linalg.norm(along)), 1e-12)
+        q = px[:, None, :] + win[None, :, None] * normal[None, None, :]
+        col, row = np.rint(q[..., 0]).astype(np.int64), np.rint(q[..., 1]).astype(np.int64)
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        vals = depth[row.clip(0, h - 1), col.clip(0, w - 1)]
+        tol = np.maximum(cfg.line_outlier_m, cfg.line_outlier_rel * pts[:, 2])
+        with np.errstate(invalid="ignore"):
+            hit = inside & (np.abs(vals - pts[:, 2, None]) <= tol[:, None])
+        supported = hit.any(axis=1) & ok_z
+        misses = np.convolve(~supported, np.ones(3, dtype=int), mode="full")[:len(supported)]
+        stop = np.flatnonzero(misses >= 3)
+        n_ok = (stop[0] - 2) if len(stop) else len(supported)
+        good = np.flatnonzero(supported[:max(n_ok, 0)])
+        if len(good):
+            ends[side] = float(t[good[-1]])
+    if ends == list(line.extent):
+        return nosing
+    grown = LineFit(line.centroid, line.direction, (ends[0], ends[1]), line.rms, line.n)
+    return Nosing(nosing.points, nosing.segment_ids, grown, nosing.s, nosing.h, nosing.s_se,
+                  nosing.h_se)
+
+
+def _per_pixel_mean(chain: list[Nosing], intr: Intrinsics, samples: int = 256
+                    ) -> tuple[np.ndarray, float]:
+    """Mean of points taken once per image pixel along each nosing's fitted 3D extent.
+
+    This is the paper's mean point of the nosing pixels, but read off the fitted lines rather
+    than the raw samples, so that depth holes along a nosing do not pull the mean towards the
+    part that happened to have depth. Returns (mean point, number of pixels it averages).
+    """
+    total, weight = np.zeros(3), 0.0
+    for n in chain:
+        t = np.linspace(n.line.extent[0], n.line.extent[1], samples)
+        pts = n.line.centroid + t[:, None] * n.line.direction
+        px = project(pts, intr)
+        step = np.hypot(*np.diff(px, axis=0).T)
+        if not np.all(np.isfinite(step)):
+            continue
+        w = np.concatenate([[0.0], step]) + np.concatenate([step, [0.0]])
+        total += (w[:, None] * pts).sum(axis=0) / 2
+        weight += w.sum() / 2
+    if weight <= 0:
+        pts = np.concatenate([n.points for n in chain])
+        return pts.mean(axis=0), float(len(pts))
+    return total / weight, weight
+
+
+def _drop_behind(nosing: Nosing, segments: np.ndarray, depth: np.ndarray, intr: Intrinsics,
+                 frame: GroundFrame, run_axis_cam: np.ndarray, cfg: StairGeometryConfig,
+                 depth_cfg: DepthSamplingConfig) -> float | None:
+    """How far (metres) the surface seen just beyond a nosing lies below it, or None if unseen.
+
+    Looks at a band of pixels on the far side of the nosing's image segments: the side towards
+    which the ground-plane run axis projects.
+    """
+    mid = nosing.line.midpoint
+    p0, p1 = project(np.stack([mid, mid + 0.2 * run_axis_cam]), intr)
+    away = p1 - p0
+    if not np.all(np.isfinite(away)) or np.linalg.norm(away) < 1e-6:
+        return None
+    heights, n_expected = [], 0
+    for k in nosing.segment_ids:
+        seg = segments[k]
+        d = seg[2:] - seg[:2]
+        normal = np.array([-d[1], d[0]]) / max(float(np.linalg.norm(d)), 1e-9)
+        if normal @ away < 0:
+            normal = -normal
+        px, z = sample_behind(depth, seg, normal, cfg.brink_band_px, depth_cfg)
+        n_expected += max(1, int(np.linalg.norm(d) / 2)) * (cfg.brink_band_px[1]
+                                                          - cfg.brink_band_px[0] + 1)
+        if len(z):
+            g = frame.to_ground(unproject(px, z, intr))
+            beyond = g @ frame.to_ground(run_axis_cam[None])[0] > nosing.s
+            heights.append(-g[beyond, 1])
+    if not heights:
+        return None
+    hb = np.concatenate(heights)
+    if len(hb) < cfg.brink_min_fraction * n_expected:
+        return None
+    return float(nosing.h - np.median(hb))
+
+
+def _direction(height_first: float | None, height_next: float | None, trend_rise: float | None,
+               brink_drop: float | None, cfg: StairGeometryConfig
+               ) -> tuple[str, str | None, str | None]:
+    """(direction, from height, from trend): up, down or ambiguous as the paper's epsilon rule.
+
+    From height (needs a camera height): the first nosing's height above the floor, or, when it
+    is at floor level (a brink), the next nosing's or the drop behind it. From trend: the sign of
+    the step model's rise, or a drop behind the brink. Both known and disagreeing: ambiguous.
+    """
+    eps = cfg.direction_epsilon_m
+
+    def classify(h: float | None) -> str | None:
+        if h is None:
+            return None
+        return "up" if h > eps else "down" if h < -eps else None
+
+    from_height = None
+    if height_first is not None:
+        from_height = classify(height_first)
+        if from_height is None and height_next is not None:
+            from_height = classify(height_next)
+        if from_height is None and brink_drop is not None and brink_drop > cfg.brink_drop_min_m:
+            from_height = "down"
+    from_trend = classify(trend_rise)
+    if from_trend is None and brink_drop is not None and brink_drop > cfg.brink_drop_min_m:
+        from_trend = "down"
+    if from_height and from_trend:
+        return (from_height if from_height == from_trend else "ambiguous"), from_height, from_trend
+    return from_height or from_trend or "ambiguous", from_height, from_trend
+
+
+def _first_step_se(nosing: Nosing, intr: Intrinsics, cfg: StairGeometryConfig) -> np.ndarray:
+    """Per-axis 1-sigma error (camera frame, metres) of a nosing's midpoint."""
+    z = float(nosing.line.midpoint[2])
+    along = cfg.endpoint_sigma_px * z / intr.fx / math.sqrt(2.0)
+    perp = max(nosing.line.rms, 1e-4) / math.sqrt(nosing.line.n)
+    d = nosing.line.direction
+    cov = perp**2 * (np.eye(3) - np.outer(d, d)) + along**2 * np.outer(d, d)
+    return np.sqrt(np.diag(cov))
+
+
+def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
+                   cfg: StairGeometryConfig = StairGeometryConfig(),
+                   depth_cfg: DepthSamplingConfig = DepthSamplingConfig()) -> GeometryResult:
+    """Localize a staircase from parallel image segments (N, 4) [u0, v0, u1, v1] and depth.
+
+    Args:
+        segments: the parallel segments, full-image pixels.
+        depth: (H, W) z-depth in metres aligned with the image the segments come from.
+        intr: the intrinsics of that image.
+        frame: gravity-aligned frame (and camera height, if known).
+    Returns:
+        A :class:`GeometryResult`: the estimate in the camera frame, or None and the reason.
+    """
+    segments = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    if len(segments) == 0:
+        return _no_stair("no parallel segments")
+    lines, dropped = _segment_lines(segments, depth, intr, frame, cfg, depth_cfg)
+    if not lines:
+        why = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in dropped.items() if v)
+        return _no_stair(f"no segment gave a horizontal 3D line ({why})")
+
+    angles = np.array([ln.ground_angle for ln in lines])
+    weights = np.array([len(ln.points) for ln in lines], dtype=np.float64)
+    keep = ransac_axial(angles, weights, math.radians(cfg.ground_angle_tolerance_deg))
+    lines = [ln for ln, k in zip(lines, keep, strict=True) if k]
+    angles, weights = angles[keep], weights[keep]
+    yaw, _ = axial_mean(angles, weights)
+
+    c, s_ = math.cos(yaw), math.sin(yaw)
+    nosing_dir_g = np.array([c, 0.0, s_])
+    run_axis_g = np.array([-s_, 0.0, c])              # horizontal, away from the camera
+    nosings = _nosings(lines, frame, run_axis_g, cfg)
+    s = np.array([n.s for n in nosings])
+    h = np.array([n.h for n in nosings])
+    tol = cfg.step_tolerance_m + cfg.step_tolerance_rel * float(np.median(s)) if len(s) else 0.0
+    model: StepModel | None = fit_step_model(
+        s, h, np.array([n.s_se for n in nosings]), np.array([n.h_se for n in nosings]),
+        cfg.run_range_m, cfg.rise_range_m, tol)
+
+    run_axis_cam = frame.to_camera(run_axis_g[None])[0]
+    chain = [nosings[i] for i in model.members] if model is not None else []
+    kind = "steps"
+    if len(chain) < cfg.min_nosings:
+        # A descending flight seen from a level camera: little more than its brink. Accept the
+        # nearest nosing when the surface just beyond it lies well below it.
+        brink = chain[0] if chain else min(nosings, key=lambda n: n.s)
+        drop = _drop_behind(brink, segments, depth, intr, frame, run_axis_cam, cfg, depth_cfg)
+        at_floor = True
+        if frame.camera_height_m is not None:
+            at_floor = abs(frame.camera_height_m + brink.h) <= cfg.direction_epsilon_m
+        if drop is None or drop < cfg.brink_drop_min_m or not at_floor:
+            n_found = len(chain) if chain else (1 if nosings else 0)
+            return _no_stair(
+                f"only {n_found} nosing(s) with a consistent rise and run "
+                f"(need {cfg.min_nosings}) and no brink with a drop behind it")
+        if not chain or chain[0] is not brink or (model is not None and model.rise_m > 0):
+            chain, model = [brink], None
+        kind = "brink"
+    else:
+        drop = None
+
+    chain = [_extend_by_depth(n, depth, intr, cfg, depth_cfg) for n in chain]
+    first = chain[0]
+    pts = np.concatenate([n.points for n in chain])
+    position, _ = _per_pixel_mean(chain, intr)
+    # Standard error of the mean point: the points' scatter about their own nosing lines (the
+    # noise), not their spread over the staircase (the structure), over sqrt(count); plus the
+    # uncertainty of where each nosing ends, which moves the mean along the nosings.
+    resid = np.concatenate([n.line.residuals(n.points) for n in chain])
+    noise_var = np.mean(resid**2, axis=0) / len(pts)
+    ends_var = np.zeros(3)
+    for n in chain:
+        sigma_end = cfg.endpoint_sigma_px * float(n.line.midpoint[2]) / intr.fx
+        ends_var += (0.5 * sigma_end * n.line.direction) ** 2 * 2 / len(chain) ** 2
+    position_se = np.sqrt(noise_var + ends_var)
+
+    yaw_se_within = 1.0 / math.sqrt(sum(1.0 / max(ln.line.angle_standard_error(), 1e-6) ** 2
+                                        for ln in lines))
+    yaw_se_between = 0.0
+    if len(lines) > 1:
+        spread = np.sqrt(np.average(wrap_axial(angles - yaw) ** 2, weights=weights))
+        yaw_se_between = float(spread) / math.sqrt(len(lines) - 1)
+    yaw_se = max(yaw_se_within, yaw_se_between)
+
+    x_cam = frame.to_camera(nosing_dir_g[None])[0]
+    y_cam = frame.gravity
+    R = np.column_stack((x_cam, y_cam, np.cross(x_cam, y_cam)))
+    quat = matrix_to_quaternion(R)
+
+    height_first = height_next = None
+    height_se = None
+    if frame.camera_height_m is not None:
+        height_first = frame.camera_height_m + first.h
+        height_se = first.h_se
+        if len(chain) > 1:
+            height_next = frame.camera_height_m + chain[1].h
+    trend = model.rise_m if model is not None and len(chain) > 1 else None
+    direction, from_height, from_trend = _direction(height_first, height_next, trend, drop, cfg)
+
+    widths = [n.line.length for n in chain]
+    w_idx = int(np.argmax(widths))
+    width_se = cfg.endpoint_sigma_px * float(chain[w_idx].line.midpoint[2]) / intr.fx
+
+    estimate = StairEstimate(
+        position_m=position.tolist(),
+        first_step_m=first.line.midpoint.tolist(),
+        yaw_deg=math.degrees(yaw),
+        quaternion_xyzw=quat.tolist(),
+        direction=direction,
+        height_m=height_first,
+        rise_m=abs(model.rise_m) if model is not None else None,
+        run_m=model.run_m if model is not None else None,
+        width_m=float(widths[w_idx]),
+        n_steps=model.n_steps if model is not None else 1,
+        std={
+            "position_m": position_se.tolist(),
+            "first_step_m": _first_step_se(first, intr, cfg).tolist(),
+            "yaw_deg": math.degrees(yaw_se),
+            "height_m": height_se,
+            "rise_m": model.rise_se if model is not None else None,
+            "run_m": model.run_se if model is not None else None,
+            "width_m": width_se,
+        },
+        direction_from_height=from_height,
+        direction_from_trend=from_trend,
+        kind=kind,
+    )
+    kept = np.array(sorted(k for n in chain for k in n.segment_ids), dtype=int)
+    return GeometryResult(estimate, None, kept, pts)

@@ -1,0 +1,58 @@
+"""The line-segment runtime interface shared by every backend.
+
+A backend takes an RGB uint8 image (H, W, 3) and returns segments in that image's pixels,
+[u0, v0, u1, v1] with (u, v) = (column, row). :func:`detect_in_roi` runs one on a crop and maps
+the segments back to full-image pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Line segments (N, 4) float32 [u0, v0, u1, v1] in pixels, and a score (N,) each."""
+
+    xyxy: np.ndarray
+    scores: np.ndarray
+
+    @staticmethod
+    def empty() -> Segments:
+        return Segments(np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
+
+    def __len__(self) -> int:
+        return len(self.xyxy)
+
+    def shifted(self, du: float, dv: float) -> Segments:
+        return Segments(self.xyxy + np.array([du, dv, du, dv], np.float32), self.scores)
+
+    def subset(self, mask: np.ndarray) -> Segments:
+        return Segments(self.xyxy[mask], self.scores[mask])
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.hypot(self.xyxy[:, 2] - self.xyxy[:, 0], self.xyxy[:, 3] - self.xyxy[:, 1])
+
+
+class LineDetector(Protocol):
+    """Anything that finds line segments in an RGB image. ``name`` goes into every result."""
+
+    name: str
+
+    def detect(self, rgb: np.ndarray) -> Segments:
+        """Segments in the pixels of ``rgb`` (H, W, 3) uint8, RGB order."""
+        ...
+
+
+def detect_in_roi(detector: LineDetector, rgb: np.ndarray,
+                  roi: tuple[int, int, int, int] | None) -> Segments:
+    """Run ``detector`` on ``rgb[y0:y1, x0:x1]`` and return segments in full-image pixels."""
+    if roi is None:
+        return detector.detect(rgb)
+    x0, y0, x1, y1 = roi
+    crop = np.ascontiguousarray(rgb[y0:y1, x0:x1])
+    return detector.detect(crop).shifted(x0, y0)

@@ -1,0 +1,103 @@
+"""M-LSD line segments from an ONNX model, with numpy pre-processing and decoding.
+
+Pre-processing (as the published model expects): RGB resized to S x S with area interpolation,
+a fourth channel of ones appended, every channel scaled x / 127.5 - 1, NCHW float32. The model
+returns 9 tri-point maps at S/2; decoding: sigmoid of map 0, 3x3 peak suppression, the top k
+peaks above a score threshold, end points = centre + displacement (maps 1..4), segments longer
+than a threshold (in output-map pixels), then scaled to the input image's pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from stairloc.inference.errors import ModelFormatError
+from stairloc.inference.lines.base import Segments
+from stairloc.inference.onnx_session import metadata, open_session, static_dim
+
+
+@dataclass(frozen=True)
+class MLSDDecodeConfig:
+    """Decoding thresholds; the published defaults."""
+
+    score_threshold: float = 0.10
+    length_threshold: float = 20.0   # output-map pixels (256 grid at 512 input)
+    top_k: int = 200
+
+
+def mlsd_preprocess(rgb: np.ndarray, size: int) -> np.ndarray:
+    """RGB uint8 (H, W, 3) -> (1, 4, size, size) float32 network input."""
+    resized = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
+    x = np.concatenate([resized, np.ones((size, size, 1), np.float32)], axis=2)
+    x = x / 127.5 - 1.0
+    return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+
+
+def _max_pool3(a: np.ndarray) -> np.ndarray:
+    p = np.pad(a, 1, mode="constant", constant_values=-np.inf)
+    h, w = a.shape
+    out = p[1:h + 1, 1:w + 1].copy()
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            np.maximum(out, p[dy:dy + h, dx:dx + w], out=out)
+    return out
+
+
+def mlsd_decode(tp: np.ndarray, image_size: tuple[int, int], input_size: int,
+                cfg: MLSDDecodeConfig = MLSDDecodeConfig()) -> Segments:
+    """Decode one (9, S/2, S/2) tri-point output into segments in pixels of an image
+    ``image_size`` = (width, height) that was resized to ``input_size`` for the network."""
+    center = 1.0 / (1.0 + np.exp(-tp[0].astype(np.float64)))
+    peaks = np.where(center == _max_pool3(center), center, 0.0)
+    flat = peaks.reshape(-1)
+    k = min(cfg.top_k, flat.size)
+    idx = np.argpartition(-flat, k - 1)[:k]
+    idx = idx[np.argsort(-flat[idx], kind="stable")]
+    score = flat[idx]
+    w_map = center.shape[1]
+    y, x = np.divmod(idx, w_map)
+    disp = tp[1:5].reshape(4, -1)[:, idx]
+    x0, y0, x1, y1 = x + disp[0], y + disp[1], x + disp[2], y + disp[3]
+    length = np.hypot(x1 - x0, y1 - y0)
+    keep = (score > cfg.score_threshold) & (length > cfg.length_threshold)
+    seg = np.stack([x0, y0, x1, y1], axis=1)[keep] * (input_size / w_map)
+    width, height = image_size
+    seg *= np.array([width / input_size, height / input_size] * 2)
+    return Segments(seg.astype(np.float32), score[keep].astype(np.float32))
+
+
+class MLSDOnnxLineDetector:
+    """An M-LSD ONNX model (``stairloc export mlsd``) run by onnxruntime."""
+
+    name = "mlsd-onnx"
+
+    def __init__(self, model: str | Path | bytes, cfg: MLSDDecodeConfig = MLSDDecodeConfig(),
+                 threads: int | None = None) -> None:
+        self.path = "<in-memory model>" if isinstance(model, bytes) else Path(model)
+        self.cfg = cfg
+        self.session = open_session(model, "an M-LSD", threads)
+        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
+        if len(inputs) != 1 or len(inputs[0].shape) != 4 or static_dim(inputs[0].shape[1]) != 4:
+            raise ModelFormatError(f"{self.path}: not an M-LSD model (expected one input of shape "
+                                   f"(N, 4, S, S), found {[i.shape for i in inputs]})")
+        if len(outputs) != 1 or len(outputs[0].shape) != 4 or static_dim(outputs[0].shape[1]) != 9:
+            raise ModelFormatError(f"{self.path}: not an M-LSD model (expected one output of "
+                                   f"shape (N, 9, S/2, S/2), found {[o.shape for o in outputs]})")
+        meta = metadata(self.session)
+        size = static_dim(inputs[0].shape[2]) or int(meta.get("input_size", 512))
+        self.input_size = size
+        self.input_name = inputs[0].name
+
+    def raw(self, x: np.ndarray) -> np.ndarray:
+        """The network's output for a pre-processed input (B, 4, S, S)."""
+        return self.session.run(None, {self.input_name: x})[0]
+
+    def detect(self, rgb: np.ndarray) -> Segments:
+        h, w = rgb.shape[:2]
+        if h < 2 or w < 2:
+            return Segments.empty()
+        tp = self.raw(mlsd_preprocess(rgb, self.input_size))[0]
+        return mlsd_decode(tp, (w, h), self.input_size, self.cfg)

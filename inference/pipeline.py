@@ -1,0 +1,252 @@
+"""The localization cascade: detector ROI -> line segments -> parallel majority -> geometry.
+
+One :class:`Pipeline` is built from a YAML config and the chosen models, then called per frame:
+``pipeline.localize(rgb, depth, intrinsics, frame=...)`` returns a :class:`LocalizationResult`,
+an estimate in the camera frame (OpenCV optical, metres) or "no stair" with the reason, and the
+time each stage took.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stairloc import __version__
+from stairloc.inference.config import LinesConfig, PipelineConfig, load_config
+from stairloc.inference.detector import YoloOnnxDetector
+from stairloc.inference.errors import InputError, ModelFormatError
+from stairloc.inference.frames import check_frame, check_roi
+from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.depth import valid_depth_mask
+from stairloc.inference.geometry.gravity import GroundFrame, ground_frame_from_gravity
+from stairloc.inference.geometry.parallel import merge_collinear, select_parallel
+from stairloc.inference.geometry.stair import StairEstimate, estimate_stair
+from stairloc.inference.lines.base import LineDetector, Segments, detect_in_roi
+from stairloc.inference.lines.lsd import LSDLineDetector
+from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector
+
+log = logging.getLogger(__name__)
+
+#: Classes whose names say which way a staircase goes (as stairs-rf's stair_down / stair_up do).
+_DIRECTION_WORDS = {"up": "up", "down": "down", "ascend": "up", "descend": "down"}
+
+
+def make_line_detector(spec: str, config: PipelineConfig,
+                       threads: int | None = None) -> LineDetector:
+    """'lsd' -> OpenCV's LSD; a path to an ``.onnx`` file -> an M-LSD onnxruntime session."""
+    if spec == "lsd":
+        return LSDLineDetector(config.lines.min_length_px)
+    if spec.lower().endswith(".onnx") or Path(spec).is_file():
+        return MLSDOnnxLineDetector(spec, config.lines.mlsd, threads)
+    raise ModelFormatError(f"--lines: expected 'lsd' or the path of an M-LSD .onnx model, "
+                           f"got {spec!r}")
+
+
+def merge_segments(segments: Segments, cfg: LinesConfig) -> Segments:
+    """Join collinear pieces (score: the best piece's), then drop segments that are too short."""
+    if cfg.merge and len(segments) > 1:
+        merged, label = merge_collinear(segments.xyxy, cfg.merge_angle_deg, cfg.merge_distance_px,
+                                        cfg.merge_gap_px)
+        scores = np.zeros(len(merged), np.float32)
+        np.maximum.at(scores, label, segments.scores)
+        segments = Segments(merged.astype(np.float32), scores)
+    return segments.subset(segments.lengths >= cfg.min_length_px)
+
+
+@dataclass
+class LocalizationResult:
+    """What one frame gave. Points in the camera frame (OpenCV optical), metres; degrees."""
+
+    detected: bool
+    reason: str | None
+    roi: tuple[int, int, int, int] | None
+    line_backend: str
+    estimate: StairEstimate | None
+    segments: Segments
+    kept: np.ndarray                # indices into segments: the nosings used
+    parallel: np.ndarray            # bool mask over segments: the parallel consensus
+    timings_ms: dict[str, float]
+    detection: dict[str, Any] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """The documented JSON record (``stairloc localize --json``); finite numbers or null."""
+        e = self.estimate
+        out: dict[str, Any] = {
+            "detected": self.detected,
+            "reason": self.reason,
+            "frame": "camera (OpenCV optical: x right, y down, z forward), metres, degrees",
+            "roi": list(self.roi) if self.roi is not None else None,
+            "line_backend": self.line_backend,
+            "position_m": e.position_m if e else None,
+            "first_step_m": e.first_step_m if e else None,
+            "yaw_deg": e.yaw_deg if e else None,
+            "quaternion_xyzw": e.quaternion_xyzw if e else None,
+            "direction": e.direction if e else None,
+            "direction_from_height": e.direction_from_height if e else None,
+            "direction_from_trend": e.direction_from_trend if e else None,
+            "height_m": e.height_m if e else None,
+            "rise_m": e.rise_m if e else None,
+            "run_m": e.run_m if e else None,
+            "width_m": e.width_m if e else None,
+            "n_steps": e.n_steps if e else None,
+            "evidence": e.kind if e else None,
+            "std": e.std if e else None,
+            "n_segments": {"kept": len(self.kept),
+                           "rejected": int(len(self.segments) - len(self.kept))},
+            "timings_ms": self.timings_ms,
+        }
+        if self.detection is not None:
+            out["detection"] = self.detection
+            if "direction_from_image" in self.detection:
+                out["direction_from_image"] = self.detection["direction_from_image"]
+        out.update(self.extra)
+        out["stairloc_version"] = __version__
+        return _finite(out)
+
+
+def _finite(obj: Any, ndigits: int = 6) -> Any:
+    """Round floats for the record and turn anything non-finite into null."""
+    if isinstance(obj, dict):
+        return {k: _finite(v, ndigits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v, ndigits) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return round(v, ndigits) if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+class Pipeline:
+    """The cascade, configured once. Thread-compatible: one instance per thread."""
+
+    def __init__(self, config: PipelineConfig | None = None, lines: LineDetector | None = None,
+                 detector: YoloOnnxDetector | None = None) -> None:
+        self.config = config or PipelineConfig()
+        self.lines = lines or LSDLineDetector(self.config.lines.min_length_px)
+        self.detector = detector
+
+    @classmethod
+    def from_files(cls, config: str | Path | None = None, lines: str | None = None,
+                   detector: str | Path | None = None, threads: int | None = None) -> Pipeline:
+        """Build from a config YAML (default: the packaged one), a line backend ('lsd' or an
+        M-LSD ONNX path; default: the config's) and an optional detector ONNX."""
+        cfg = load_config(config)
+        line_det = make_line_detector(lines or cfg.lines.backend, cfg, threads)
+        det = None
+        if detector is not None:
+            det = YoloOnnxDetector(detector, cfg.detector.conf_threshold,
+                                   cfg.detector.iou_threshold, threads=threads)
+        return cls(cfg, line_det, det)
+
+    def _detect_roi(self, rgb: np.ndarray) -> tuple[tuple[int, int, int, int] | None,
+                                                   dict[str, Any] | None]:
+        dets = self.detector.detect(rgb)
+        if len(dets) == 0:
+            return None, None
+        best = int(np.argmax(dets.conf))
+        x0, y0, x1, y1 = dets.xyxy[best]
+        m = self.config.detector.roi_margin
+        h, w = rgb.shape[:2]
+        mx, my = m * (x1 - x0), m * (y1 - y0)
+        roi = (max(0, math.floor(x0 - mx)), max(0, math.floor(y0 - my)),
+               min(w, math.ceil(x1 + mx)), min(h, math.ceil(y1 + my)))
+        name = self.detector.names[int(dets.cls[best])]
+        info: dict[str, Any] = {"box_xyxy": [float(v) for v in dets.xyxy[best]],
+                                "conf": float(dets.conf[best]), "class": name}
+        for word, direction in _DIRECTION_WORDS.items():
+            if word in name.lower():
+                info["direction_from_image"] = direction
+        if roi[2] <= roi[0] or roi[3] <= roi[1]:
+            return None, info
+        return roi, info
+
+    def localize(self, rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
+                 frame: GroundFrame | None = None,
+                 roi: tuple[int, int, int, int] | None = None) -> LocalizationResult:
+        """Localize the staircase in one aligned RGB-D frame.
+
+        Args:
+            rgb: (H, W, 3) uint8, RGB order.
+            depth: (H, W) float z-depth in metres, aligned to ``rgb``; holes 0 or NaN.
+            intrinsics: of the RGB (= depth) image.
+            frame: gravity and camera height; default gravity along camera +y, height unknown.
+            roi: (x0, y0, x1, y1) pixels, x1/y1 exclusive; overrides the detector.
+        """
+        t_start = time.perf_counter()
+        timings = {"pre": 0.0, "detector": 0.0, "lines": 0.0, "geometry": 0.0}
+        check_frame(rgb, depth, intrinsics)
+        frame = frame or ground_frame_from_gravity()
+        h, w = depth.shape
+        if roi is not None:
+            roi = check_roi(tuple(int(v) for v in roi), w, h)
+        valid = valid_depth_mask(depth, self.config.depth.min_range_m,
+                                 self.config.depth.max_range_m)
+        if not valid.any():
+            raise InputError("depth: no pixel has a valid depth in "
+                             f"[{self.config.depth.min_range_m}, {self.config.depth.max_range_m}]"
+                             " m (check --depth-scale and that depth is aligned to colour)")
+        t = time.perf_counter()
+        timings["pre"] = (t - t_start) * 1e3
+
+        detection = None
+        if roi is None and self.detector is not None:
+            roi, detection = self._detect_roi(rgb)
+            timings["detector"] = (time.perf_counter() - t) * 1e3
+            if roi is None:
+                timings["total"] = (time.perf_counter() - t_start) * 1e3
+                return LocalizationResult(False, "the detector found no staircase", None,
+                                          self.lines.name, None, Segments.empty(),
+                                          np.zeros(0, int), np.zeros(0, bool), timings, detection)
+        t = time.perf_counter()
+        segments = merge_segments(detect_in_roi(self.lines, rgb, roi), self.config.lines)
+        timings["lines"] = (time.perf_counter() - t) * 1e3
+
+        t = time.perf_counter()
+        estimate, reason, kept, parallel = self._geometry(segments, depth, intrinsics, frame, roi,
+                                                          valid)
+        timings["geometry"] = (time.perf_counter() - t) * 1e3
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        return LocalizationResult(estimate is not None, reason, roi, self.lines.name, estimate,
+                                  segments, kept, parallel, timings, detection)
+
+    def _geometry(self, segments: Segments, depth: np.ndarray, intr: Intrinsics,
+                  frame: GroundFrame, roi: tuple[int, int, int, int] | None, valid: np.ndarray
+                  ) -> tuple[StairEstimate | None, str | None, np.ndarray, np.ndarray]:
+        n = len(segments)
+        parallel = np.zeros(n, dtype=bool)
+        none = np.zeros(0, dtype=int)
+        if roi is not None and not valid[roi[1]:roi[3], roi[0]:roi[2]].any():
+            return None, "no valid depth inside the region of interest", none, parallel
+        if n == 0:
+            return None, "no line segments found", none, parallel
+        pc = self.config.parallel
+        remaining = np.arange(n)
+        first_reason = None
+        for attempt in range(pc.max_hypotheses):
+            if len(remaining) == 0:
+                break
+            mask = select_parallel(segments.xyxy[remaining], pc.method, pc.tolerance_deg,
+                                   pc.iterations, pc.seed + attempt)
+            if not mask.any():
+                break
+            chosen = remaining[mask]
+            result = estimate_stair(segments.xyxy[chosen], depth, intr, frame,
+                                    self.config.geometry, self.config.depth)
+            if result.estimate is not None:
+                parallel[chosen] = True
+                return result.estimate, None, chosen[result.kept_segments], parallel
+            if attempt == 0:
+                parallel[chosen] = True
+                first_reason = result.reason
+            remaining = remaining[~mask]
+        return None, first_reason or "no parallel segments", none, parallel

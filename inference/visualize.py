@@ -1,0 +1,64 @@
+"""Overlay of one localization result on its colour image (OpenCV drawing only)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from stairloc.inference.geometry.camera import Intrinsics, project
+from stairloc.inference.geometry.gravity import quaternion_to_matrix
+
+ROI_COLOUR = (255, 200, 0)       # BGR
+KEPT_COLOUR = (0, 220, 0)
+PARALLEL_COLOUR = (0, 200, 255)
+REJECTED_COLOUR = (60, 60, 230)
+
+
+def draw_overlay(rgb: np.ndarray, result, intr: Intrinsics) -> np.ndarray:
+    """BGR image: ROI, rejected segments (red), parallel but unused (orange), nosings (green),
+    and the estimate: the first-step point with the stair axes (x along the nosing, z along the
+    run)."""
+    img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
+    if result.roi is not None:
+        x0, y0, x1, y1 = result.roi
+        cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), ROI_COLOUR, 2)
+    kept = set(int(k) for k in result.kept)
+    for i, seg in enumerate(result.segments.xyxy):
+        colour = (KEPT_COLOUR if i in kept else
+                  PARALLEL_COLOUR if len(result.parallel) and result.parallel[i] else
+                  REJECTED_COLOUR)
+        p0 = tuple(int(round(v)) for v in seg[:2])
+        p1 = tuple(int(round(v)) for v in seg[2:])
+        cv2.line(img, p0, p1, colour, 2 if i in kept else 1, cv2.LINE_AA)
+    e = result.estimate
+    if e is not None:
+        R = quaternion_to_matrix(np.asarray(e.quaternion_xyzw))
+        origin = np.asarray(e.first_step_m)
+        pts = project(np.stack([origin, origin + 0.3 * R[:, 0], origin + 0.3 * R[:, 2],
+                                np.asarray(e.position_m)]), intr)
+        if np.all(np.isfinite(pts)):
+            o, ax, az, pm = (tuple(int(round(v)) for v in p) for p in pts)
+            cv2.arrowedLine(img, o, ax, (0, 0, 255), 2, cv2.LINE_AA, tipLength=0.2)
+            cv2.arrowedLine(img, o, az, (255, 0, 0), 2, cv2.LINE_AA, tipLength=0.2)
+            cv2.circle(img, o, 5, (255, 255, 255), -1, cv2.LINE_AA)
+            cv2.drawMarker(img, pm, (255, 0, 255), cv2.MARKER_CROSS, 14, 2)
+        text = (f"{e.direction} yaw {e.yaw_deg:+.1f} deg  first step "
+                f"({e.first_step_m[0]:+.2f}, {e.first_step_m[1]:+.2f}, {e.first_step_m[2]:.2f}) m")
+        if e.rise_m is not None and e.run_m is not None:
+            text2 = f"rise {e.rise_m * 100:.1f} cm  run {e.run_m * 100:.1f} cm  steps {e.n_steps}"
+        else:
+            text2 = f"{e.kind}: steps {e.n_steps}"
+    else:
+        text, text2 = "no stair", result.reason or ""
+    for row, line in enumerate((text, text2)):
+        y = 22 + 22 * row
+        cv2.putText(img, line, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(img, line, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1,
+                    cv2.LINE_AA)
+    return img
+
+
+def encode_png(bgr: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", bgr)
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return buf.tobytes()

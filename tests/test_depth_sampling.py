@@ -1,0 +1,63 @@
+"""Depth along a segment: holes and flying pixels at a depth edge do not move it."""
+
+import numpy as np
+from stairloc.inference.geometry.depth import DepthSamplingConfig, sample_segment_depth
+
+
+def _edge_image():
+    # A nosing 2 m away in front of a riser 2.3 m away; the edge runs along row 100.
+    d = np.full((200, 300), 2.3, np.float32)
+    d[100:] = 2.0
+    return d
+
+
+def test_near_side_is_taken_at_a_depth_edge():
+    _, z = sample_segment_depth(_edge_image(), np.array([20.0, 100.0, 280.0, 100.0]))
+    assert len(z) == 261
+    np.testing.assert_allclose(z, 2.0, atol=1e-6)
+
+
+def test_flying_pixels_and_holes_do_not_move_the_depth():
+    rng = np.random.default_rng(0)
+    d = _edge_image()
+    d[99:101] = rng.uniform(2.0, 2.3, (2, 300))          # flying pixels across the edge
+    holes = rng.random(d.shape) < 0.3
+    d[holes] = 0.0
+    d[5:20, :] = np.nan                                   # and NaN, far from the edge
+    _, z = sample_segment_depth(d, np.array([20.0, 100.0, 280.0, 100.0]))
+    assert len(z) > 200
+    assert np.median(np.abs(z - 2.0)) < 0.005
+    assert np.percentile(np.abs(z - 2.0), 95) < 0.03     # the far side is never taken
+
+
+def test_out_of_range_is_a_hole():
+    d = np.full((50, 50), 12.0, np.float32)
+    _, z = sample_segment_depth(d, np.array([5.0, 25.0, 45.0, 25.0]),
+                                 DepthSamplingConfig(max_range_m=10.0))
+    assert len(z) == 0
+
+
+def _grazing_floor():
+    """A floor seen at a grazing angle below row 100: inverse depth linear in the row, 4 m at
+    the edge, 3.4 cm deeper per row just above it."""
+    rows = np.arange(200, dtype=np.float64)[:, None]
+    inv = 0.25 + 0.002 * (rows - 100)
+    return np.broadcast_to(1.0 / inv, (200, 300)).astype(np.float32).copy()
+
+
+def test_crease_takes_the_surface_facing_the_camera():
+    # Riser (constant 4 m, above) meets a grazing tread (below): continuous depth; the flatter
+    # side gives the edge.
+    d = _grazing_floor()
+    d[:100] = 4.0
+    _, z = sample_segment_depth(d, np.array([20.0, 100.0, 280.0, 100.0]))
+    np.testing.assert_allclose(z, 4.0, rtol=1e-4)
+
+
+def test_grazing_near_side_is_extrapolated_to_a_brink():
+    # A brink: the grazing floor ends at row 100, the far side is 3 m farther. The nearest
+    # floor pixel used is 2 rows away (7 cm nearer); the extrapolation recovers the edge.
+    d = _grazing_floor()
+    d[:100] = 7.0
+    _, z = sample_segment_depth(d, np.array([20.0, 100.0, 280.0, 100.0]))
+    np.testing.assert_allclose(z, 4.0, rtol=3e-3)

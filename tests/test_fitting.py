@@ -1,0 +1,66 @@
+"""Axial angle statistics and total-least-squares lines."""
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from stairloc.inference.geometry.fitting import (
+    axial_mean,
+    fit_line,
+    fit_line_robust,
+    ransac_axial,
+    wrap_axial,
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-89.9, 90.0), st.integers(0, 3), st.lists(st.floats(-0.5, 0.5), min_size=3,
+                                                           max_size=20))
+def test_axial_mean_is_the_line_direction_whatever_the_sign(theta_deg, flips, noise_deg):
+    # theta and theta + 180 are one line: flipping some samples must not change the mean.
+    theta = math.radians(theta_deg)
+    samples = np.array([theta + math.radians(n) + (math.pi if i < flips else 0.0)
+                        for i, n in enumerate(noise_deg)])
+    mean, R = axial_mean(samples)
+    assert -math.pi / 2 < mean <= math.pi / 2
+    err = abs(wrap_axial(mean - theta))
+    assert err <= math.radians(0.5) + 1e-9
+    assert R > 0.99
+
+
+def test_yaw_wrap_near_plus_minus_90():
+    # Lines at +89 and -89 deg are 2 deg apart: their mean is 90, not 0.
+    mean, _ = axial_mean(np.radians([89.0, -89.0, 89.5, -89.5]))
+    assert abs(math.degrees(mean) - 90.0) < 1e-6   # the interval is (-90, 90]
+    assert wrap_axial(math.radians(-90.0)) == math.pi / 2
+    assert abs(wrap_axial(math.radians(135.0)) - math.radians(-45.0)) < 1e-12
+
+
+def test_ransac_axial_rejects_outliers_across_the_wrap():
+    angles = np.radians([88.0, -88.5, 89.0, 87.5, 30.0, -10.0])
+    keep = ransac_axial(angles, np.ones(6), math.radians(4.0))
+    assert keep.tolist() == [True, True, True, True, False, False]
+
+
+def test_tls_line_is_orthogonal_regression():
+    rng = np.random.default_rng(0)
+    t = np.linspace(-1, 1, 200)
+    d = np.array([math.cos(0.3), math.sin(0.3)])
+    pts = t[:, None] * d + rng.normal(0, 0.01, (200, 2)) + [2.0, 1.0]
+    fit = fit_line(pts)
+    assert abs(abs(fit.direction @ d) - 1) < 1e-3
+    assert abs(fit.length - 2.0) < 0.05
+    assert 0.005 < fit.rms < 0.015
+    # Its angle error estimate is the right size: about rms / (sqrt(n) * L / sqrt(12)).
+    expected = 0.01 / (math.sqrt(200) * 2.0 / math.sqrt(12))
+    assert 0.5 * expected < fit.angle_standard_error() < 2 * expected
+
+
+def test_robust_line_ignores_gross_outliers():
+    t = np.linspace(0, 1, 50)
+    pts = np.column_stack((t, 0.5 * t, np.ones_like(t)))
+    pts[::10, 2] += 0.5
+    fit, keep = fit_line_robust(pts, 0.02)
+    assert keep.sum() == 45
+    assert fit.rms < 1e-9

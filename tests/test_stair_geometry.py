@@ -1,0 +1,155 @@
+"""The stair geometry on depth images built from analytic planes (floor plus step boxes).
+
+The scenes are ray cast exactly (stairloc.data.synth); the truth comes from the scene model. The
+image segments given to the geometry are the truly visible parts of the nosings, so that these
+tests judge the geometry alone (the line detectors have their own tests).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from stairloc.data.synth.render import CameraSpec, render
+from stairloc.data.synth.staircase import StairSpec
+from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.gravity import ground_frame_from_gravity
+from stairloc.inference.geometry.stair import estimate_stair
+
+SMALL = Intrinsics(191.0, 191.0, 159.5, 119.5, 320, 240)
+
+
+def _localize(stair, camera, depth=None, height=True):
+    frame = render(stair, camera)
+    gframe = ground_frame_from_gravity(frame.gravity_camera,
+                                       camera.height_m if height else None)
+    d = frame.depth if depth is None else depth(frame.depth)
+    res = estimate_stair(np.array(frame.visible_segments), d, frame.intrinsics, gframe)
+    return frame, res
+
+
+def _yaw_truth(stair, camera):
+    return (math.degrees(stair.yaw_rad) - camera.yaw_deg + 90.0) % 180.0 - 90.0
+
+
+@pytest.mark.parametrize("stair,camera", [
+    (StairSpec("up", origin_xy=(0.0, 2.0)), CameraSpec()),
+    (StairSpec("up", origin_xy=(0.6, 3.0), yaw_rad=math.radians(25), rise=0.15, run=0.33),
+     CameraSpec()),
+    (StairSpec("up", origin_xy=(-0.5, 3.0), yaw_rad=math.radians(-35), n_steps=10),
+     CameraSpec(pitch_down_deg=15.0)),
+    (StairSpec("up", origin_xy=(0.0, 2.5), rise=0.19, run=0.24), CameraSpec(roll_deg=4.0)),
+])
+def test_upstairs_known_pose_rise_and_run(stair, camera):
+    frame, res = _localize(stair, camera)
+    e = res.estimate
+    assert e is not None, res.reason
+    assert e.direction == "up" and e.kind == "steps"
+    assert e.direction_from_height == "up" and e.direction_from_trend == "up"
+    assert abs(e.yaw_deg - _yaw_truth(stair, camera)) < 0.3
+    assert abs(e.rise_m - stair.rise) < 0.005 and abs(e.run_m - stair.run) < 0.005
+    assert abs(e.height_m - stair.rise) < 0.01
+    np.testing.assert_allclose(e.first_step_m, frame.nosings_camera[0].mean(axis=0), atol=0.02)
+    truth_mean = np.concatenate(frame.visible_points).mean(axis=0)
+    np.testing.assert_allclose(e.position_m, truth_mean, atol=0.03)
+    assert abs(e.width_m - stair.width) < 0.05
+    assert e.n_steps == len(frame.visible_segments)
+    q = np.asarray(e.quaternion_xyzw)
+    assert abs(np.linalg.norm(q) - 1) < 1e-9
+    assert all(v is None or (np.all(np.isfinite(v)) and np.all(np.asarray(v) >= 0))
+               for v in e.std.values())
+
+
+@pytest.mark.parametrize("distance,pitch", [(2.0, 0.0), (3.0, 0.0), (3.0, 15.0)])
+def test_downstairs_brink_seen_from_a_level_or_pitched_camera(distance, pitch):
+    stair = StairSpec("down", origin_xy=(0.0, distance))
+    camera = CameraSpec(pitch_down_deg=pitch)
+    frame, res = _localize(stair, camera)
+    e = res.estimate
+    assert e is not None, res.reason
+    assert e.direction == "down"
+    assert abs(e.yaw_deg) < 0.5
+    assert abs(e.height_m) < 0.03                       # the brink is the floor's edge
+    np.testing.assert_allclose(e.first_step_m, frame.nosings_camera[0].mean(axis=0), atol=0.03)
+
+
+def test_downstairs_seen_from_close_shows_its_steps():
+    stair = StairSpec("down", origin_xy=(0.0, 0.9), rise=0.16, run=0.30)
+    camera = CameraSpec(height_m=1.1, pitch_down_deg=35.0)
+    _, res = _localize(stair, camera)
+    e = res.estimate
+    assert e is not None, res.reason
+    assert e.direction == "down" and e.kind == "steps"
+    assert abs(e.rise_m - 0.16) < 0.005 and abs(e.run_m - 0.30) < 0.005
+
+
+def test_direction_from_trend_alone_without_camera_height():
+    _, res = _localize(StairSpec("up", origin_xy=(0.0, 2.5)), CameraSpec(), height=False)
+    e = res.estimate
+    assert e.direction == "up" and e.direction_from_height is None and e.height_m is None
+
+
+def _corrupt(depth, seed=0):
+    """D455-like damage: flying pixels across depth edges, holes, z^2 noise."""
+    rng = np.random.default_rng(seed)
+    d = depth.astype(np.float64).copy()
+    up = np.roll(d, 1, axis=0)
+    edge = np.abs(d - up) > 0.1
+    t = rng.uniform(0, 1, d.shape)
+    d = np.where(edge, t * d + (1 - t) * up, d)              # flying pixels between surfaces
+    noise = 0.08 / (382.0 * 0.095) * d**2                      # 0.08 px disparity error
+    d = d + rng.normal(0, 1, d.shape) * noise
+    d[rng.random(d.shape) < 0.15] = 0.0                       # holes
+    return d.astype(np.float32)
+
+
+@pytest.mark.parametrize("stair", [StairSpec("up", origin_xy=(0.3, 2.5),
+                                             yaw_rad=math.radians(12)),
+                                   StairSpec("down", origin_xy=(0.0, 2.5))])
+def test_flying_pixels_holes_and_noise_do_not_move_the_estimate(stair):
+    camera = CameraSpec(pitch_down_deg=10.0)
+    _, clean = _localize(stair, camera)
+    _, noisy = _localize(stair, camera, depth=_corrupt)
+    a, b = clean.estimate, noisy.estimate
+    assert a is not None and b is not None, noisy.reason
+    assert a.direction == b.direction == stair.direction
+    np.testing.assert_allclose(b.first_step_m, a.first_step_m, atol=0.02)
+    np.testing.assert_allclose(b.position_m, a.position_m, atol=0.02)
+    assert abs(b.yaw_deg - a.yaw_deg) < 1.0
+    if a.rise_m is not None:
+        assert abs(b.rise_m - a.rise_m) < 0.01 and abs(b.run_m - a.run_m) < 0.01
+    # The reported errors grow with the noise and stay finite.
+    assert b.std["first_step_m"][2] > a.std["first_step_m"][2]
+
+
+def test_flat_floor_edges_are_not_a_staircase():
+    # Parallel lines on one level (floor tiles): no rise, no drop behind them.
+    frame = render(StairSpec("up", origin_xy=(0.0, 2.0)), CameraSpec())
+    gframe = ground_frame_from_gravity(frame.gravity_camera, 0.7)
+    floor_only = np.where(frame.depth > 0, frame.depth, 0)
+    rows = np.arange(300, 470, 30)
+    segs = np.array([[100.0, r, 540.0, r] for r in rows])
+    # Replace the depth with a pure floor plane: z = f h / (v - cy).
+    v = np.arange(480, dtype=np.float64)[:, None]
+    plane = np.where(v > 240, 382.0 * 0.7 / np.maximum(v - 240, 1e-9), 0.0)
+    floor_only = np.broadcast_to(plane, frame.depth.shape).astype(np.float32)
+    res = estimate_stair(segs, floor_only, frame.intrinsics, gframe)
+    assert res.estimate is None
+    assert "nosing" in res.reason
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.floats(0.13, 0.20), st.floats(0.23, 0.35), st.floats(1.0, 2.5),
+       st.floats(-30, 30), st.floats(1.8, 3.5), st.floats(-0.4, 0.4), st.integers(4, 9))
+def test_property_upstairs_pose_and_steps(rise, run, width, yaw_deg, dist, lateral, n):
+    stair = StairSpec("up", rise=rise, run=run, width=width, n_steps=n,
+                      origin_xy=(lateral, dist), yaw_rad=math.radians(yaw_deg))
+    camera = CameraSpec(intrinsics=SMALL, pitch_down_deg=10.0)
+    frame, res = _localize(stair, camera)
+    e = res.estimate
+    assert e is not None, res.reason
+    assert e.direction == "up"
+    assert abs(e.yaw_deg - yaw_deg) < 1.0
+    assert abs(e.rise_m - rise) < 0.01 and abs(e.run_m - run) < 0.01
+    np.testing.assert_allclose(e.first_step_m, frame.nosings_camera[0].mean(axis=0), atol=0.05)
