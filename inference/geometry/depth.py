@@ -17,7 +17,6 @@ Pixels: (u, v) = (column, row). Depths: metres along camera z; 0, NaN, inf, or v
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,10 +50,19 @@ def segment_samples(segment: np.ndarray, spacing_px: float = 1.0) -> np.ndarray:
     return np.column_stack((u0 + t * (u1 - u0), v0 + t * (v1 - v0)))
 
 
-def _nanmedian(a: np.ndarray, axis: int) -> np.ndarray:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmedian(a, axis=axis)
+def _nanmedian(a: np.ndarray, axis: int = 1) -> np.ndarray:
+    """Median along axis 1 of a 2-D array ignoring NaN (NaN where a row has none).
+
+    numpy's nanmedian goes through masked arrays for small rows and is ~20x slower here.
+    """
+    assert axis == 1 and a.ndim == 2
+    s = np.sort(a, axis=1)                     # NaN sorts last
+    n = np.sum(~np.isnan(a), axis=1)
+    lo = np.clip((n - 1) // 2, 0, a.shape[1] - 1)
+    hi = np.clip(n // 2, 0, a.shape[1] - 1)
+    rows = np.arange(a.shape[0])
+    med = 0.5 * (s[rows, lo] + s[rows, hi])
+    return np.where(n > 0, med, np.nan)
 
 
 def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int
@@ -85,24 +93,38 @@ def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int
 def sample_segment_depth(depth: np.ndarray, segment: np.ndarray,
                          cfg: DepthSamplingConfig = DepthSamplingConfig()
                          ) -> tuple[np.ndarray, np.ndarray]:
-    """Robust depth at ~1 px steps along an image segment.
+    """Robust depth at ~1 px steps along one image segment; see :func:`sample_segments_depth`."""
+    return sample_segments_depth(depth, np.asarray(segment).reshape(1, 4), cfg)[0]
+
+
+def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
+                          cfg: DepthSamplingConfig = DepthSamplingConfig()
+                          ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Robust depth at ~1 px steps along each image segment, all segments in one pass.
 
     Args:
         depth: (H, W) depth image, metres (z), holes as 0 / NaN / out of range.
-        segment: [u0, v0, u1, v1] in pixels of that image.
+        segments: (N, 4) [u0, v0, u1, v1] in pixels of that image.
     Returns:
-        (pixels (n, 2), depth (n,)) for the samples that got a depth; both may be empty.
+        Per segment, (pixels (n, 2), depth (n,)) of the samples that got a depth (maybe empty).
     """
     h, w = depth.shape
-    pts = segment_samples(segment)
-    d = pts[-1] - pts[0]
-    normal = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9)
+    segments = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    if len(segments) == 0:
+        return []
+    per = [segment_samples(s) for s in segments]
+    counts = [len(p) for p in per]
+    pts = np.concatenate(per)
+    d = segments[:, 2:] - segments[:, :2]
+    normals = np.column_stack((-d[:, 1], d[:, 0])) / np.maximum(
+        np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+    normal = np.repeat(normals, counts, axis=0)
     offsets = np.arange(cfg.min_offset_px, cfg.min_offset_px + cfg.window_px, dtype=np.float64)
     valid = valid_depth_mask(depth, cfg.min_range_m, cfg.max_range_m)
 
     sides = []
     for sign in (1.0, -1.0):
-        q = pts[:, None, :] + sign * offsets[None, :, None] * normal[None, None, :]
+        q = pts[:, None, :] + sign * offsets[None, :, None] * normal[:, None, :]
         col = np.rint(q[..., 0]).astype(np.int64)
         row = np.rint(q[..., 1]).astype(np.int64)
         inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
@@ -122,7 +144,13 @@ def sample_segment_depth(depth: np.ndarray, segment: np.ndarray,
         glimpse = np.fmin(pa, pb)
         out = np.where(np.isfinite(glimpse) & (glimpse < out - jump), np.nan, out)
         ok = np.isfinite(out) & (out >= cfg.min_range_m) & (out <= cfg.max_range_m)
-    return pts[ok], out[ok]
+    result = []
+    start = 0
+    for n in counts:
+        k = ok[start:start + n]
+        result.append((pts[start:start + n][k], out[start:start + n][k]))
+        start += n
+    return result
 
 
 def sample_behind(depth: np.ndarray, segment: np.ndarray, direction: np.ndarray,

@@ -76,15 +76,19 @@ def _homogeneous_lines(segments: np.ndarray) -> np.ndarray:
 def vanishing_point_residual(segments: np.ndarray, vp: np.ndarray) -> np.ndarray:
     """Angle (radians, [0, pi/2]) between each segment and the ray from its midpoint to ``vp``.
 
-    ``vp`` is homogeneous (x, y, w); w = 0 is a direction at infinity.
+    ``vp`` is homogeneous (x, y, w), w = 0 a direction at infinity; (3,) gives (N,), and a stack
+    of hypotheses (H, 3) gives (H, N).
     """
     s = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    v = np.atleast_2d(np.asarray(vp, dtype=np.float64))
     mid = 0.5 * (s[:, :2] + s[:, 2:])
-    to_vp = np.column_stack((vp[0] - vp[2] * mid[:, 0], vp[1] - vp[2] * mid[:, 1]))
+    to_x = v[:, None, 0] - v[:, None, 2] * mid[None, :, 0]
+    to_y = v[:, None, 1] - v[:, None, 2] * mid[None, :, 1]
     seg_dir = s[:, 2:] - s[:, :2]
-    cross = np.abs(seg_dir[:, 0] * to_vp[:, 1] - seg_dir[:, 1] * to_vp[:, 0])
-    dot = np.abs(np.sum(seg_dir * to_vp, axis=1))
-    return np.arctan2(cross, dot)
+    cross = np.abs(seg_dir[None, :, 0] * to_y - seg_dir[None, :, 1] * to_x)
+    dot = np.abs(seg_dir[None, :, 0] * to_x + seg_dir[None, :, 1] * to_y)
+    out = np.arctan2(cross, dot)
+    return out[0] if np.ndim(vp) == 1 else out
 
 
 def ransac_vanishing_point(segments: np.ndarray, tolerance_rad: float, iterations: int = 500,
@@ -95,15 +99,16 @@ def ransac_vanishing_point(segments: np.ndarray, tolerance_rad: float, iteration
         return np.ones(n, dtype=bool)
     lines, length = _homogeneous_lines(segments), segment_lengths(segments)
     rng = np.random.default_rng(seed)
-    best, best_score = np.zeros(n, dtype=bool), -1.0
-    for i, j in _hypotheses(n, 2, iterations, rng):
-        vp = np.cross(lines[i], lines[j])
-        if not np.any(vp):
-            continue
-        inl = vanishing_point_residual(segments, vp / np.linalg.norm(vp)) <= tolerance_rad
-        score = float(length[inl].sum())
-        if score > best_score:
-            best, best_score = inl, score
+    pairs = np.asarray(_hypotheses(n, 2, iterations, rng), dtype=np.int64).reshape(-1, 2)
+    vps = np.cross(lines[pairs[:, 0]], lines[pairs[:, 1]])
+    norm = np.linalg.norm(vps, axis=1)
+    vps = vps[norm > 0] / norm[norm > 0, None]
+    if len(vps) == 0:
+        return ransac_parallel_angle(segments, tolerance_rad, iterations, seed)
+    inliers = vanishing_point_residual(segments, vps) <= tolerance_rad      # (H, N)
+    scores = inliers @ length
+    best_h = int(np.argmax(scores))
+    best, best_score = inliers[best_h], float(scores[best_h])
     if best.sum() >= 2:
         # Least-squares vanishing point of the consensus: the smallest singular vector of the
         # length-weighted line matrix; keep it only if it does not lose support.

@@ -24,7 +24,7 @@ from stairloc.inference.geometry.camera import Intrinsics, project, unproject
 from stairloc.inference.geometry.depth import (
     DepthSamplingConfig,
     sample_behind,
-    sample_segment_depth,
+    sample_segments_depth,
 )
 from stairloc.inference.geometry.fitting import (
     LineFit,
@@ -126,8 +126,8 @@ def _segment_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     """3D line per segment; drops those with too little depth or that are not horizontal."""
     lines, dropped = [], {"depth": 0, "not_straight": 0, "not_horizontal": 0}
     max_tilt = math.sin(math.radians(cfg.max_tilt_deg))
-    for k, seg in enumerate(segments):
-        px, d = sample_segment_depth(depth, seg, depth_cfg)
+    samples = sample_segments_depth(depth, segments, depth_cfg)
+    for k, (seg, (px, d)) in enumerate(zip(segments, samples, strict=True)):
         n_samples = max(2, math.ceil(math.hypot(seg[2] - seg[0], seg[3] - seg[1])) + 1)
         if len(d) < max(cfg.min_points_per_segment, cfg.min_depth_fraction * n_samples):
             dropped["depth"] += 1

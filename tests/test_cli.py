@@ -1,0 +1,162 @@
+"""``stairloc localize`` and ``stairloc lines`` end to end, and their answers to bad input."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from stairloc.data.synth.render import CameraSpec, render
+from stairloc.data.synth.staircase import StairSpec
+from stairloc.inference.cli import main
+
+FIELDS = {"detected", "reason", "roi", "line_backend", "position_m", "first_step_m", "yaw_deg",
+          "quaternion_xyzw", "direction", "height_m", "rise_m", "run_m", "width_m", "n_steps",
+          "std", "n_segments", "timings_ms"}
+
+
+@pytest.fixture(scope="module")
+def frame_files(tmp_path_factory):
+    """A drawn RGB-D frame of an upward flight 2.5 m ahead, yawed 10 deg, as files."""
+    folder = tmp_path_factory.mktemp("frame")
+    f = render(StairSpec("up", origin_xy=(0.2, 2.5), yaw_rad=np.radians(10.0)), CameraSpec())
+    cv2.imwrite(str(folder / "rgb.png"), f.rgb[:, :, ::-1])
+    cv2.imwrite(str(folder / "depth.png"), np.round(f.depth * 1000).astype(np.uint16))
+    np.save(folder / "depth.npy", f.depth)
+    i = f.intrinsics
+    (folder / "cam.yaml").write_text(yaml.safe_dump(
+        {"fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy, "width": i.width, "height": i.height}))
+    (folder / "camera_info.yaml").write_text(yaml.safe_dump(
+        {"image_width": 640, "image_height": 480, "camera_name": "d455",
+         "camera_matrix": {"rows": 3, "cols": 3, "data": [i.fx, 0, i.cx, 0, i.fy, i.cy, 0, 0, 1]},
+         "distortion_model": "plumb_bob",
+         "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0, 0, 0, 0, 0]}}))
+    return folder, f
+
+
+def _run(*args):
+    """The CLI in a subprocess: (exit code, stdout, stderr)."""
+    p = subprocess.run([sys.executable, "-m", "stairloc", *args], capture_output=True, text=True,
+                       timeout=120)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_localize_end_to_end(frame_files, tmp_path):
+    folder, f = frame_files
+    out, vis = tmp_path / "out.json", tmp_path / "vis.png"
+    code = main(["localize", "--rgb", str(folder / "rgb.png"), "--depth",
+                 str(folder / "depth.png"), "--intrinsics", str(folder / "cam.yaml"),
+                 "--camera-height", "0.7", "--json", str(out), "--vis", str(vis)])
+    assert code == 0
+    rec = json.loads(out.read_text())
+    assert FIELDS <= set(rec)
+    assert rec["detected"] and rec["line_backend"] == "lsd" and rec["direction"] == "up"
+    np.testing.assert_allclose(rec["first_step_m"], f.nosings_camera[0].mean(axis=0), atol=0.03)
+    assert abs(rec["yaw_deg"] - 10.0) < 1.0
+    assert abs(rec["rise_m"] - 0.17) < 0.01 and abs(rec["run_m"] - 0.28) < 0.01
+    assert rec["n_steps"] == 6 and abs(rec["height_m"] - 0.17) < 0.01
+    assert set(rec["timings_ms"]) == {"pre", "detector", "lines", "geometry", "total"}
+    assert set(rec["std"]) == {"position_m", "first_step_m", "yaw_deg", "height_m", "rise_m",
+                               "run_m", "width_m"}
+    assert rec["n_segments"]["kept"] >= 5      # LSD may miss one of the six nosings
+    img = cv2.imread(str(vis))
+    assert img.shape == (480, 640, 3)
+    assert "NaN" not in out.read_text()
+
+
+def test_localize_with_npy_depth_ros_intrinsics_and_roi(frame_files, tmp_path):
+    folder, _ = frame_files
+    out = tmp_path / "out.json"
+    code = main(["localize", "--rgb", str(folder / "rgb.png"), "--depth",
+                 str(folder / "depth.npy"), "--intrinsics", str(folder / "camera_info.yaml"),
+                 "--roi", "200,120,500,400", "--json", str(out)])
+    assert code == 0
+    rec = json.loads(out.read_text())
+    assert rec["detected"] and rec["roi"] == [200, 120, 500, 400]
+    assert rec["height_m"] is None and rec["direction"] == "up"   # from the trend alone
+
+
+def test_no_stair_is_a_result_not_an_error(frame_files, tmp_path):
+    folder, _ = frame_files
+    out = tmp_path / "out.json"
+    # A region of bare floor: no segments there, or none that form steps.
+    code = main(["localize", "--rgb", str(folder / "rgb.png"), "--depth",
+                 str(folder / "depth.png"), "--intrinsics", str(folder / "cam.yaml"),
+                 "--roi", "0,400,200,480", "--json", str(out)])
+    assert code == 0
+    rec = json.loads(out.read_text())
+    assert rec["detected"] is False and rec["reason"] and rec["position_m"] is None
+
+
+def test_lines_command_writes_every_segment(frame_files, tmp_path):
+    folder, _ = frame_files
+    out = tmp_path / "lines.json"
+    code, stdout, _ = _run("lines", "--source", str(folder), "--json", str(out))
+    assert code == 0, stdout
+    rec = json.loads(out.read_text())
+    names = [i["file"] for i in rec["images"]]
+    assert names == ["depth.png", "rgb.png"] and rec["line_backend"] == "lsd"
+    rgb = rec["images"][1]
+    assert len(rgb["segments_xyxy"]) == len(rgb["scores"]) > 5
+
+
+def _bad(args, folder):
+    base = {"--rgb": str(folder / "rgb.png"), "--depth": str(folder / "depth.png"),
+            "--intrinsics": str(folder / "cam.yaml")}
+    base.update(args)
+    flat = ["localize"] + [x for kv in base.items() for x in kv if x is not None]
+    return _run(*flat)
+
+
+@pytest.mark.parametrize("change,message", [
+    ({"--rgb": "missing.png"}, "missing.png: no such file"),
+    ({"--depth": "BAD8"}, "expected a single-channel 16-bit depth PNG"),
+    ({"--depth": "SMALL"}, "differs from the RGB image"),
+    ({"--depth": "ZEROS"}, "no pixel has a valid depth"),
+    ({"--intrinsics": "NEGF"}, "fx: expected a positive focal length"),
+    ({"--intrinsics": "WRONGSIZE"}, "differs from the image"),
+    ({"--intrinsics": "NOTYAML"}, "not valid YAML"),
+    ({"--roi": "600,10,700,50"}, "--roi: 600,10,700,50 is empty or outside"),
+    ({"--roi": "10,10,10,50"}, "is empty or outside"),
+    ({"--roi": "a,b"}, "--roi: expected x0,y0,x1,y1"),
+    ({"--lines": "NOTONNX"}, "cannot be loaded as an M-LSD ONNX model"),
+    ({"--gravity": "0,0,0"}, "gravity: expected a finite, non-zero 3-vector"),
+    ({"--depth-scale": "-1"}, "--depth-scale: expected a positive number"),
+])
+def test_bad_input_gives_one_line_and_exit_2(frame_files, tmp_path, change, message):
+    folder, _ = frame_files
+    files = {
+        "BAD8": lambda p: cv2.imwrite(str(p.with_suffix(".png")), np.zeros((480, 640), np.uint8)),
+        "SMALL": lambda p: cv2.imwrite(str(p.with_suffix(".png")),
+                                       np.ones((240, 320), np.uint16)),
+        "ZEROS": lambda p: cv2.imwrite(str(p.with_suffix(".png")),
+                                       np.zeros((480, 640), np.uint16)),
+        "NEGF": lambda p: p.with_suffix(".yaml").write_text(
+            "fx: -1\nfy: 382\ncx: 320\ncy: 240\nwidth: 640\nheight: 480\n"),
+        "WRONGSIZE": lambda p: p.with_suffix(".yaml").write_text(
+            "fx: 382\nfy: 382\ncx: 320\ncy: 240\nwidth: 1280\nheight: 720\n"),
+        "NOTYAML": lambda p: p.with_suffix(".yaml").write_text("fx: [1, 2\n"),
+        "NOTONNX": lambda p: p.with_suffix(".onnx").write_bytes(b"hello"),
+    }
+    for key, value in list(change.items()):
+        if value in files:
+            target = tmp_path / value.lower()
+            files[value](target)
+            suffix = {"--intrinsics": ".yaml", "--lines": ".onnx"}.get(key, ".png")
+            change[key] = str(target.with_suffix(suffix))
+    code, stdout, stderr = _bad(change, folder)
+    assert code == 2, (stdout, stderr)
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("stairloc: error: "), stderr
+    assert message in lines[0]
+    assert "Traceback" not in stderr
+
+
+def test_nothing_half_written_on_error(frame_files, tmp_path):
+    folder, _ = frame_files
+    out = tmp_path / "out.json"
+    code, _, _ = _bad({"--roi": "0,0,0,0", "--json": str(out)}, folder)
+    assert code == 2 and not out.exists() and list(tmp_path.iterdir()) == []

@@ -1,0 +1,35 @@
+"""The pipeline YAML: defaults, overrides, and errors that name the field."""
+
+import pytest
+
+from stairloc.inference.config import PipelineConfig, load_config
+from stairloc.inference.errors import ConfigError
+
+
+def test_packaged_default_equals_the_code_defaults():
+    assert load_config() == PipelineConfig()
+
+
+def test_partial_file_overrides_only_its_fields(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("parallel:\n  method: angle\ngeometry:\n  rise_range_m: [0.1, 0.22]\n")
+    cfg = load_config(p)
+    assert cfg.parallel.method == "angle" and cfg.parallel.tolerance_deg == 3.0
+    assert cfg.geometry.rise_range_m == (0.1, 0.22)
+
+
+@pytest.mark.parametrize("text,field", [
+    ("geometry:\n  min_nosing: 3\n", "geometry.min_nosing: unknown field"),
+    ("geometry:\n  min_nosings: three\n", "geometry.min_nosings: expected int"),
+    ("geometry:\n  min_nosings: 0\n", "geometry.min_nosings: expected a positive number"),
+    ("depth:\n  max_range_m: -2\n", "depth.max_range_m: expected a positive number"),
+    ("geometry:\n  run_range_m: [0.4, 0.2]\n", "geometry.run_range_m: expected 0 < low < high"),
+    ("parallel:\n  method: hough\n", "parallel.method: expected 'angle' or 'vanishing_point'"),
+    ("lines: 3\n", "lines: expected a mapping"),
+    ("depth:\n  max_range_m: .nan\n", "depth.max_range_m"),
+])
+def test_bad_fields_are_named(tmp_path, text, field):
+    p = tmp_path / "c.yaml"
+    p.write_text(text)
+    with pytest.raises(ConfigError, match=field.replace("[", r"\[").replace("(", r"\(")):
+        load_config(p)
