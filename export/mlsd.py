@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from stairloc.export.onnx_file import export_onnx, write_model
 from stairloc.inference.errors import InputError, StairlocError
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector, mlsd_decode, mlsd_preprocess
@@ -57,6 +58,7 @@ def export_mlsd(weights: str | Path, out: str | Path, input_size: int = 512,
     Nothing is written when the weights do not load or the parity check fails.
     """
     import torch
+
     from stairloc import __version__
     from stairloc.training.mlsd import load_mlsd_tiny
 

@@ -11,6 +11,7 @@ import logging
 from pathlib import Path
 
 import numpy as np
+
 from stairloc.inference.atomic import write_bytes_atomic
 from stairloc.inference.errors import StairlocError
 

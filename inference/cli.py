@@ -84,12 +84,13 @@ def _image_files(source: Path) -> list[Path]:
 
 
 def cmd_lines(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
     from stairloc.inference.atomic import write_json_atomic
     from stairloc.inference.config import load_config
     from stairloc.inference.frames import parse_roi, read_rgb
     from stairloc.inference.lines.base import detect_in_roi
     from stairloc.inference.pipeline import make_line_detector
-    from tqdm import tqdm
 
     cfg = load_config(args.config)
     detector = make_line_detector(args.lines or cfg.lines.backend, cfg, args.threads)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
 from stairloc.inference.errors import ConfigError
 from stairloc.inference.geometry.depth import DepthSamplingConfig
 from stairloc.inference.geometry.stair import StairGeometryConfig

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+
 from stairloc.inference.errors import ModelFormatError
 from stairloc.inference.onnx_session import metadata, open_session, static_dim
 

@@ -23,6 +23,7 @@ from typing import Any
 import cv2
 import numpy as np
 import yaml
+
 from stairloc.inference.errors import InputError
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import quaternion_to_matrix

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import onnxruntime as ort
+
 from stairloc.inference.errors import ModelFormatError
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from stairloc import __version__
 from stairloc.inference.config import LinesConfig, PipelineConfig, load_config
 from stairloc.inference.detector import YoloOnnxDetector

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+
 from stairloc.inference.geometry.camera import Intrinsics, project
 from stairloc.inference.geometry.gravity import quaternion_to_matrix
 

@@ -3,6 +3,7 @@
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from stairloc.inference.geometry.camera import Intrinsics, project, unproject
 
 INTR = Intrinsics(382.0, 381.0, 321.5, 238.25, 640, 480)

@@ -1,6 +1,7 @@
 """Depth along a segment: holes and flying pixels at a depth edge do not move it."""
 
 import numpy as np
+
 from stairloc.inference.geometry.depth import DepthSamplingConfig, sample_segment_depth
 
 

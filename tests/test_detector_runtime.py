@@ -2,11 +2,12 @@
 
 import numpy as np
 import pytest
-from conftest import shared_path
-from onnx_models import constant_output_model, names_metadata, yolo_rows
 
 from stairloc.inference.detector import YoloOnnxDetector, letterbox, nms, postprocess
 from stairloc.inference.errors import ModelFormatError
+
+from conftest import shared_path
+from onnx_models import constant_output_model, names_metadata, yolo_rows
 
 pytest.importorskip("onnx")
 

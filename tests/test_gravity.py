@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from stairloc.inference.errors import InputError
 from stairloc.inference.geometry.gravity import (
     ground_frame_from_extrinsics,

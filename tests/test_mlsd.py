@@ -102,7 +102,7 @@ def test_onnx_runtime_maps_a_roi_back_to_full_image_pixels(mlsd_onnx, mlsd_refer
 def test_wrong_files_are_refused(tmp_path, mlsd_onnx):
     bad = tmp_path / "x.pth"
     bad.write_bytes(b"not a checkpoint")
-    with pytest.raises(ModelFormatError, match="x.pth"):
+    with pytest.raises(ModelFormatError, match=r"x\.pth"):
         load_mlsd_tiny(bad)
     other = tmp_path / "other.pth"
     torch.save({"conv.weight": torch.zeros(3, 3)}, other)
@@ -113,7 +113,7 @@ def test_wrong_files_are_refused(tmp_path, mlsd_onnx):
         MLSDOnnxLineDetector(_tiny_onnx(tmp_path, (1, 3, 64, 64), (1, 10, 7)))
     junk = tmp_path / "junk.onnx"
     junk.write_bytes(b"\x00" * 100)
-    with pytest.raises(ModelFormatError, match="junk.onnx"):
+    with pytest.raises(ModelFormatError, match=r"junk\.onnx"):
         MLSDOnnxLineDetector(junk)
 
 

@@ -5,6 +5,7 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from stairloc.inference.geometry.parallel import (
     merge_collinear,
     ransac_parallel_angle,

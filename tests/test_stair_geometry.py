@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from stairloc.data.synth.render import CameraSpec, render
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.inference.geometry.camera import Intrinsics

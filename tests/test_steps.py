@@ -3,6 +3,7 @@
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from stairloc.inference.geometry.steps import fit_step_model
 
 RUN, RISE = (0.18, 0.45), (0.08, 0.25)

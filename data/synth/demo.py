@@ -15,6 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
+
 from stairloc.data.synth.render import CameraSpec, Frame, render
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic

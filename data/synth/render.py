@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from stairloc.data.synth.raycast import cast, level_camera_rotation
 from stairloc.data.synth.staircase import FLOOR, LOWER_FLOOR, RISER, TREAD, WALL, StairSpec
 from stairloc.data.synth.visibility import visible_part

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from stairloc.data.synth.raycast import Box, BoxGroup
 
 #: Material ids used by the box builders (the renderer maps them to textures).

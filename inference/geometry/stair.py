@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from stairloc.inference.geometry.camera import Intrinsics, project, unproject
 from stairloc.inference.geometry.depth import (
     DepthSamplingConfig,
