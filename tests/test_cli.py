@@ -160,3 +160,35 @@ def test_nothing_half_written_on_error(frame_files, tmp_path):
     out = tmp_path / "out.json"
     code, _, _ = _bad({"--roi": "0,0,0,0", "--json": str(out)}, folder)
     assert code == 2 and not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_pitched_camera_with_gravity_or_extrinsics(tmp_path):
+    # The same pitched frame, with gravity given as a vector and as a base_T_camera transform.
+    cam = CameraSpec(pitch_down_deg=15.0, height_m=0.6)
+    f = render(StairSpec("up", origin_xy=(0.0, 2.5)), cam)
+    cv2.imwrite(str(tmp_path / "rgb.png"), f.rgb[:, :, ::-1])
+    cv2.imwrite(str(tmp_path / "depth.png"), np.round(f.depth * 1000).astype(np.uint16))
+    i = f.intrinsics
+    (tmp_path / "cam.yaml").write_text(yaml.safe_dump(
+        {"fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy, "width": i.width, "height": i.height}))
+    # Base frame: x forward, y left, z up, origin on the floor below the camera.
+    from stairloc.inference.geometry.gravity import matrix_to_quaternion
+    world_to_base = np.array([[0, 1, 0], [-1, 0, 0], [0, 0, 1]], dtype=float)
+    base_R_cam = world_to_base @ cam.world_R_camera
+    (tmp_path / "ext.yaml").write_text(yaml.safe_dump(
+        {"translation": [0.0, 0.0, 0.5], "base_height_m": 0.1,
+         "rotation_xyzw": matrix_to_quaternion(base_R_cam).tolist()}))
+    common = ["localize", "--rgb", str(tmp_path / "rgb.png"), "--depth",
+              str(tmp_path / "depth.png"), "--intrinsics", str(tmp_path / "cam.yaml")]
+    g = ",".join(f"{v:.9f}" for v in f.gravity_camera)
+    records = []
+    for extra in (["--gravity", g, "--camera-height", "0.6"],
+                  ["--extrinsics", str(tmp_path / "ext.yaml")]):
+        out = tmp_path / "out.json"
+        assert main([*common, *extra, "--json", str(out)]) == 0
+        records.append(json.loads(out.read_text()))
+    for rec in records:
+        assert rec["detected"] and rec["direction"] == "up"
+        assert abs(rec["height_m"] - 0.17) < 0.01
+        assert abs(rec["rise_m"] - 0.17) < 0.005 and abs(rec["yaw_deg"]) < 0.5
+    np.testing.assert_allclose(records[0]["first_step_m"], records[1]["first_step_m"], atol=1e-4)
