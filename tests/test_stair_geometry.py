@@ -117,7 +117,8 @@ def test_flying_pixels_holes_and_noise_do_not_move_the_estimate(stair):
     assert a.direction == b.direction == stair.direction
     np.testing.assert_allclose(b.first_step_m, a.first_step_m, atol=0.02)
     np.testing.assert_allclose(b.position_m, a.position_m, atol=0.02)
-    assert abs(b.yaw_deg - a.yaw_deg) < 1.0
+    # Within 1 deg, or 4 of its own reported standard errors (a lone brink is one line).
+    assert abs(b.yaw_deg - a.yaw_deg) < max(1.0, 4 * b.std["yaw_deg"])
     if a.rise_m is not None:
         assert abs(b.rise_m - a.rise_m) < 0.01 and abs(b.run_m - a.run_m) < 0.01
     # The reported errors grow with the noise and stay finite.

@@ -15,11 +15,13 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Box:
-    """An axis-aligned box [lo, hi] in a frame ``world_R_frame`` / ``origin`` (metres)."""
+    """An axis-aligned box [lo, hi] in its group's frame (metres), with a surface material
+    name (:data:`~stairloc.data.synth.textures.MATERIALS`) and the scene part it belongs to."""
 
     lo: tuple[float, float, float]
     hi: tuple[float, float, float]
-    material: int = 0
+    surface: str = "concrete"
+    part: str = "stair"
 
 
 @dataclass(frozen=True)
@@ -33,12 +35,21 @@ class BoxGroup:
 
 @dataclass
 class RayHits:
-    """Per-pixel result of a cast: z-depth (0 = no hit), surface normal in W, material id."""
+    """Per-pixel result of a cast: z-depth (0 = no hit), surface normal in W, and what was hit:
+    the index of the box in the flattened list of all groups' boxes, FLOOR_PLANE, or NO_HIT."""
 
     depth: np.ndarray      # (H, W) float64, metres
     normal: np.ndarray     # (H, W, 3) unit normals in W (zeros where no hit)
-    material: np.ndarray   # (H, W) int32, -1 where no hit
+    box_id: np.ndarray     # (H, W) int32
     point: np.ndarray      # (H, W, 3) hit points in W
+
+
+NO_HIT, FLOOR_PLANE = -1, -2
+
+
+def all_boxes(groups: list[BoxGroup]) -> list[tuple[BoxGroup, Box]]:
+    """Every (group, box) in the order of the ids that :func:`cast` reports."""
+    return [(g, b) for g in groups for b in g.boxes]
 
 
 def level_camera_rotation(yaw_rad: float = 0.0, pitch_down_rad: float = 0.0,
@@ -61,53 +72,99 @@ def camera_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.stack(((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)), axis=-1)
 
 
+def box_corners(grp: BoxGroup, box: Box) -> np.ndarray:
+    """The 8 corners (8, 3) of a box in W."""
+    lo, hi = np.asarray(box.lo), np.asarray(box.hi)
+    c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                  for z in (lo[2], hi[2])])
+    return c @ grp.R.T + grp.origin
+
+
+def intersect(origins: np.ndarray, dirs: np.ndarray, groups: list[BoxGroup],
+              candidates, t_best: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """First hit of rays origins + t * dirs (t > 0) with the boxes.
+
+    ``candidates(corners)`` returns the indices of the rays that may hit a box with those W
+    corners (a conservative cull, or all rays). ``t_best`` (N,) caps t (pass the floor's).
+    Returns (t (inf where no hit), normal in W (N, 3), box id (N,), NO_HIT where no hit).
+    """
+    n = len(dirs)
+    o_all = np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3))
+    t_best = np.full(n, np.inf) if t_best is None else t_best.copy()
+    normal = np.zeros((n, 3))
+    box_id = np.full(n, NO_HIT, dtype=np.int32)
+    for bid, (grp, box) in enumerate(all_boxes(groups)):
+        idx = candidates(box_corners(grp, box))
+        if len(idx) == 0:
+            continue
+        d_l = dirs[idx] @ grp.R
+        o_l = (o_all[idx] - grp.origin) @ grp.R
+        lo, hi = np.asarray(box.lo), np.asarray(box.hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = 1.0 / d_l
+            t1, t2 = (lo - o_l) * inv, (hi - o_l) * inv
+        tn, tf = np.fmin(t1, t2), np.fmax(t1, t2)
+        tn = np.where(np.isnan(tn), -np.inf, tn)
+        tf = np.where(np.isnan(tf), np.inf, tf)
+        t_enter, axis = tn.max(axis=1), tn.argmax(axis=1)
+        t_exit = tf.min(axis=1)
+        hit = (t_exit >= t_enter) & (t_enter > 1e-9) & (t_enter < t_best[idx])
+        if not hit.any():
+            continue
+        k = np.flatnonzero(hit)
+        rows = idx[k]
+        t_best[rows] = t_enter[k]
+        n_local = np.zeros((len(k), 3))
+        n_local[np.arange(len(k)), axis[k]] = -np.sign(d_l[k, axis[k]])
+        normal[rows] = n_local @ grp.R.T
+        box_id[rows] = bid
+    return t_best, normal, box_id
+
+
+def _pixel_cull(K: np.ndarray, width: int, height: int, world_R_camera: np.ndarray,
+                position: np.ndarray):
+    """Candidate pixels of a box: the image rectangle its projected corners span (all pixels
+    when a corner is behind the camera)."""
+    all_px = np.arange(width * height)
+
+    def candidates(corners: np.ndarray) -> np.ndarray:
+        c = (corners - position) @ world_R_camera
+        if np.any(c[:, 2] <= 1e-6):
+            return all_px
+        u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
+        v = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
+        u0, u1 = max(int(np.floor(u.min())) - 1, 0), min(int(np.ceil(u.max())) + 1, width - 1)
+        v0, v1 = max(int(np.floor(v.min())) - 1, 0), min(int(np.ceil(v.max())) + 1, height - 1)
+        if u0 > u1 or v0 > v1:
+            return all_px[:0]
+        rows, cols = np.mgrid[v0:v1 + 1, u0:u1 + 1]
+        return (rows * width + cols).reshape(-1)
+
+    return candidates
+
+
 def cast(K: np.ndarray, width: int, height: int, world_R_camera: np.ndarray,
-         camera_position: np.ndarray, groups: list[BoxGroup], floor_z: float | None = None,
-         floor_material: int = 0) -> RayHits:
+         camera_position: np.ndarray, groups: list[BoxGroup], floor_z: float | None = None
+         ) -> RayHits:
     """Cast one ray per pixel against the boxes (and the plane z = floor_z when given)."""
     rays_c = camera_rays(K, width, height).reshape(-1, 3)
     dirs = rays_c @ np.asarray(world_R_camera).T               # W, with camera z component 1
     o = np.asarray(camera_position, dtype=np.float64)
-    n_px = len(dirs)
-    t_best = np.full(n_px, np.inf)
-    normal = np.zeros((n_px, 3))
-    material = np.full(n_px, -1, dtype=np.int32)
-
+    t_floor = np.full(len(dirs), np.inf)
     if floor_z is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (floor_z - o[2]) / dirs[:, 2]
-        hit = np.isfinite(t) & (t > 1e-9)
-        t_best[hit] = t[hit]
-        normal[hit] = (0.0, 0.0, 1.0) if o[2] > floor_z else (0.0, 0.0, -1.0)
-        material[hit] = floor_material
-
-    for grp in groups:
-        d_l = dirs @ grp.R                                       # into the group's frame
-        o_l = (o - grp.origin) @ grp.R
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / d_l
-        for box in grp.boxes:
-            lo, hi = np.asarray(box.lo), np.asarray(box.hi)
-            with np.errstate(invalid="ignore"):
-                t1, t2 = (lo - o_l) * inv, (hi - o_l) * inv
-            tn, tf = np.minimum(t1, t2), np.maximum(t1, t2)
-            tn = np.where(np.isnan(tn), -np.inf, tn)
-            tf = np.where(np.isnan(tf), np.inf, tf)
-            t_enter, axis = tn.max(axis=1), tn.argmax(axis=1)
-            t_exit = tf.min(axis=1)
-            hit = (t_exit >= t_enter) & (t_enter > 1e-9) & (t_enter < t_best)
-            if not hit.any():
-                continue
-            idx = np.flatnonzero(hit)
-            t_best[idx] = t_enter[idx]
-            n_local = np.zeros((len(idx), 3))
-            n_local[np.arange(len(idx)), axis[idx]] = -np.sign(d_l[idx, axis[idx]])
-            normal[idx] = n_local @ grp.R.T
-            material[idx] = box.material
+        t_floor = np.where(np.isfinite(t) & (t > 1e-9), t, np.inf)
+    t_best, normal, box_id = intersect(
+        o, dirs, groups, _pixel_cull(K, width, height, np.asarray(world_R_camera), o), t_floor)
+    on_floor = np.isfinite(t_floor) & (t_best == t_floor) & (box_id == NO_HIT)
+    normal[on_floor] = (0.0, 0.0, 1.0) if floor_z is None or o[2] > floor_z else (0.0, 0.0, -1.0)
+    box_id[on_floor] = FLOOR_PLANE
 
     hit_any = np.isfinite(t_best)
     depth = np.where(hit_any, t_best, 0.0)                       # rays have camera z = 1
     point = o + dirs * np.where(hit_any, t_best, 0.0)[:, None]
     shape = (height, width)
-    return RayHits(depth.reshape(shape), normal.reshape(shape + (3,)), material.reshape(shape),
+    return RayHits(depth.reshape(shape), normal.reshape(shape + (3,)), box_id.reshape(shape),
                    point.reshape(shape + (3,)))

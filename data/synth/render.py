@@ -1,57 +1,29 @@
-"""A minimal RGB-D render of a staircase scene: exact depth, Lambert-shaded colour, the truth.
+"""Rendering a scene: exact ray-cast depth, textured and sun-lit colour, sensor effects, truth.
 
-World frame W: x right, y forward, z up (metres), floor at z = 0; camera OpenCV optical. This
-renders flat-shaded faces with a little texture noise; enough for line detectors to see the
-nosings, and deterministic for a given seed.
+World frame W: x right, y forward, z up (metres), floor at z = 0; camera OpenCV optical. Shadows
+are cast by shadow rays towards the sun against the same boxes. Deterministic for a given seed.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from stairloc.data.synth.raycast import cast, level_camera_rotation
-from stairloc.data.synth.staircase import FLOOR, LOWER_FLOOR, RISER, TREAD, WALL, StairSpec
-from stairloc.data.synth.visibility import visible_part
+from stairloc.data.synth.raycast import FLOOR_PLANE, NO_HIT, all_boxes, cast, intersect
+from stairloc.data.synth.scene import D455_640x480, Camera, Light, Scene, SensorConfig
+from stairloc.data.synth.sensor import colour_camera, depth_sensor
+from stairloc.data.synth.staircase import StairSpec
+from stairloc.data.synth.textures import MATERIALS, shade_albedo
+from stairloc.data.synth.truth import frame_truth
 from stairloc.inference.geometry.camera import Intrinsics
 
-#: Albedo (RGB, 0..1) per material id.
-_ALBEDO = {FLOOR: (0.55, 0.52, 0.48), TREAD: (0.62, 0.60, 0.57), RISER: (0.62, 0.60, 0.57),
-           WALL: (0.70, 0.68, 0.62), LOWER_FLOOR: (0.36, 0.37, 0.40)}
-
-#: RealSense D455 colour stream at 640x480 (typical factory calibration).
-D455_640x480 = Intrinsics(fx=382.0, fy=382.0, cx=320.0, cy=240.0, width=640, height=480)
-
-
-@dataclass(frozen=True)
-class CameraSpec:
-    """Camera above the world origin looking along +y. Metres and degrees."""
-
-    height_m: float = 0.7
-    pitch_down_deg: float = 0.0
-    roll_deg: float = 0.0
-    yaw_deg: float = 0.0
-    x_m: float = 0.0
-    intrinsics: Intrinsics = D455_640x480
-
-    @property
-    def world_R_camera(self) -> np.ndarray:
-        return level_camera_rotation(math.radians(self.yaw_deg), math.radians(self.pitch_down_deg),
-                                     math.radians(self.roll_deg))
-
-    @property
-    def position(self) -> np.ndarray:
-        return np.array([self.x_m, 0.0, self.height_m])
-
-    @property
-    def gravity_camera(self) -> np.ndarray:
-        """Gravity (down) in the camera frame."""
-        return self.world_R_camera.T @ np.array([0.0, 0.0, -1.0])
-
-    def to_camera(self, points_w: np.ndarray) -> np.ndarray:
-        return (np.asarray(points_w) - self.position) @ self.world_R_camera
+#: The simple camera of tests and the demo is the scene camera.
+CameraSpec = Camera
+__all__ = ["D455_640x480", "CameraSpec", "Frame", "render", "render_scene"]
 
 
 @dataclass
@@ -59,37 +31,130 @@ class Frame:
     """One rendered frame and its truth (camera frame, metres)."""
 
     rgb: np.ndarray                    # (H, W, 3) uint8
-    depth: np.ndarray                  # (H, W) float32 metres, 0 = no surface
+    depth: np.ndarray                  # (H, W) float32 metres as the sensor gives it, 0 = hole
+    depth_exact: np.ndarray            # (H, W) float32 exact z-depth, 0 = nothing
     intrinsics: Intrinsics
+    camera: Camera
+    truth: dict[str, Any]
     nosings_camera: np.ndarray         # (M, 2, 3) every nosing's end points, nearest first
     visible_segments: list[np.ndarray]  # image segments [u0, v0, u1, v1] of visible nosings
-    visible_points: list[np.ndarray]   # their visible 3D samples
-    gravity_camera: np.ndarray
+    visible_points: list[np.ndarray]   # their visible 3D samples (one per image pixel)
+    part: np.ndarray                   # (H, W) object part per pixel (index into PARTS)
+
+    @property
+    def gravity_camera(self) -> np.ndarray:
+        return self.camera.gravity_camera
 
 
-def render(stair: StairSpec, camera: CameraSpec = CameraSpec(), seed: int = 0,
-           light_dir_w: tuple[float, float, float] = (0.3, -0.5, 0.8)) -> Frame:
-    intr = camera.intrinsics
-    hits = cast(intr.K, intr.width, intr.height, camera.world_R_camera, camera.position,
-                stair.boxes(), floor_z=0.0 if stair.direction == "up" else None)
-    light = np.asarray(light_dir_w, dtype=np.float64)
-    light /= np.linalg.norm(light)
-    albedo = np.zeros(hits.material.shape + (3,))
-    for mat, colour in _ALBEDO.items():
-        albedo[hits.material == mat] = colour
-    lambert = np.clip(hits.normal @ light, 0.0, 1.0)
-    rng = np.random.default_rng(seed)
-    shade = albedo * (0.35 + 0.65 * lambert)[..., None]
-    shade += rng.normal(0.0, 0.015, shade.shape)
-    shade[hits.material < 0] = (0.8, 0.85, 0.95)
-    rgb = np.clip(shade * 255.0, 0, 255).astype(np.uint8)
+PARTS = ("none", "floor", "stair", "wall", "railing", "distractor", "ceiling", "lower_floor")
 
-    nos_c = camera.to_camera(stair.nosings_world().reshape(-1, 3)).reshape(-1, 2, 3)
-    segs, pts = [], []
-    for a, b in nos_c:
-        vis = visible_part(a, b, hits.depth, intr)
-        if vis is not None and len(vis.points) >= 10:
-            segs.append(vis.image_segment)
-            pts.append(vis.points)
-    return Frame(rgb, hits.depth.astype(np.float32), intr, nos_c, segs, pts,
-                 camera.gravity_camera)
+
+def _sun_cull(points: np.ndarray, sun: np.ndarray):
+    """Candidate points of a shadow test: those whose projection along the sun falls inside the
+    box's projected bounding rectangle (and that lie on the far side of it from the sun)."""
+    a = np.cross(sun, [0.0, 0.0, 1.0] if abs(sun[2]) < 0.9 else [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(sun, a)
+    pa, pb, ps = points @ a, points @ b, points @ sun
+
+    def candidates(corners: np.ndarray) -> np.ndarray:
+        ca, cb, cs = corners @ a, corners @ b, corners @ sun
+        m = ((pa >= ca.min()) & (pa <= ca.max()) & (pb >= cb.min()) & (pb <= cb.max())
+             & (ps <= cs.max()))
+        return np.flatnonzero(m)
+
+    return candidates
+
+
+def _shade(scene: Scene, hits, light: Light, dirs_w: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Linear radiance (H, W, 3), surface radiance (H, W), |cos view| (H, W), shiny (H, W)."""
+    h, w = hits.depth.shape
+    ids = hits.box_id.reshape(-1)
+    pts = hits.point.reshape(-1, 3)
+    nrm = hits.normal.reshape(-1, 3)
+    boxes = all_boxes(list(scene.groups))
+    surface = np.array([b.surface for _, b in boxes] + [scene.floor_surface, "none"])
+    sid = np.where(ids >= 0, ids, np.where(ids == FLOOR_PLANE, len(boxes), len(boxes) + 1))
+    names = surface[sid]
+    albedo = np.zeros((len(ids), 3))
+    shiny = np.zeros(len(ids), dtype=bool)
+    for k, name in enumerate(np.unique(names)):
+        if name == "none":
+            continue
+        m = names == name
+        mat = MATERIALS[str(name)]
+        albedo[m] = shade_albedo(mat, pts[m], nrm[m], scene.seed * 31 + k, dirt=scene.dirt)
+        shiny[m] = mat.shiny
+    view = -dirs_w / np.linalg.norm(dirs_w, axis=1, keepdims=True)
+    cos_view = np.abs(np.sum(view * nrm, axis=1))
+    irradiance = np.full(len(ids), light.ambient)
+    spec = np.zeros(len(ids))
+    if light.sun_dir_w is not None:
+        s = light.sun_dir_w
+        lam = np.clip(nrm @ s, 0.0, 1.0)
+        lit = np.flatnonzero((lam > 0) & (ids != NO_HIT))
+        if len(lit):
+            origin = pts[lit] + nrm[lit] * 1e-3
+            t, _, _ = intersect(origin, np.broadcast_to(s, (len(lit), 3)), list(scene.groups),
+                                _sun_cull(origin, s))
+            sunlit = ~np.isfinite(t)
+            irradiance[lit[sunlit]] += light.sun * lam[lit[sunlit]]
+            half = (view[lit] + s) / np.linalg.norm(view[lit] + s, axis=1, keepdims=True)
+            spec[lit[sunlit]] = (np.clip(np.sum(half * nrm[lit], axis=1), 0, 1)[sunlit] ** 40
+                                 * shiny[lit[sunlit]])
+    else:
+        # No sun: a soft light from above the camera, so faces still differ.
+        key = np.array([0.2, -0.6, 0.77])
+        irradiance += 0.5 * np.clip(nrm @ (key / np.linalg.norm(key)), 0.0, 1.0)
+    radiance = albedo * irradiance[:, None] + 0.6 * spec[:, None]
+    sky = ids == NO_HIT
+    if scene.kind == "outdoor":
+        up = np.clip(dirs_w[:, 2] / np.linalg.norm(dirs_w, axis=1), 0, 1)
+        radiance[sky] = (np.array([0.75, 0.82, 0.95])[None, :]
+                         * (0.9 - 0.3 * up[sky, None]) * (light.ambient + 0.5))
+    else:
+        radiance[sky] = 0.05
+    surf_rad = np.where(sky, 0.0, radiance.mean(axis=1) * light.exposure)
+    return (radiance.reshape(h, w, 3), surf_rad.reshape(h, w), cos_view.reshape(h, w),
+            shiny.reshape(h, w))
+
+
+def render_scene(scene: Scene, clean: bool = False) -> Frame:
+    """Render ``scene``. ``clean`` skips the sensor: exact depth, no blur, noise or vignetting."""
+    cam = scene.camera
+    intr = cam.intrinsics
+    R = cam.world_R_camera
+    hits = cast(intr.K, intr.width, intr.height, R, cam.position, list(scene.groups),
+                floor_z=0.0 if scene.floor_plane else None)
+    u, v = np.meshgrid(np.arange(intr.width, dtype=np.float64),
+                       np.arange(intr.height, dtype=np.float64))
+    rays = np.stack(((u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)), -1)
+    dirs_w = rays.reshape(-1, 3) @ R.T
+    linear, surf_rad, cos_view, shiny = _shade(scene, hits, scene.light, dirs_w)
+    rng = np.random.default_rng([scene.seed, 7])
+    if clean:
+        rgb = colour_camera(linear, scene.light.exposure, 0.0, 0.0, 0.0, rng)
+        depth = hits.depth.astype(np.float32)
+    else:
+        rgb = colour_camera(linear, scene.light.exposure, scene.blur_sigma_px, scene.noise_sigma,
+                            scene.vignetting, rng)
+        depth = depth_sensor(hits.depth, surf_rad, cos_view, shiny, intr.fx, scene.sensor, rng)
+
+    boxes = all_boxes(list(scene.groups))
+    parts = np.array([PARTS.index(b.part) for _, b in boxes] + [PARTS.index("floor"), 0])
+    ids = hits.box_id
+    part = parts[np.where(ids >= 0, ids, np.where(ids == FLOOR_PLANE, len(boxes), len(boxes) + 1))]
+    truth, nos_c, segs, pts = frame_truth(scene, hits.depth, part == PARTS.index("stair"))
+    truth["scene"] = scene.describe()
+    return Frame(rgb, depth, hits.depth.astype(np.float32), intr, cam, truth, nos_c, segs, pts,
+                 part.astype(np.uint8))
+
+
+def render(stair: StairSpec, camera: Camera = Camera(), seed: int = 0) -> Frame:
+    """A clean frame of one staircase alone (exact depth; for tests and the demo)."""
+    stair = dataclasses.replace(stair, tread_surface="concrete", riser_surface="concrete",
+                                floor_surface="tiles")
+    light = Light(np.array([0.3, -0.5, 0.8]) / math.sqrt(0.98), 0.65, 0.35, 1.0)
+    scene = Scene(stair, (stair.frame_group(stair.boxes()),), stair.direction == "up", "tiles",
+                  light, camera, SensorConfig(), 0.0, seed, 0.0, 0.0, 0.0, "outdoor")
+    return render_scene(scene, clean=True)

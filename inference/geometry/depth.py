@@ -67,27 +67,34 @@ def _nanmedian(a: np.ndarray, axis: int = 1) -> np.ndarray:
 
 def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Extrapolate one side's depths (n, w) at ``offsets`` (w,) px back to offset 0.
+    """Extrapolate one side's depths ``values`` (n, w), seen at perpendicular distances
+    ``offsets`` (n, w) pixels from the edge, back to the edge (offset 0).
 
-    Returns (depth at the edge, |slope| in metres per pixel, median of a side with too few
-    values), NaN where not defined. The edge depth needs ``min_valid`` of the w values; it is a
-    Theil-Sen fit (the median of pairwise slopes), so a stray value does not tilt it.
+    The fit is in inverse depth, which is exactly affine in image coordinates on a plane (a
+    tread seen at a grazing angle is far from linear in depth). Theil-Sen: the median of
+    pairwise slopes, so a stray value does not tilt it. Returns (depth at the edge, |slope|
+    of inverse depth per pixel, median depth of a side with too few values), NaN where not
+    defined.
     """
-    i, j = np.triu_indices(len(offsets), k=1)
-    slopes = (values[:, j] - values[:, i]) / (offsets[j] - offsets[i])
+    inv = 1.0 / values
+    i, j = np.triu_indices(values.shape[1], k=1)
+    do = offsets[:, j] - offsets[:, i]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slopes = np.where(np.abs(do) > 0.3, (inv[:, j] - inv[:, i]) / do, np.nan)
     slope = _nanmedian(slopes, axis=1)
-    intercept = _nanmedian(values - slope[:, None] * offsets[None, :], axis=1)
+    intercept = _nanmedian(inv - slope[:, None] * offsets, axis=1)
     n_valid = np.sum(np.isfinite(values), axis=1)
-    # A side whose pixels do not lie on one smooth surface (the window crosses another edge)
-    # cannot be extrapolated: its median residual must stay within a few millimetres.
-    resid = _nanmedian(np.abs(values - intercept[:, None] - slope[:, None] * offsets[None, :]),
-                       axis=1)
-    smooth = resid <= np.maximum(0.005, 0.002 * intercept)
-    enough = (n_valid >= min_valid) & smooth
-    intercept = np.where(enough & np.isfinite(slope), intercept, np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z0 = 1.0 / intercept
+        # A side whose pixels do not lie on one smooth surface (the window crosses another
+        # edge) cannot be extrapolated: its median residual must stay within a few millimetres.
+        resid = _nanmedian(np.abs(inv - intercept[:, None] - slope[:, None] * offsets), axis=1)
+        smooth = resid * z0**2 <= np.maximum(0.005, 0.002 * z0)
+    enough = (n_valid >= min_valid) & smooth & (intercept > 0)
+    edge = np.where(enough & np.isfinite(slope), z0, np.nan)
     # A side with a few valid pixels is evidence of a surface there, not enough to measure it.
     partial = np.where((n_valid > 0) & ~enough, _nanmedian(values, axis=1), np.nan)
-    return intercept, np.abs(slope), partial
+    return edge, np.abs(slope), partial
 
 
 def sample_segment_depth(depth: np.ndarray, segment: np.ndarray,
@@ -130,7 +137,10 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
         inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
         col, row = np.clip(col, 0, w - 1), np.clip(row, 0, h - 1)
         vals = np.where(inside & valid[row, col], depth[row, col], np.nan).astype(np.float64)
-        sides.append(_side_at_edge(vals, offsets, cfg.min_side_valid))
+        # The true distance of each (rounded) pixel from the segment, not the nominal offset.
+        dist = np.abs((col - pts[:, None, 0]) * normal[:, None, 0]
+                      + (row - pts[:, None, 1]) * normal[:, None, 1])
+        sides.append(_side_at_edge(vals, dist, cfg.min_side_valid))
     (da, sa, pa), (db, sb, pb) = sides
 
     jump = np.maximum(cfg.jump_abs_m, cfg.jump_rel * np.fmin(da, db))

@@ -24,8 +24,10 @@ import numpy as np
 from stairloc.inference.geometry.camera import Intrinsics, project, unproject
 from stairloc.inference.geometry.depth import (
     DepthSamplingConfig,
+    _nanmedian,
     sample_behind,
     sample_segments_depth,
+    valid_depth_mask,
 )
 from stairloc.inference.geometry.fitting import (
     LineFit,
@@ -182,9 +184,12 @@ def _extend_by_depth(nosing: Nosing, depth: np.ndarray, intr: Intrinsics,
     """Grow a nosing's 3D extent along its line while the depth image still shows it there.
 
     Line detectors often stop short of an edge's ends where contrast fades; the depth does not.
-    From each end, step along the 3D line by one pixel's worth; a step is supported when a pixel
-    within ``depth_cfg.window_px`` of its projection (across the line) has a depth within the
-    line tolerance of the step's z. Three unsupported steps in a row end the growth.
+    From each end, step along the 3D line by one pixel's worth. A step is supported when (a) a
+    pixel within ``depth_cfg.window_px`` of its projection, across the line, has a depth within
+    the line tolerance of the step's z (the surface passes through the line), and (b) the
+    surfaces on the two sides do not continue one plane through it (there is still an edge:
+    beyond a brink's end the floor goes on flat, and the growth must stop there). Three
+    unsupported steps in a row end the growth.
     """
     line = nosing.line
     h, w = depth.shape
@@ -195,22 +200,44 @@ def _extend_by_depth(nosing: Nosing, depth: np.ndarray, intr: Intrinsics,
         return nosing
     ends = list(line.extent)
     win = np.arange(-depth_cfg.window_px, depth_cfg.window_px + 1)
+    side_offsets = np.arange(depth_cfg.min_offset_px + 1,
+                             depth_cfg.min_offset_px + depth_cfg.window_px)
+    d_img = project(np.stack([line.midpoint, line.midpoint + 0.01 * line.direction]), intr)
+    along = d_img[1] - d_img[0]
+    normal = np.array([-along[1], along[0]]) / max(float(np.linalg.norm(along)), 1e-12)
+
+    def sample(q: np.ndarray) -> np.ndarray:
+        col, row = np.rint(q[..., 0]).astype(np.int64), np.rint(q[..., 1]).astype(np.int64)
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        vals = depth[row.clip(0, h - 1), col.clip(0, w - 1)].astype(np.float64)
+        ok = inside & valid_depth_mask(vals, depth_cfg.min_range_m, depth_cfg.max_range_m)
+        return np.where(ok, vals, np.nan)
+
     for side, sign in ((1, 1.0), (0, -1.0)):
         t = sign * np.arange(1, max_steps + 1) * step + ends[side]
         pts = line.centroid + t[:, None] * line.direction
         ok_z = pts[:, 2] > depth_cfg.min_range_m
         px = project(np.where(ok_z[:, None], pts, line.midpoint), intr)
-        d_img = project(np.stack([line.midpoint, line.midpoint + 0.01 * line.direction]), intr)
-        along = d_img[1] - d_img[0]
-        normal = np.array([-along[1], along[0]]) / max(float(np.linalg.norm(along)), 1e-12)
-        q = px[:, None, :] + win[None, :, None] * normal[None, None, :]
-        col, row = np.rint(q[..., 0]).astype(np.int64), np.rint(q[..., 1]).astype(np.int64)
-        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        vals = depth[row.clip(0, h - 1), col.clip(0, w - 1)]
+        vals = sample(px[:, None, :] + win[None, :, None] * normal[None, None, :])
         tol = np.maximum(cfg.line_outlier_m, cfg.line_outlier_rel * pts[:, 2])
         with np.errstate(invalid="ignore"):
-            hit = inside & (np.abs(vals - pts[:, 2, None]) <= tol[:, None])
-        supported = hit.any(axis=1) & ok_z
+            through = (np.abs(vals - pts[:, 2, None]) <= tol[:, None]).any(axis=1)
+        # The two sides' surfaces, a few pixels out: collinear with the line point means one
+        # plane continues through it (no edge).
+        flat = np.zeros(len(t), dtype=bool)
+        mid_off = float(side_offsets.mean())
+        reps = []
+        for sgn in (1.0, -1.0):
+            q = px[:, None, :] + sgn * side_offsets[None, :, None] * normal[None, None, :]
+            d = _nanmedian(sample(q), axis=1)
+            reps.append(unproject(px + sgn * mid_off * normal, np.nan_to_num(d), intr))
+            flat |= ~np.isfinite(d)
+        va, vb = reps[0] - pts, reps[1] - pts
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = np.sum(va * vb, axis=1) / (np.linalg.norm(va, axis=1)
+                                             * np.linalg.norm(vb, axis=1))
+        edge = ~flat & (cos > -0.97)
+        supported = through & edge & ok_z
         misses = np.convolve(~supported, np.ones(3, dtype=int), mode="full")[:len(supported)]
         stop = np.flatnonzero(misses >= 3)
         n_ok = (stop[0] - 2) if len(stop) else len(supported)
