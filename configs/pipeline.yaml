@@ -8,7 +8,8 @@ depth:                      # depth read along each segment
   max_range_m: 10.0         # farther is a hole
   min_side_valid: 3         # valid pixels a side needs (of window_px)
   jump_abs_m: 0.04          # a depth jump across the edge is at least this ...
-  jump_rel: 0.03            # ... or this fraction of the depth
+  jump_rel: 0.03            # ... or this fraction of the depth (or 4 sigma of the noise)
+  noise_z2: 0.0022          # depth noise sigma = noise_z2 * z^2 (D455 at 640x480: 0.08 px, 95 mm)
 
 lines:
   backend: lsd              # 'lsd' (OpenCV, no weights) or the path of an M-LSD ONNX model
@@ -16,7 +17,7 @@ lines:
   merge: true               # join collinear pieces of one edge ...
   merge_angle_deg: 2.0      # ... whose angles differ by at most this,
   merge_distance_px: 2.0    # ... whose ends lie this close to the other's line,
-  merge_gap_px: 12.0        # ... and that are at most this far apart along it
+  merge_gap_px: 25.0        # ... and that are at most this far apart along it
   mlsd:                     # M-LSD decoding (the published defaults)
     score_threshold: 0.10
     length_threshold: 20.0  # output-map pixels (a 256 grid at 512 input)
@@ -46,7 +47,8 @@ geometry:
   direction_epsilon_m: 0.05 # the paper's epsilon: |height| below it is "level"
   brink_drop_min_m: 0.10    # a brink needs the surface beyond it this much lower
   brink_band_px: [4, 24]    # pixels beyond the brink looked at
-  brink_min_fraction: 0.25  # of those that need a depth
+  brink_min_fraction: 0.25  # of those that need a depth (or, below, count as unseen)
+  brink_unseen_is_drop: true  # no depth within range beyond a brink bounds the drop from below
   endpoint_sigma_px: 1.5    # 1-sigma pixel error of a segment end (for width errors)
   max_extension_m: 1.0      # a nosing grows past its detected ends while depth shows it
 

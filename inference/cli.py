@@ -141,6 +141,69 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_synth(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from tqdm import tqdm
+
+    from stairloc.data.synth.render import render_scene
+    from stairloc.data.synth.scene import find_synth_config, load_synth_config, sample_scene
+    from stairloc.data.synth.writers import DatasetWriter
+
+    if args.n <= 0:
+        raise InputError(f"--n: expected a positive number of frames, got {args.n}")
+    if not 0 <= args.val_fraction < 1:
+        raise InputError(f"--val-fraction: expected a fraction in [0, 1), got {args.val_fraction}")
+    cfg = load_synth_config(args.config)
+    # Draw (and so validate) the first scene before anything is written.
+    first = sample_scene(cfg, args.seed)
+    writer = DatasetWriter(args.out, args.val_fraction, pcd=not args.no_pcd)
+    for k in tqdm(range(args.n), desc="synth", unit="frame", disable=not sys.stderr.isatty()):
+        scene = first if k == 0 else sample_scene(cfg, args.seed + k)
+        writer.write(k, render_scene(scene), args.seed + k)
+    writer.close({"config_file": str(find_synth_config(args.config)), "seed": args.seed,
+                  "n": args.n, "synth": _jsonable(dataclasses.asdict(cfg))})
+    print(f"{args.n} frame(s) -> {args.out} (rgb/ depth/ gt/ lines/ yolo/"
+          f"{'' if args.no_pcd else ' pcd/'})")
+    return 0
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def cmd_bench_localization(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.localization import BenchSpec, bench_localization
+    from stairloc.inference.pipeline import Pipeline
+
+    if args.frames <= 0:
+        raise InputError(f"--frames: expected a positive number, got {args.frames}")
+    pipeline = Pipeline.from_files(args.config, args.lines, args.detector, args.threads)
+    placements = tuple(args.configs.split(",")) if args.configs else None
+    if placements:
+        from stairloc.benchmarks.localization import PLACEMENTS
+
+        unknown = [p for p in placements if p not in PLACEMENTS]
+        if unknown:
+            raise InputError(f"--configs: unknown {', '.join(unknown)} (expected some of "
+                             f"{', '.join(PLACEMENTS)})")
+    frames = 2 if args.quick and args.frames == 10 else args.frames
+    spec = BenchSpec(frames=frames, quick=args.quick, gt_roi=args.gt_roi, seed=args.seed,
+                     placements=placements)
+    models = {"lines": pipeline.lines.name,
+              "lines_file": str(args.lines) if args.lines and args.lines != "lsd" else None,
+              "detector": str(args.detector) if args.detector else None}
+    record, table = bench_localization(pipeline, spec, args.json, models)
+    print(table)
+    if args.json:
+        print(f"JSON: {args.json}; plot: {record['plot']}")
+    return 0
+
+
 def _add_frame_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera-height", type=float, default=None, metavar="H",
                    help="camera height above the floor under it, metres (enables height_m)")
@@ -194,6 +257,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("synth", help="render synthetic RGB-D staircases with exact truth")
+    p.add_argument("--config", required=True, metavar="configs/synth/NAME.yaml",
+                   help="synth config: a YAML path, or a packaged name (indoor, outdoor)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--n", type=int, default=10, help="frames to render (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first frame (then +1 each)")
+    p.add_argument("--val-fraction", type=float, default=0.1,
+                   help="share of frames in the YOLO dataset's val split (default 0.1)")
+    p.add_argument("--no-pcd", action="store_true", help="do not write point clouds")
+    p.set_defaults(func=cmd_synth)
+
+    p = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")
+    bench = p.add_subparsers(dest="bench", required=True, metavar="WHAT")
+    q = bench.add_parser("localization", help="the paper's Table I on synthetic frames")
+    q.add_argument("--frames", type=int, default=10, help="frames per configuration (10)")
+    q.add_argument("--quick", action="store_true",
+                   help="two placements, indoor, level camera, 2 frames each")
+    q.add_argument("--configs", default=None, metavar="NAME,...",
+                   help="only these placements (1m-front, 3m-left, ...)")
+    q.add_argument("--gt-roi", action="store_true", help="use the true box instead of a detector")
+    q.add_argument("--detector", default=None, metavar="DET.onnx")
+    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    q.add_argument("--config", default=None, help="pipeline YAML")
+    q.add_argument("--threads", type=int, default=None)
+    q.add_argument("--seed", type=int, default=1000)
+    q.add_argument("--json", default=None, metavar="OUT.json",
+                   help="write the record here (and OUT.md, OUT.png beside it)")
+    q.set_defaults(func=cmd_bench_localization)
 
     p = sub.add_parser("export", help="export models to ONNX (needs the [train] extra)")
     ex = p.add_subparsers(dest="what", required=True, metavar="WHAT")

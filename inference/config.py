@@ -31,7 +31,7 @@ class LinesConfig:
     merge: bool = True
     merge_angle_deg: float = 2.0
     merge_distance_px: float = 2.0
-    merge_gap_px: float = 12.0
+    merge_gap_px: float = 25.0
     mlsd: MLSDDecodeConfig = field(default_factory=MLSDDecodeConfig)
 
 

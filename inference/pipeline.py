@@ -213,26 +213,28 @@ class Pipeline:
         timings["lines"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
-        estimate, reason, kept, parallel = self._geometry(segments, depth, intrinsics, frame, roi,
-                                                          valid)
+        estimate, reason, kept, parallel, counts = self._geometry(segments, depth, intrinsics,
+                                                                  frame, roi, valid)
         timings["geometry"] = (time.perf_counter() - t) * 1e3
         timings["total"] = (time.perf_counter() - t_start) * 1e3
         return LocalizationResult(estimate is not None, reason, roi, self.lines.name, estimate,
-                                  segments, kept, parallel, timings, detection)
+                                  segments, kept, parallel, timings, detection,
+                                  {"diagnostics": {"segments": len(segments), **counts}})
 
     def _geometry(self, segments: Segments, depth: np.ndarray, intr: Intrinsics,
                   frame: GroundFrame, roi: tuple[int, int, int, int] | None, valid: np.ndarray
-                  ) -> tuple[StairEstimate | None, str | None, np.ndarray, np.ndarray]:
+                  ) -> tuple[StairEstimate | None, str | None, np.ndarray, np.ndarray,
+                             dict[str, int]]:
         n = len(segments)
         parallel = np.zeros(n, dtype=bool)
         none = np.zeros(0, dtype=int)
         if roi is not None and not valid[roi[1]:roi[3], roi[0]:roi[2]].any():
-            return None, "no valid depth inside the region of interest", none, parallel
+            return None, "no valid depth inside the region of interest", none, parallel, {}
         if n == 0:
-            return None, "no line segments found", none, parallel
+            return None, "no line segments found", none, parallel, {}
         pc = self.config.parallel
         remaining = np.arange(n)
-        first_reason = None
+        first_reason, first_counts = None, {}
         for attempt in range(pc.max_hypotheses):
             if len(remaining) == 0:
                 break
@@ -245,9 +247,10 @@ class Pipeline:
                                     self.config.geometry, self.config.depth)
             if result.estimate is not None:
                 parallel[chosen] = True
-                return result.estimate, None, chosen[result.kept_segments], parallel
+                return (result.estimate, None, chosen[result.kept_segments], parallel,
+                        result.counts)
             if attempt == 0:
                 parallel[chosen] = True
-                first_reason = result.reason
+                first_reason, first_counts = result.reason, result.counts
             remaining = remaining[~mask]
-        return None, first_reason or "no parallel segments", none, parallel
+        return None, first_reason or "no parallel segments", none, parallel, first_counts

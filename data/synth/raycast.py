@@ -98,18 +98,19 @@ def intersect(origins: np.ndarray, dirs: np.ndarray, groups: list[BoxGroup],
         idx = candidates(box_corners(grp, box))
         if len(idx) == 0:
             continue
-        d_l = dirs[idx] @ grp.R
-        o_l = (o_all[idx] - grp.origin) @ grp.R
-        lo, hi = np.asarray(box.lo), np.asarray(box.hi)
+        d_l = (dirs[idx] @ grp.R).astype(np.float32)
+        o_l = ((o_all[idx] - grp.origin) @ grp.R).astype(np.float32)
+        lo, hi = np.asarray(box.lo, np.float32), np.asarray(box.hi, np.float32)
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = 1.0 / d_l
             t1, t2 = (lo - o_l) * inv, (hi - o_l) * inv
         tn, tf = np.fmin(t1, t2), np.fmax(t1, t2)
         tn = np.where(np.isnan(tn), -np.inf, tn)
         tf = np.where(np.isnan(tf), np.inf, tf)
-        t_enter, axis = tn.max(axis=1), tn.argmax(axis=1)
+        axis = tn.argmax(axis=1)
+        t_enter = np.take_along_axis(tn, axis[:, None], axis=1)[:, 0].astype(np.float64)
         t_exit = tf.min(axis=1)
-        hit = (t_exit >= t_enter) & (t_enter > 1e-9) & (t_enter < t_best[idx])
+        hit = (t_exit >= t_enter) & (t_enter > 1e-6) & (t_enter < t_best[idx])
         if not hit.any():
             continue
         k = np.flatnonzero(hit)
@@ -122,22 +123,31 @@ def intersect(origins: np.ndarray, dirs: np.ndarray, groups: list[BoxGroup],
     return t_best, normal, box_id
 
 
+_EDGES = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
+
+
 def _pixel_cull(K: np.ndarray, width: int, height: int, world_R_camera: np.ndarray,
-                position: np.ndarray):
-    """Candidate pixels of a box: the image rectangle its projected corners span (all pixels
-    when a corner is behind the camera)."""
-    all_px = np.arange(width * height)
+                position: np.ndarray, near: float = 1e-3):
+    """Candidate pixels of a box: the image rectangle spanned by the part of the box in front
+    of the camera (its corners there, and where its edges cross the near plane)."""
 
     def candidates(corners: np.ndarray) -> np.ndarray:
         c = (corners - position) @ world_R_camera
-        if np.any(c[:, 2] <= 1e-6):
-            return all_px
-        u = K[0, 0] * c[:, 0] / c[:, 2] + K[0, 2]
-        v = K[1, 1] * c[:, 1] / c[:, 2] + K[1, 2]
+        front = c[:, 2] > near
+        if not front.any():
+            return np.zeros(0, dtype=np.int64)
+        pts = [c[front]]
+        for i, j in _EDGES:
+            if front[i] != front[j]:
+                t = (near - c[i, 2]) / (c[j, 2] - c[i, 2])
+                pts.append((c[i] + t * (c[j] - c[i]))[None, :])
+        p = np.concatenate(pts)
+        u = K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]
+        v = K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]
         u0, u1 = max(int(np.floor(u.min())) - 1, 0), min(int(np.ceil(u.max())) + 1, width - 1)
         v0, v1 = max(int(np.floor(v.min())) - 1, 0), min(int(np.ceil(v.max())) + 1, height - 1)
         if u0 > u1 or v0 > v1:
-            return all_px[:0]
+            return np.zeros(0, dtype=np.int64)
         rows, cols = np.mgrid[v0:v1 + 1, u0:u1 + 1]
         return (rows * width + cols).reshape(-1)
 

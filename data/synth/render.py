@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from stairloc.data.synth.raycast import FLOOR_PLANE, NO_HIT, all_boxes, cast, intersect
-from stairloc.data.synth.scene import D455_640x480, Camera, Light, Scene, SensorConfig
+from stairloc.data.synth.scene import Camera, D455_640x480, Light, Scene, SensorConfig
 from stairloc.data.synth.sensor import colour_camera, depth_sensor
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.textures import MATERIALS, shade_albedo
@@ -23,7 +23,7 @@ from stairloc.inference.geometry.camera import Intrinsics
 
 #: The simple camera of tests and the demo is the scene camera.
 CameraSpec = Camera
-__all__ = ["D455_640x480", "CameraSpec", "Frame", "render", "render_scene"]
+__all__ = ["D455_640x480", "CameraSpec", "Frame", "render", "render_scene"]  # noqa: RUF022
 
 
 @dataclass
@@ -103,9 +103,12 @@ def _shade(scene: Scene, hits, light: Light, dirs_w: np.ndarray) -> tuple[np.nda
             spec[lit[sunlit]] = (np.clip(np.sum(half * nrm[lit], axis=1), 0, 1)[sunlit] ** 40
                                  * shiny[lit[sunlit]])
     else:
-        # No sun: a soft light from above the camera, so faces still differ.
-        key = np.array([0.2, -0.6, 0.77])
-        irradiance += 0.5 * np.clip(nrm @ (key / np.linalg.norm(key)), 0.0, 1.0)
+        # No sun: lamps overhead, so horizontal faces (treads) are lit more than vertical ones
+        # (risers), as indoors.
+        key = np.array([0.15, -0.35, 0.92])
+        irradiance += 0.6 * np.clip(nrm @ (key / np.linalg.norm(key)), 0.0, 1.0)
+    # Sky light reaches less far into a stairwell: a crude ambient occlusion below floor level.
+    irradiance *= np.clip(1.0 + 0.5 * np.minimum(pts[:, 2], 0.0), 0.45, 1.0)
     radiance = albedo * irradiance[:, None] + 0.6 * spec[:, None]
     sky = ids == NO_HIT
     if scene.kind == "outdoor":
@@ -150,10 +153,11 @@ def render_scene(scene: Scene, clean: bool = False) -> Frame:
                  part.astype(np.uint8))
 
 
-def render(stair: StairSpec, camera: Camera = Camera(), seed: int = 0) -> Frame:
+def render(stair: StairSpec, camera: Camera | None = None, seed: int = 0) -> Frame:
     """A clean frame of one staircase alone (exact depth; for tests and the demo)."""
     stair = dataclasses.replace(stair, tread_surface="concrete", riser_surface="concrete",
                                 floor_surface="tiles")
+    camera = camera or Camera()
     light = Light(np.array([0.3, -0.5, 0.8]) / math.sqrt(0.98), 0.65, 0.35, 1.0)
     scene = Scene(stair, (stair.frame_group(stair.boxes()),), stair.direction == "up", "tiles",
                   light, camera, SensorConfig(), 0.0, seed, 0.0, 0.0, 0.0, "outdoor")

@@ -36,7 +36,7 @@ class SensorConfig:
     max_range_m: float = 8.0
     min_range_m: float = 0.3
     dark_hole_albedo: float = 0.06       # radiance below this: depth holes likely
-    grazing_cos: float = 0.12            # |cos(view, normal)| below this: holes likely
+    grazing_cos: float = 0.1             # |cos(view, normal)| below this: holes, likelier the lower
     hole_probability: float = 0.7
     flying_pixel_probability: float = 0.5
     blur_sigma_px: Range = (0.0, 1.0)
@@ -285,9 +285,23 @@ def _validate(cfg: SynthConfig, source: str) -> None:
         raise bad("sensor.min_range_m", "expected 0 <= min_range_m < max_range_m")
 
 
+def find_synth_config(spec: str | Path) -> Path:
+    """A config file path, or the name of a packaged one ('indoor', 'outdoor')."""
+    path = Path(spec)
+    if path.is_file():
+        return path
+    from importlib import resources
+
+    packaged = Path(str(resources.files("stairloc") / "configs" / "synth"))
+    for cand in (packaged / path.name, packaged / f"{path.name}.yaml"):
+        if cand.is_file():
+            return cand
+    return path
+
+
 def load_synth_config(path: str | Path) -> SynthConfig:
-    """Read and validate a synth YAML (``configs/synth/*.yaml``)."""
-    path = Path(path)
+    """Read and validate a synth YAML (a path, or a packaged name: 'indoor', 'outdoor')."""
+    path = find_synth_config(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such file (expected a synth config YAML)")
     try:
@@ -316,7 +330,7 @@ def _railings(stair: StairSpec, rng: np.random.Generator, surface: str) -> list[
         x = side * (w2 - 0.05)
         posts = []
         for i in range(0, stair.n_steps, max(1, stair.n_steps // 3)):
-            y = i * t + t / 2 if stair.direction == "up" else i * t + t / 2
+            y = i * t + t / 2
             base = (i + 1) * r if stair.direction == "up" else -(i + 1) * r
             posts.append(Box((x - 0.02, y - 0.02, base), (x + 0.02, y + 0.02, base + 0.9),
                              surface, "railing"))

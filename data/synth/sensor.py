@@ -45,8 +45,11 @@ def depth_sensor(z: np.ndarray, radiance: np.ndarray, cos_view: np.ndarray, shin
 
     holes = np.zeros((h, w), dtype=bool)
     holes |= (radiance < cfg.dark_hole_albedo) & (rng.random((h, w)) < cfg.hole_probability)
-    holes |= (cos_view < cfg.grazing_cos) & (rng.random((h, w)) < cfg.hole_probability)
-    holes |= shiny & (cos_view > 0.97) & (rng.random((h, w)) < cfg.hole_probability)
+    # The more grazing the view, the likelier a hole (none at grazing_cos, p at 0).
+    p_graze = cfg.hole_probability * np.clip(1.0 - cos_view / cfg.grazing_cos, 0.0, 1.0)
+    holes |= rng.random((h, w)) < p_graze
+    # The projector's pattern mirrored straight back by a shiny surface saturates the sensor.
+    holes |= shiny & (cos_view > 0.995) & (rng.random((h, w)) < 0.5 * cfg.hole_probability)
     # Holes come in blobs, not single pixels: dilate a sparse random seed a little.
     speckle = rng.random((h, w)) < 0.002
     speckle = cv2.dilate(speckle.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)

@@ -11,32 +11,38 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_PRIMES = np.array([73856093, 19349663, 83492791], dtype=np.int64)
 
-
-def _hash(ix: np.ndarray, seed: int) -> np.ndarray:
-    h = (ix * _PRIMES).sum(axis=-1) ^ (seed * 2654435761)
-    h = (h ^ (h >> 13)) * 1274126177
-    return ((h ^ (h >> 16)) & 0xFFFFFF).astype(np.float64) / float(0xFFFFFF)
+def _hash(x: np.ndarray, y: np.ndarray, z: np.ndarray, seed: int) -> np.ndarray:
+    """A pseudo-random value in [0, 1] per integer lattice point (uint32 arithmetic)."""
+    h = (x * np.uint32(73856093)) ^ (y * np.uint32(19349663)) ^ (z * np.uint32(83492791))
+    h ^= np.uint32((seed * 2654435761) & 0xFFFFFFFF)
+    h = (h ^ (h >> np.uint32(13))) * np.uint32(1274126177)
+    h ^= h >> np.uint32(16)
+    return (h & np.uint32(0xFFFFFF)).astype(np.float32) * np.float32(1.0 / 0xFFFFFF)
 
 
 def value_noise(p: np.ndarray, scale: float, seed: int) -> np.ndarray:
     """Smooth noise in [0, 1] at points (N, 3), features about ``scale`` metres across."""
-    q = np.asarray(p, dtype=np.float64) / scale
-    i = np.floor(q).astype(np.int64)
-    f = q - i
+    q = (np.asarray(p, dtype=np.float64) / scale).astype(np.float32)
+    fl = np.floor(q)
+    f = q - fl
     f = f * f * (3.0 - 2.0 * f)
-    out = np.zeros(len(q))
+    i = fl.astype(np.int64).astype(np.uint32)          # wraps negatives: fine for hashing
+    one = np.uint32(1)
+    out = np.zeros(len(q), dtype=np.float32)
     for dx in (0, 1):
+        wx = f[:, 0] if dx else 1 - f[:, 0]
+        x = i[:, 0] + one if dx else i[:, 0]
         for dy in (0, 1):
+            wxy = wx * (f[:, 1] if dy else 1 - f[:, 1])
+            y = i[:, 1] + one if dy else i[:, 1]
             for dz in (0, 1):
-                w = ((f[:, 0] if dx else 1 - f[:, 0]) * (f[:, 1] if dy else 1 - f[:, 1])
-                     * (f[:, 2] if dz else 1 - f[:, 2]))
-                out += w * _hash(i + np.array([dx, dy, dz]), seed)
-    return out
+                w = wxy * (f[:, 2] if dz else 1 - f[:, 2])
+                out += w * _hash(x, y, i[:, 2] + one if dz else i[:, 2], seed)
+    return out.astype(np.float64)
 
 
-def fbm(p: np.ndarray, scale: float, seed: int, octaves: int = 3) -> np.ndarray:
+def fbm(p: np.ndarray, scale: float, seed: int, octaves: int = 2) -> np.ndarray:
     """Fractal sum of value noise, in [0, 1]."""
     total, amp, norm = np.zeros(len(p)), 1.0, 0.0
     for o in range(octaves):
@@ -82,7 +88,7 @@ def shade_albedo(material: Material, points: np.ndarray, normals: np.ndarray, se
     if material.pattern == "grain":
         # Wood: stretched noise along the board (world x) gives stripes.
         q = p * np.array([0.08, 1.0, 1.0])
-        g = fbm(q, material.pattern_scale_m, seed, 3)
+        g = fbm(q, material.pattern_scale_m, seed)
         v = 0.5 + 0.5 * np.sin(2 * np.pi * g * 6)
     elif material.pattern == "blotch":
         v = np.round(fbm(p, material.pattern_scale_m, seed, 2) * 4) / 4
@@ -91,11 +97,11 @@ def shade_albedo(material: Material, points: np.ndarray, normals: np.ndarray, se
     elif material.pattern == "flat":
         v = 0.5 + 0.2 * (value_noise(p, material.pattern_scale_m, seed) - 0.5)
     else:
-        v = fbm(p, material.pattern_scale_m, seed, 3)
+        v = fbm(p, material.pattern_scale_m, seed)
     brightness = 1.0 + material.variation * (v - 0.5) * 2.0
     albedo = base[None, :] * brightness[:, None]
     if dirt > 0:
-        d = fbm(p, 0.6, seed + 7, 3)
+        d = fbm(p, 0.6, seed + 7)
         stain = np.clip((d - 0.55) * 4.0, 0, 1) * dirt
         albedo = albedo * (1.0 - 0.6 * stain[:, None]) + 0.08 * stain[:, None]
     return np.clip(albedo, 0.0, 1.0)

@@ -31,9 +31,16 @@ class DepthSamplingConfig:
     min_range_m: float = 0.1
     max_range_m: float = 10.0
     min_side_valid: int = 3
-    #: A depth jump is at least this many metres, or this fraction of the depth.
+    #: A depth jump is at least this many metres, or this fraction of the depth, or 4 sigma.
     jump_abs_m: float = 0.04
     jump_rel: float = 0.03
+    #: The sensor's depth noise: sigma(z) = noise_z2 * z^2 (1/m). Stereo cameras: the disparity
+    #: error over focal length times baseline; 0.0022 is a D455 at 640x480 (0.08 px, 95 mm).
+    noise_z2: float = 0.0022
+
+    def sigma(self, z: np.ndarray | float) -> np.ndarray | float:
+        """1-sigma depth noise (metres) at depth z (metres)."""
+        return self.noise_z2 * np.asarray(z) ** 2
 
 
 def valid_depth_mask(depth: np.ndarray, min_range_m: float, max_range_m: float) -> np.ndarray:
@@ -65,7 +72,7 @@ def _nanmedian(a: np.ndarray, axis: int = 1) -> np.ndarray:
     return np.where(n > 0, med, np.nan)
 
 
-def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int
+def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int, noise_z2: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Extrapolate one side's depths ``values`` (n, w), seen at perpendicular distances
     ``offsets`` (n, w) pixels from the edge, back to the edge (offset 0).
@@ -87,9 +94,10 @@ def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int
     with np.errstate(divide="ignore", invalid="ignore"):
         z0 = 1.0 / intercept
         # A side whose pixels do not lie on one smooth surface (the window crosses another
-        # edge) cannot be extrapolated: its median residual must stay within a few millimetres.
+        # edge) cannot be extrapolated: its median residual must stay within a few millimetres
+        # (or twice the sensor's noise).
         resid = _nanmedian(np.abs(inv - intercept[:, None] - slope[:, None] * offsets), axis=1)
-        smooth = resid * z0**2 <= np.maximum(0.005, 0.002 * z0)
+        smooth = resid * z0**2 <= np.maximum(np.maximum(0.005, 0.002 * z0), 2 * noise_z2 * z0**2)
     enough = (n_valid >= min_valid) & smooth & (intercept > 0)
     edge = np.where(enough & np.isfinite(slope), z0, np.nan)
     # A side with a few valid pixels is evidence of a surface there, not enough to measure it.
@@ -140,11 +148,11 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
         # The true distance of each (rounded) pixel from the segment, not the nominal offset.
         dist = np.abs((col - pts[:, None, 0]) * normal[:, None, 0]
                       + (row - pts[:, None, 1]) * normal[:, None, 1])
-        sides.append(_side_at_edge(vals, dist, cfg.min_side_valid))
+        sides.append(_side_at_edge(vals, dist, cfg.min_side_valid, cfg.noise_z2))
     (da, sa, pa), (db, sb, pb) = sides
 
-    jump = np.maximum(cfg.jump_abs_m, cfg.jump_rel * np.fmin(da, db))
     near = np.fmin(da, db)  # fmin: the other side where one is NaN
+    jump = np.maximum(np.maximum(cfg.jump_abs_m, cfg.jump_rel * near), 4 * cfg.sigma(near))
     flatter = np.where(sa <= sb, da, db)
     flatter = np.where(np.isfinite(flatter), flatter, near)
     with np.errstate(invalid="ignore"):
@@ -166,10 +174,11 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
 def sample_behind(depth: np.ndarray, segment: np.ndarray, direction: np.ndarray,
                   distance_px: tuple[int, int], cfg: DepthSamplingConfig = DepthSamplingConfig()
                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Valid depths in a band beside a segment, ``distance_px`` = (near, far) pixels away.
+    """Depths in a band beside a segment, ``distance_px`` = (near, far) pixels away.
 
     ``direction`` is the unit image vector pointing to the side to look at. Used to measure the
-    drop behind a brink. Returns (pixels (n, 2), depths (n,)) of the valid pixels only.
+    drop behind a brink. Returns (pixels (n, 2), depths (n,)) of the band's pixels inside the
+    image, NaN where the depth is not valid.
     """
     h, w = depth.shape
     pts = segment_samples(segment, spacing_px=2.0)
@@ -181,4 +190,4 @@ def sample_behind(depth: np.ndarray, segment: np.ndarray, direction: np.ndarray,
     col, row, q = col[inside], row[inside], q[inside]
     vals = depth[row, col].astype(np.float64)
     ok = valid_depth_mask(vals, cfg.min_range_m, cfg.max_range_m)
-    return q[ok], vals[ok]
+    return q, np.where(ok, vals, np.nan)

@@ -118,19 +118,22 @@ def wrap_axial(angle: float | np.ndarray) -> float | np.ndarray:
     return float(w) if np.ndim(w) == 0 else w
 
 
-def ransac_axial(angles: np.ndarray, weights: np.ndarray, tolerance_rad: float) -> np.ndarray:
+def ransac_axial(angles: np.ndarray, weights: np.ndarray, tolerance_rad: float | np.ndarray
+                 ) -> np.ndarray:
     """Inlier mask of the largest-weight set of axial angles within a tolerance of one another.
 
+    ``tolerance_rad`` may be one value or one per angle (a short line's angle is less certain).
     Every angle is tried as the hypothesis (there are few lines per frame), then the consensus is
-    refitted with its axial mean.
+    refitted with its weighted axial mean.
     """
     a = np.asarray(angles, dtype=np.float64)
     w = np.asarray(weights, dtype=np.float64)
     if len(a) == 0:
         return np.zeros(0, dtype=bool)
+    tol = np.broadcast_to(np.asarray(tolerance_rad, dtype=np.float64), a.shape)
     diff = np.abs(wrap_axial(a[:, None] - a[None, :]))
-    support = (diff <= tolerance_rad) @ w
-    best = diff[int(np.argmax(support))] <= tolerance_rad
+    support = (diff <= tol[None, :]) @ w
+    best = diff[int(np.argmax(support))] <= tol
     mean, _ = axial_mean(a[best], w[best])
-    refit = np.abs(wrap_axial(a - mean)) <= tolerance_rad
+    refit = np.abs(wrap_axial(a - mean)) <= tol
     return refit if w[refit].sum() >= w[best].sum() else best

@@ -66,6 +66,8 @@ class StairGeometryConfig:
     endpoint_sigma_px: float = 1.5
     #: How far (metres) a nosing may be grown past its detected ends where depth still shows it.
     max_extension_m: float = 1.0
+    #: Beyond a brink, no depth within range counts as "lower than the ray at maximum range".
+    brink_unseen_is_drop: bool = True
 
 
 @dataclass
@@ -109,10 +111,12 @@ class GeometryResult:
     reason: str | None
     kept_segments: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     nosing_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    #: How many segments survived each stage (for debugging a frame).
+    counts: dict[str, int] = field(default_factory=dict)
 
 
-def _no_stair(reason: str) -> GeometryResult:
-    return GeometryResult(None, reason)
+def _no_stair(reason: str, counts: dict[str, int] | None = None) -> GeometryResult:
+    return GeometryResult(None, reason, counts=dict(counts or {}))
 
 
 @dataclass
@@ -136,7 +140,8 @@ def _segment_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
             dropped["depth"] += 1
             continue
         pts = unproject(px, d, intr)
-        thr = max(cfg.line_outlier_m, cfg.line_outlier_rel * float(np.median(d)))
+        z = float(np.median(d))
+        thr = max(cfg.line_outlier_m, cfg.line_outlier_rel * z, 3 * float(depth_cfg.sigma(z)))
         fit, inl = fit_line_robust(pts, thr)
         if inl.sum() < max(cfg.min_points_per_segment, 0.5 * len(pts)):
             dropped["not_straight"] += 1
@@ -219,7 +224,8 @@ def _extend_by_depth(nosing: Nosing, depth: np.ndarray, intr: Intrinsics,
         ok_z = pts[:, 2] > depth_cfg.min_range_m
         px = project(np.where(ok_z[:, None], pts, line.midpoint), intr)
         vals = sample(px[:, None, :] + win[None, :, None] * normal[None, None, :])
-        tol = np.maximum(cfg.line_outlier_m, cfg.line_outlier_rel * pts[:, 2])
+        tol = np.maximum(np.maximum(cfg.line_outlier_m, cfg.line_outlier_rel * pts[:, 2]),
+                         3 * depth_cfg.sigma(pts[:, 2]))
         with np.errstate(invalid="ignore"):
             through = (np.abs(vals - pts[:, 2, None]) <= tol[:, None]).any(axis=1)
         # The two sides' surfaces, a few pixels out: collinear with the line point means one
@@ -279,10 +285,14 @@ def _per_pixel_mean(chain: list[Nosing], intr: Intrinsics, samples: int = 256
 def _drop_behind(nosing: Nosing, segments: np.ndarray, depth: np.ndarray, intr: Intrinsics,
                  frame: GroundFrame, run_axis_cam: np.ndarray, cfg: StairGeometryConfig,
                  depth_cfg: DepthSamplingConfig) -> float | None:
-    """How far (metres) the surface seen just beyond a nosing lies below it, or None if unseen.
+    """How far (metres) the surface just beyond a nosing lies below it (a lower bound), or None.
 
-    Looks at a band of pixels on the far side of the nosing's image segments: the side towards
-    which the ground-plane run axis projects.
+    Looks at a band of pixels on the far side of the nosing's image segments (the side towards
+    which the ground-plane run axis projects). A pixel with depth gives the height of what it
+    sees. A pixel without depth (when ``brink_unseen_is_drop``) says the surface along its ray
+    is beyond the sensor's range: on a descending ray that puts it below the ray's height at
+    maximum range, which bounds the drop from below (a floor continuing at the brink's level
+    would have been seen, nearer). Returns None when too few pixels say anything.
     """
     mid = nosing.line.midpoint
     p0, p1 = project(np.stack([mid, mid + 0.2 * run_axis_cam]), intr)
@@ -299,9 +309,16 @@ def _drop_behind(nosing: Nosing, segments: np.ndarray, depth: np.ndarray, intr: 
         px, z = sample_behind(depth, seg, normal, cfg.brink_band_px, depth_cfg)
         n_expected += max(1, int(np.linalg.norm(d) / 2)) * (cfg.brink_band_px[1]
                                                           - cfg.brink_band_px[0] + 1)
-        if len(z):
-            g = frame.to_ground(unproject(px, z, intr))
-            beyond = g @ frame.to_ground(run_axis_cam[None])[0] > nosing.s
+        seen = np.isfinite(z)
+        if cfg.brink_unseen_is_drop:
+            z = np.where(seen, z, depth_cfg.max_range_m)
+            keep = np.ones(len(z), dtype=bool)
+        else:
+            keep = seen
+        if keep.any():
+            g = frame.to_ground(unproject(px[keep], z[keep], intr))
+            run_g = frame.to_ground(run_axis_cam[None])[0]
+            beyond = g @ run_g > nosing.s
             heights.append(-g[beyond, 1])
     if not heights:
         return None
@@ -369,13 +386,20 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     if len(segments) == 0:
         return _no_stair("no parallel segments")
     lines, dropped = _segment_lines(segments, depth, intr, frame, cfg, depth_cfg)
+    counts = {"parallel_segments": len(segments), "no_depth": dropped["depth"],
+              "not_straight_3d": dropped["not_straight"],
+              "not_horizontal": dropped["not_horizontal"], "horizontal_lines": len(lines)}
     if not lines:
         why = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in dropped.items() if v)
-        return _no_stair(f"no segment gave a horizontal 3D line ({why})")
+        return _no_stair(f"no segment gave a horizontal 3D line ({why})", counts)
 
     angles = np.array([ln.ground_angle for ln in lines])
-    weights = np.array([len(ln.points) for ln in lines], dtype=np.float64)
-    keep = ransac_axial(angles, weights, math.radians(cfg.ground_angle_tolerance_deg))
+    # Weights: inverse variance of each line's ground angle, so that short, noisy pieces count
+    # little; tolerances: the configured one, or 2.5 sigma of an uncertain line.
+    angle_se = np.array([max(ln.line.angle_standard_error(), 1e-4) for ln in lines])
+    weights = 1.0 / angle_se**2
+    keep = ransac_axial(angles, weights,
+                        np.maximum(math.radians(cfg.ground_angle_tolerance_deg), 2.5 * angle_se))
     lines = [ln for ln, k in zip(lines, keep, strict=True) if k]
     angles, weights = angles[keep], weights[keep]
     yaw, _ = axial_mean(angles, weights)
@@ -384,6 +408,8 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     nosing_dir_g = np.array([c, 0.0, s_])
     run_axis_g = np.array([-s_, 0.0, c])              # horizontal, away from the camera
     nosings = _nosings(lines, frame, run_axis_g, cfg)
+    counts["ground_inliers"] = len(lines)
+    counts["nosings"] = len(nosings)
     s = np.array([n.s for n in nosings])
     h = np.array([n.h for n in nosings])
     tol = cfg.step_tolerance_m + cfg.step_tolerance_rel * float(np.median(s)) if len(s) else 0.0
@@ -404,9 +430,10 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
             at_floor = abs(frame.camera_height_m + brink.h) <= cfg.direction_epsilon_m
         if drop is None or drop < cfg.brink_drop_min_m or not at_floor:
             n_found = len(chain) if chain else (1 if nosings else 0)
+            counts["step_model"] = len(chain)
             return _no_stair(
                 f"only {n_found} nosing(s) with a consistent rise and run "
-                f"(need {cfg.min_nosings}) and no brink with a drop behind it")
+                f"(need {cfg.min_nosings}) and no brink with a drop behind it", counts)
         if not chain or chain[0] is not brink or (model is not None and model.rise_m > 0):
             chain, model = [brink], None
         kind = "brink"
@@ -480,4 +507,5 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
         kind=kind,
     )
     kept = np.array(sorted(k for n in chain for k in n.segment_ids), dtype=int)
-    return GeometryResult(estimate, None, kept, pts)
+    counts["step_model"] = len(chain)
+    return GeometryResult(estimate, None, kept, pts, counts)

@@ -85,10 +85,15 @@ def fit_step_model(s: np.ndarray, h: np.ndarray, s_se: np.ndarray, h_se: np.ndar
     n = np.rint(ds / run[:, None])
     res_s = ds - n * run[:, None]
     res_h = h[None, :] - h[anchor][:, None] - n * rise[:, None]
-    inl = (np.abs(res_s) <= tolerance_m) & (np.abs(res_h) <= tolerance_m)
-    cost = np.where(inl, np.abs(res_s) + np.abs(res_h), np.inf)
-    # One nosing per step index: for duplicates keep the lowest-cost one.
-    best_c, best_key = -1, (-1, np.inf)
+    # A tolerance wider than a fraction of a step would let a sub-multiple of the true run fit
+    # the same nosings: cap it at a fifth of the proposed run and rise.
+    tol_s = np.minimum(tolerance_m, 0.2 * run)[:, None]
+    tol_h = np.minimum(tolerance_m, 0.2 * np.abs(rise))[:, None]
+    inl = (np.abs(res_s) <= tol_s) & (np.abs(res_h) <= tol_h)
+    cost = np.where(inl, np.abs(res_s) / tol_s + np.abs(res_h) / tol_h, np.inf)
+    # One nosing per step index: for duplicates keep the lowest-cost one. Among proposals with
+    # as many nosings, the one with the fewest empty steps (then the smallest residual) wins.
+    best_c, best_key = -1, (-1, -np.inf, -np.inf)
     counts = inl.sum(axis=1)
     for c in np.argsort(-counts, kind="stable")[: 64]:
         if counts[c] < max(best_key[0], 2):
@@ -97,8 +102,9 @@ def fit_step_model(s: np.ndarray, h: np.ndarray, s_se: np.ndarray, h_se: np.ndar
         order = idx[np.lexsort((cost[c, idx], n[c, idx]))]
         _, first = np.unique(n[c, order], return_index=True)
         chosen = order[first]
-        key = (len(chosen), float(cost[c, chosen].sum()))
-        if key[0] > best_key[0] or (key[0] == best_key[0] and key[1] < best_key[1]):
+        span = float(n[c, chosen].max() - n[c, chosen].min() + 1)
+        key = (len(chosen), -(span - len(chosen)), -float(cost[c, chosen].sum()))
+        if key > best_key:
             best_c, best_key, best_members = c, key, chosen
     if best_c < 0 or best_key[0] < 2:
         return None
