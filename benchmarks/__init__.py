@@ -1,1 +1,1 @@
-"""Benchmarks: ``stairloc bench localization`` (and later latency); they print a table and write JSON."""
+"""Benchmarks (``stairloc bench ...``): each prints a table and writes JSON."""

@@ -12,6 +12,7 @@ the truth; the others are misses. Truth comes from the scene model (data/synth/t
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import platform
@@ -266,13 +267,13 @@ def plot_error_vs_distance(record: dict[str, Any], path: str | Path) -> Path:
     for k, (label, pts) in enumerate(sorted(series.items())):
         col = palette[k % len(palette)]
         pts = sorted(pts)
-        for a, b in zip(pts, pts[1:], strict=False):
+        for a, b in itertools.pairwise(pts):
             cv2.line(img, to_px(*a), to_px(*b), col, 2, cv2.LINE_AA)
         for p in pts:
             cv2.circle(img, to_px(*p), 4, col, -1, cv2.LINE_AA)
         cv2.putText(img, label, (w - m - 170, m + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.4, col, 1,
                     cv2.LINE_AA)
-    ok, buf = cv2.imencode(".png", img)
+    _ok, buf = cv2.imencode(".png", img)
     return write_bytes_atomic(path, buf.tobytes())
 
 

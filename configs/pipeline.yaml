@@ -51,6 +51,8 @@ geometry:
   brink_unseen_is_drop: true  # no depth within range beyond a brink bounds the drop from below
   endpoint_sigma_px: 1.5    # 1-sigma pixel error of a segment end (for width errors)
   max_extension_m: 1.0      # a nosing grows past its detected ends while depth shows it
+  complete_max_steps: 20    # nosings the step model predicts beyond the last one, sought in depth
+  complete_min_support: 0.5 # share of a predicted nosing's samples that must show an edge
 
 detector:
   conf_threshold: 0.25

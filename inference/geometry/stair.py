@@ -24,11 +24,10 @@ import numpy as np
 from stairloc.inference.geometry.camera import Intrinsics, project, unproject
 from stairloc.inference.geometry.depth import (
     DepthSamplingConfig,
-    _nanmedian,
     sample_behind,
     sample_segments_depth,
-    valid_depth_mask,
 )
+from stairloc.inference.geometry.edges import edge_support
 from stairloc.inference.geometry.fitting import (
     LineFit,
     axial_mean,
@@ -68,6 +67,10 @@ class StairGeometryConfig:
     max_extension_m: float = 1.0
     #: Beyond a brink, no depth within range counts as "lower than the ray at maximum range".
     brink_unseen_is_drop: bool = True
+    #: Nosings the step model predicts past the last detected one that are looked for in depth.
+    complete_max_steps: int = 20
+    #: Share of a predicted nosing's samples that must show an edge for it to be added.
+    complete_min_support: float = 0.5
 
 
 @dataclass
@@ -184,66 +187,33 @@ def _nosings(lines: list[_SegmentLine], frame: GroundFrame, run_axis_g: np.ndarr
     return nosings
 
 
+def _line_tolerance(z: np.ndarray, cfg: StairGeometryConfig,
+                    depth_cfg: DepthSamplingConfig) -> np.ndarray:
+    """How far (metres) a depth sample may lie from a nosing line at depth z and still count."""
+    z = np.asarray(z, dtype=np.float64)
+    return np.maximum(np.maximum(cfg.line_outlier_m, cfg.line_outlier_rel * z),
+                      3 * depth_cfg.sigma(z))
+
+
 def _extend_by_depth(nosing: Nosing, depth: np.ndarray, intr: Intrinsics,
                      cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig) -> Nosing:
-    """Grow a nosing's 3D extent along its line while the depth image still shows it there.
+    """Grow a nosing's 3D extent along its line while the depth image still shows its edge.
 
     Line detectors often stop short of an edge's ends where contrast fades; the depth does not.
-    From each end, step along the 3D line by one pixel's worth. A step is supported when (a) a
-    pixel within ``depth_cfg.window_px`` of its projection, across the line, has a depth within
-    the line tolerance of the step's z (the surface passes through the line), and (b) the
-    surfaces on the two sides do not continue one plane through it (there is still an edge:
-    beyond a brink's end the floor goes on flat, and the growth must stop there). Three
-    unsupported steps in a row end the growth.
+    From each end, step along the 3D line by one pixel's worth; three steps in a row without
+    :func:`~stairloc.inference.geometry.edges.edge_support` end the growth.
     """
     line = nosing.line
-    h, w = depth.shape
-    z_mid = float(line.midpoint[2])
-    step = max(z_mid / intr.fx, 1e-3)                         # metres per pixel at the nosing
+    step = max(float(line.midpoint[2]) / intr.fx, 1e-3)       # metres per pixel at the nosing
     max_steps = int(cfg.max_extension_m / step)
     if max_steps <= 0:
         return nosing
     ends = list(line.extent)
-    win = np.arange(-depth_cfg.window_px, depth_cfg.window_px + 1)
-    side_offsets = np.arange(depth_cfg.min_offset_px + 1,
-                             depth_cfg.min_offset_px + depth_cfg.window_px)
-    d_img = project(np.stack([line.midpoint, line.midpoint + 0.01 * line.direction]), intr)
-    along = d_img[1] - d_img[0]
-    normal = np.array([-along[1], along[0]]) / max(float(np.linalg.norm(along)), 1e-12)
-
-    def sample(q: np.ndarray) -> np.ndarray:
-        col, row = np.rint(q[..., 0]).astype(np.int64), np.rint(q[..., 1]).astype(np.int64)
-        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        vals = depth[row.clip(0, h - 1), col.clip(0, w - 1)].astype(np.float64)
-        ok = inside & valid_depth_mask(vals, depth_cfg.min_range_m, depth_cfg.max_range_m)
-        return np.where(ok, vals, np.nan)
-
     for side, sign in ((1, 1.0), (0, -1.0)):
         t = sign * np.arange(1, max_steps + 1) * step + ends[side]
         pts = line.centroid + t[:, None] * line.direction
-        ok_z = pts[:, 2] > depth_cfg.min_range_m
-        px = project(np.where(ok_z[:, None], pts, line.midpoint), intr)
-        vals = sample(px[:, None, :] + win[None, :, None] * normal[None, None, :])
-        tol = np.maximum(np.maximum(cfg.line_outlier_m, cfg.line_outlier_rel * pts[:, 2]),
-                         3 * depth_cfg.sigma(pts[:, 2]))
-        with np.errstate(invalid="ignore"):
-            through = (np.abs(vals - pts[:, 2, None]) <= tol[:, None]).any(axis=1)
-        # The two sides' surfaces, a few pixels out: collinear with the line point means one
-        # plane continues through it (no edge).
-        flat = np.zeros(len(t), dtype=bool)
-        mid_off = float(side_offsets.mean())
-        reps = []
-        for sgn in (1.0, -1.0):
-            q = px[:, None, :] + sgn * side_offsets[None, :, None] * normal[None, None, :]
-            d = _nanmedian(sample(q), axis=1)
-            reps.append(unproject(px + sgn * mid_off * normal, np.nan_to_num(d), intr))
-            flat |= ~np.isfinite(d)
-        va, vb = reps[0] - pts, reps[1] - pts
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cos = np.sum(va * vb, axis=1) / (np.linalg.norm(va, axis=1)
-                                             * np.linalg.norm(vb, axis=1))
-        edge = ~flat & (cos > -0.97)
-        supported = through & edge & ok_z
+        supported = edge_support(pts, line.direction, depth, intr,
+                                 _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
         misses = np.convolve(~supported, np.ones(3, dtype=int), mode="full")[:len(supported)]
         stop = np.flatnonzero(misses >= 3)
         n_ok = (stop[0] - 2) if len(stop) else len(supported)
@@ -255,6 +225,63 @@ def _extend_by_depth(nosing: Nosing, depth: np.ndarray, intr: Intrinsics,
     grown = LineFit(line.centroid, line.direction, (ends[0], ends[1]), line.rms, line.n)
     return Nosing(nosing.points, nosing.segment_ids, grown, nosing.s, nosing.h, nosing.s_se,
                   nosing.h_se)
+
+
+def _complete_flight(chain: list[Nosing], model: StepModel, depth: np.ndarray,
+                     intr: Intrinsics, frame: GroundFrame, nosing_dir_g: np.ndarray,
+                     run_axis_g: np.ndarray, cfg: StairGeometryConfig,
+                     depth_cfg: DepthSamplingConfig) -> tuple[list[Nosing], list[int]]:
+    """Add the nosings the step model predicts where the depth image shows them but the line
+    detector did not: gaps inside the detected run, then onwards up (or down) the flight.
+
+    A predicted nosing (the step model's s and h, the nearest detected nosing's extent along
+    the nosing direction) is accepted when at least ``complete_min_support`` of its samples show
+    an edge; beyond the last detected nosing, the first one that fails ends the search. Its
+    points are then measured along its image segment like a detected one's. Returns the nosings
+    and their step indices, in order.
+    """
+    if cfg.complete_max_steps <= 0 or len(chain) < 2:
+        return chain, model.index.tolist()
+    by_index = dict(zip(model.index.tolist(), chain, strict=True))
+    ref = chain[0]
+    g0 = frame.to_ground(ref.line.midpoint[None])[0]
+    half = 0.5 * ref.line.length
+    t_mid = float(g0 @ nosing_dir_g)
+    last = int(model.index[-1])
+    out = dict(by_index)
+    for k in range(1, last + cfg.complete_max_steps + 1):
+        if k in out:
+            continue
+        s_k = model.s0 + k * model.run_m
+        h_k = model.h0 + k * model.rise_m
+        base = s_k * run_axis_g + np.array([0.0, -h_k, 0.0])
+        t = np.linspace(t_mid - half, t_mid + half, 64)
+        pts_g = base[None, :] + t[:, None] * nosing_dir_g[None, :]
+        pts = frame.to_camera(pts_g)
+        line_dir = frame.to_camera(nosing_dir_g[None])[0]
+        ok = edge_support(pts, line_dir, depth, intr, _line_tolerance(pts[:, 2], cfg, depth_cfg),
+                          depth_cfg)
+        if ok.mean() < cfg.complete_min_support:
+            if k > last:
+                break
+            continue
+        seen = pts[ok]
+        seg = project(seen[[0, -1]], intr).reshape(-1)
+        px, d = sample_segments_depth(depth, seg[None], depth_cfg)[0]
+        if len(d) >= cfg.min_points_per_segment:
+            measured = unproject(px, d, intr)
+            fit, inl = fit_line_robust(measured, float(_line_tolerance(np.median(d), cfg,
+                                                                        depth_cfg)))
+            seen = measured[inl]
+        if len(seen) < 2:
+            continue
+        fit = fit_line(seen)
+        g = frame.to_ground(seen)
+        sigma = max(fit.rms, 1e-4) / math.sqrt(len(seen))
+        out[k] = Nosing(seen, [], fit, float(np.mean(g @ run_axis_g)), -float(np.mean(g[:, 1])),
+                        sigma, sigma)
+    keys = sorted(out)
+    return [out[k] for k in keys], keys
 
 
 def _per_pixel_mean(chain: list[Nosing], intr: Intrinsics, samples: int = 256
@@ -440,6 +467,12 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     else:
         drop = None
 
+    n_steps = model.n_steps if model is not None else 1
+    if model is not None and len(chain) >= cfg.min_nosings:
+        chain, indices = _complete_flight(chain, model, depth, intr, frame, nosing_dir_g,
+                                          run_axis_g, cfg, depth_cfg)
+        counts["completed"] = len(chain)
+        n_steps = indices[-1] - indices[0] + 1
     chain = [_extend_by_depth(n, depth, intr, cfg, depth_cfg) for n in chain]
     first = chain[0]
     pts = np.concatenate([n.points for n in chain])
@@ -492,7 +525,7 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
         rise_m=abs(model.rise_m) if model is not None else None,
         run_m=model.run_m if model is not None else None,
         width_m=float(widths[w_idx]),
-        n_steps=model.n_steps if model is not None else 1,
+        n_steps=n_steps,
         std={
             "position_m": position_se.tolist(),
             "first_step_m": _first_step_se(first, intr, cfg).tolist(),

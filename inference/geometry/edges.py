@@ -1,0 +1,67 @@
+"""Does the depth image show an edge along a 3D line? Used to grow and complete nosings.
+
+Points in the camera frame (OpenCV optical), metres; pixels (u, v).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stairloc.inference.geometry.camera import Intrinsics, project, unproject
+from stairloc.inference.geometry.depth import DepthSamplingConfig, _nanmedian, valid_depth_mask
+
+
+def edge_support(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
+                 intr: Intrinsics, tolerance_m: np.ndarray | float,
+                 depth_cfg: DepthSamplingConfig) -> np.ndarray:
+    """For points (N, 3) on a 3D line of unit ``direction``: does the depth image show an edge
+    through each one?
+
+    Yes when (a) a pixel within ``depth_cfg.window_px`` of the point's projection, across the
+    line, has a depth within ``tolerance_m`` of the point's z (a surface passes through the
+    line), and (b) the surfaces a few pixels out on the two sides do not continue one plane
+    through the point (they are not collinear with it in 3D): beyond a brink's end the floor
+    goes on flat, and that is no edge.
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    h, w = depth.shape
+    n = len(pts)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    in_front = pts[:, 2] > depth_cfg.min_range_m
+    ref = pts[np.argmax(in_front)] if in_front.any() else np.array([0.0, 0.0, 1.0])
+    safe = np.where(in_front[:, None], pts, ref)
+    px = project(safe, intr)
+    ends = project(np.stack([safe, safe + 0.01 * np.asarray(direction)[None, :]], axis=1)
+                   .reshape(-1, 3), intr).reshape(n, 2, 2)
+    along = ends[:, 1] - ends[:, 0]
+    normal = np.column_stack((-along[:, 1], along[:, 0]))
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+
+    def sample(q: np.ndarray) -> np.ndarray:
+        col, row = np.rint(q[..., 0]).astype(np.int64), np.rint(q[..., 1]).astype(np.int64)
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        vals = depth[row.clip(0, h - 1), col.clip(0, w - 1)].astype(np.float64)
+        ok = inside & valid_depth_mask(vals, depth_cfg.min_range_m, depth_cfg.max_range_m)
+        return np.where(ok, vals, np.nan)
+
+    win = np.arange(-depth_cfg.window_px, depth_cfg.window_px + 1, dtype=np.float64)
+    vals = sample(px[:, None, :] + win[None, :, None] * normal[:, None, :])
+    tol = np.broadcast_to(np.asarray(tolerance_m, dtype=np.float64), (n,))
+    with np.errstate(invalid="ignore"):
+        through = (np.abs(vals - pts[:, 2, None]) <= tol[:, None]).any(axis=1)
+
+    side_offsets = np.arange(depth_cfg.min_offset_px + 1,
+                             depth_cfg.min_offset_px + depth_cfg.window_px, dtype=np.float64)
+    mid = float(side_offsets.mean())
+    reps, missing = [], np.zeros(n, dtype=bool)
+    for sgn in (1.0, -1.0):
+        q = px[:, None, :] + sgn * side_offsets[None, :, None] * normal[:, None, :]
+        d = _nanmedian(sample(q), axis=1)
+        reps.append(unproject(px + sgn * mid * normal, np.nan_to_num(d), intr))
+        missing |= ~np.isfinite(d)
+    va, vb = reps[0] - pts, reps[1] - pts
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.sum(va * vb, axis=1) / (np.linalg.norm(va, axis=1) * np.linalg.norm(vb, axis=1))
+    edge = ~missing & (cos > -0.97)
+    return through & edge & in_front

@@ -1,0 +1,173 @@
+"""Synthetic scenes: truth consistent with the images, determinism, writers, bad configs."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+
+from stairloc.data.synth.render import render_scene
+from stairloc.data.synth.scene import (
+    SynthConfig,
+    config_from_dict,
+    load_synth_config,
+    sample_scene,
+)
+from stairloc.data.synth.writers import read_pcd
+from stairloc.inference.errors import ConfigError
+from stairloc.inference.frames import read_depth, read_intrinsics
+
+
+@pytest.fixture(scope="module")
+def frames():
+    cfgs = [load_synth_config("indoor"), load_synth_config("outdoor")]
+    out = []
+    for k, (cfg, d) in enumerate([(cfgs[0], "up"), (cfgs[1], "down"), (cfgs[1], "up")]):
+        out.append(render_scene(sample_scene(cfg, 40 + k, direction=d, distance_m=2.0 + k)))
+    return out
+
+
+def test_nosings_project_onto_their_image_segments(frames):
+    for f in frames:
+        K = f.intrinsics.K
+        checked = 0
+        for n in f.truth["stair"]["nosings"]:
+            if n["segment_px"] is None:
+                continue
+            a, b = np.asarray(n["p0_m"]), np.asarray(n["p1_m"])
+            pa, pb = (K @ a)[:2] / a[2], (K @ b)[:2] / b[2]
+            d = (pb - pa) / np.linalg.norm(pb - pa)
+            normal = np.array([-d[1], d[0]])
+            seg = np.asarray(n["segment_px"]).reshape(2, 2)
+            assert np.abs((seg - pa) @ normal).max() <= 0.5       # on the projected line
+            t = (seg - pa) @ d
+            assert t.min() >= -0.5 and t.max() <= np.linalg.norm(pb - pa) + 0.5  # within it
+            checked += 1
+        assert checked >= 1
+
+
+def test_tread_depth_is_the_analytic_distance(frames):
+    # Pixels just above the first nosing's midpoint see the first tread: the horizontal plane at
+    # the nosing's height. Their exact depth is where their ray meets that plane.
+    f = frames[0]                                # indoor, upward flight 2 m ahead
+    cam, s = f.camera, f.truth["stair"]
+    assert s["direction"] == "up"
+    mid = (np.asarray(s["nosings"][0]["p0_m"]) + np.asarray(s["nosings"][0]["p1_m"])) / 2
+    R = cam.world_R_camera
+    mid_w = mid @ R.T + cam.position
+    K = f.intrinsics.K
+    checked = 0
+    for dv in (3, 5, 7):
+        u, v = (int(round(c)) for c in (K @ mid)[:2] / mid[2] - np.array([0.0, dv]))
+        ray_w = R @ np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])
+        t = (mid_w[2] - cam.position[2]) / ray_w[2]          # camera z of the plane hit
+        hit_w = cam.position + t * ray_w
+        if t > 0 and 0 < hit_w[1] - mid_w[1] < 0.9 * s["run_m"]:
+            assert abs(f.depth_exact[v, u] - t) < 1e-5 * t   # float32 storage, no noise
+            checked += 1
+    assert checked >= 2
+
+
+def test_same_seed_same_bytes(tmp_path):
+    args = ["--config", "outdoor", "--n", "2", "--seed", "7"]
+    for d in ("a", "b"):
+        p = subprocess.run([sys.executable, "-m", "stairloc", "synth", *args, "--out",
+                            str(tmp_path / d)], capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr
+    files = sorted(q.relative_to(tmp_path / "a") for q in (tmp_path / "a").rglob("*")
+                   if q.is_file())
+    assert len(files) > 15
+    for rel in files:
+        a, b = (tmp_path / "a" / rel).read_bytes(), (tmp_path / "b" / rel).read_bytes()
+        if rel.name in ("index.json", "data.yaml"):
+            continue                              # they name their own folder
+        assert a == b, rel
+
+
+def test_writers_round_trip(tmp_path):
+    from stairloc.data.synth.writers import DatasetWriter, frame_points
+
+    cfg = load_synth_config("indoor")
+    frame = render_scene(sample_scene(cfg, 3, direction="up", distance_m=2.5))
+    w = DatasetWriter(tmp_path, val_fraction=0.5)
+    w.write(0, frame, 3)
+    w.close({"test": True})
+    depth = read_depth(tmp_path / "depth" / "000000.png")
+    np.testing.assert_allclose(depth, np.round(frame.depth * 1000) / 1000, atol=1e-6)
+    intr = read_intrinsics(tmp_path / "intrinsics.yaml")
+    assert (intr.fx, intr.width, intr.height) == (frame.intrinsics.fx, 640, 480)
+    gt = json.loads((tmp_path / "gt" / "000000.json").read_text())
+    assert gt["stair"]["first_step_m"] == pytest.approx(frame.truth["stair"]["first_step_m"])
+    cam, ground = frame_points(frame)
+    np.testing.assert_allclose(read_pcd(tmp_path / "pcd" / "000000_camera.pcd"), cam,
+                               atol=1e-5)
+    g = read_pcd(tmp_path / "pcd" / "000000_ground.pcd")
+    np.testing.assert_allclose(g, ground, atol=1e-4)
+    floor = g[np.abs(g[:, 2]) < 0.05]
+    assert len(floor) > 1000                      # the floor is at z = 0 in the ground cloud
+    label = (tmp_path / "yolo" / "labels" / "val" / "000000.txt").read_text().split()
+    assert label[0] == "1"                        # stair_up
+    x0, _y0, x1, _y1 = frame.truth["stair"]["bbox_xyxy"]
+    assert float(label[1]) == pytest.approx((x0 + x1) / 2 / 640, abs=1e-5)
+    data = yaml.safe_load((tmp_path / "yolo" / "data.yaml").read_text())
+    assert data["names"] == ["stair_down", "stair_up"] and data["nc"] == 2
+    lines = json.loads((tmp_path / "lines" / "000000.json").read_text())
+    # Every nosing seen in the image is labelled (also those under 10 pixels long).
+    assert len(lines["segments_xyxy"]) >= frame.truth["stair"]["n_visible_nosings"] > 0
+
+
+@pytest.mark.parametrize("field,value,message", [
+    ("rise_m", [-0.1, 0.2], "rise_m: expected positive values"),
+    ("steps", [0, 5], "steps: expected [low, high] with 1 <= low"),
+    ("stair_materials", ["marble"], "unknown material 'marble'"),
+    ("intrinsics", {"fx": 382, "fy": 382, "cx": 900, "cy": 240, "width": 640, "height": 480},
+     "intrinsics: principal point"),
+    ("direction", ["sideways"], "direction: expected 'up' and/or 'down'"),
+    ("colour", 3, "colour: unknown field"),
+])
+def test_bad_config_names_the_field(field, value, message):
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("(", r"\(")):
+        config_from_dict({field: value}, "cfg.yaml")
+
+
+def test_camera_inside_geometry_is_refused():
+    with pytest.raises(ConfigError, match=r"camera: .* inside the scene geometry"):
+        sample_scene(SynthConfig(steps=(12, 12), boxes=(0, 0), posts=(0, 0),
+                                 person_probability=0.0), 0, direction="up", distance_m=-1.5,
+                     lateral_m=0.0)
+
+
+def test_synth_cli_bad_config_writes_nothing(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("rise_m: [-1, 0.2]\n")
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "stairloc", "synth", "--config", str(bad), "--out",
+                        str(out), "--n", "1"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "rise_m" in p.stderr and "Traceback" not in p.stderr
+    assert not out.exists()
+
+
+def test_quick_benchmark_json_has_every_field(tmp_path):
+    from stairloc.benchmarks.localization import BenchSpec, bench_localization
+    from stairloc.inference.pipeline import Pipeline
+
+    out = tmp_path / "bench.json"
+    _record, table = bench_localization(
+        Pipeline(), BenchSpec(frames=1, quick=True, gt_roi=True, no_stair_frames=1), out,
+        {"lines": "lsd"})
+    data = json.loads(out.read_text())
+    assert len(data["configs"]) == 4 and {c["name"] for c in data["configs"]} == {"3m-front",
+                                                                                "5m-left"}
+    keys = {"name", "scene", "direction", "camera", "frames", "detection_rate",
+            "direction_accuracy", "mean_point", "first_step", "yaw_err_mean_deg",
+            "yaw_err_std_deg", "rise_err_mean_m", "run_err_mean_m", "width_err_mean_m",
+            "ms_per_frame"}
+    for c in data["configs"]:
+        assert keys <= set(c)
+        assert set(c["mean_point"]) == {"err_mean_m", "err_std_m"}
+        assert 0.0 <= c["detection_rate"] <= 1.0 and c["frames"] == 1
+    assert {"false_positive_rate", "models", "version"} <= set(data)
+    assert out.with_suffix(".png").is_file() and out.with_suffix(".md").is_file()
+    assert "| 3m-front |" in table
