@@ -204,6 +204,16 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_synth(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.render import bench_render
+
+    if args.frames <= 0:
+        raise InputError(f"--frames: expected a positive number, got {args.frames}")
+    _, table = bench_render(tuple(args.configs.split(",")), args.frames, args.seed, args.json)
+    print(table)
+    return 0
+
+
 def _add_frame_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera-height", type=float, default=None, metavar="H",
                    help="camera height above the floor under it, metres (enables height_m)")
@@ -286,6 +296,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", default=None, metavar="OUT.json",
                    help="write the record here (and OUT.md, OUT.png beside it)")
     q.set_defaults(func=cmd_bench_localization)
+    q = bench.add_parser("synth", help="renderer speed (frames/s at the configs' size)")
+    q.add_argument("--configs", default="indoor,outdoor", metavar="NAME,...")
+    q.add_argument("--frames", type=int, default=20)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--json", default=None, metavar="OUT.json")
+    q.set_defaults(func=cmd_bench_synth)
 
     p = sub.add_parser("export", help="export models to ONNX (needs the [train] extra)")
     ex = p.add_subparsers(dest="what", required=True, metavar="WHAT")
