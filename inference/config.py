@@ -13,12 +13,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from stairloc.inference.errors import ConfigError
 from stairloc.inference.geometry.depth import DepthSamplingConfig
 from stairloc.inference.geometry.stair import StairGeometryConfig
 from stairloc.inference.lines.mlsd import MLSDDecodeConfig
+from stairloc.inference.yamlfile import read_yaml_mapping
 
 
 @dataclass(frozen=True)
@@ -155,12 +154,7 @@ def default_config_path() -> Path:
 def load_config(path: str | Path | None = None) -> PipelineConfig:
     """Read a pipeline YAML (the packaged default when ``path`` is None) and validate it."""
     path = Path(path) if path is not None else default_config_path()
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such file (expected a pipeline config YAML)")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    data = read_yaml_mapping(path, "a pipeline config", ConfigError)
     try:
         return _build(PipelineConfig, data, "").validate()
     except ConfigError as exc:

@@ -22,11 +22,11 @@ from typing import Any
 
 import cv2
 import numpy as np
-import yaml
 
 from stairloc.inference.errors import InputError
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import quaternion_to_matrix
+from stairloc.inference.yamlfile import read_yaml_mapping
 
 
 def read_rgb(path: str | Path) -> np.ndarray:
@@ -77,15 +77,7 @@ def read_depth(path: str | Path, depth_scale: float = 0.001) -> np.ndarray:
 
 
 def _load_yaml(path: Path, what: str) -> dict[str, Any]:
-    if not path.is_file():
-        raise InputError(f"{path}: no such file (expected {what} YAML)")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a mapping of {what} fields")
-    return data
+    return read_yaml_mapping(path, what, InputError)
 
 
 def _numbers(path: Path, field: str, value: Any, n: int | None = None) -> list[float]:

@@ -16,13 +16,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from stairloc.data.synth.raycast import Box, BoxGroup, all_boxes, box_corners
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.textures import MATERIALS
 from stairloc.inference.errors import ConfigError
 from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.yamlfile import read_yaml_mapping
 
 Range = tuple[float, float]
 
@@ -302,13 +302,7 @@ def find_synth_config(spec: str | Path) -> Path:
 def load_synth_config(path: str | Path) -> SynthConfig:
     """Read and validate a synth YAML (a path, or a packaged name: 'indoor', 'outdoor')."""
     path = find_synth_config(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such file (expected a synth config YAML)")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return config_from_dict(data, str(path))
+    return config_from_dict(read_yaml_mapping(path, "a synth config", ConfigError), str(path))
 
 
 # --------------------------------------------------------------------------------- drawing

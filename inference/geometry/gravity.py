@@ -16,30 +16,23 @@ import numpy as np
 from stairloc.inference.errors import InputError
 
 
-def _unit(v: np.ndarray, what: str) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64).reshape(3)
-    n = float(np.linalg.norm(v))
-    if not np.all(np.isfinite(v)) or n < 1e-9:
-        raise InputError(f"{what}: expected a finite, non-zero 3-vector, got {v.tolist()}")
+def _unit(v: np.ndarray, what: str, size: int = 3) -> np.ndarray:
+    """``v`` scaled to unit length; an InputError naming ``what`` if it cannot be."""
+    v = np.asarray(v, dtype=np.float64).reshape(-1)
+    n = float(np.linalg.norm(v)) if v.size == size else 0.0
+    if v.size != size or not np.all(np.isfinite(v)) or n < 1e-9:
+        raise InputError(f"{what}: expected a finite, non-zero {size}-vector, got {v.tolist()}")
     return v / n
 
 
 def quaternion_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion (x, y, z, w); the quaternion is normalised first."""
-    x, y, z, w = _unit_quaternion(q_xyzw)
+    x, y, z, w = _unit(q_xyzw, "quaternion (x y z w)", 4)
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
     ])
-
-
-def _unit_quaternion(q: np.ndarray) -> np.ndarray:
-    q = np.asarray(q, dtype=np.float64).reshape(4)
-    n = float(np.linalg.norm(q))
-    if not np.all(np.isfinite(q)) or n < 1e-9:
-        raise InputError(f"quaternion: expected 4 finite values x y z w, got {q.tolist()}")
-    return q / n
 
 
 def matrix_to_quaternion(R: np.ndarray) -> np.ndarray:
