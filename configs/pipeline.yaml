@@ -10,6 +10,7 @@ depth:                      # depth read along each segment
   jump_abs_m: 0.04          # a depth jump across the edge is at least this ...
   jump_rel: 0.03            # ... or this fraction of the depth (or 4 sigma of the noise)
   noise_z2: 0.0022          # depth noise sigma = noise_z2 * z^2 (D455 at 640x480: 0.08 px, 95 mm)
+  snap_px: 3                # samples move up to this far across a segment onto the depth edge
 
 lines:
   backend: lsd              # 'lsd' (OpenCV, no weights) or the path of an M-LSD ONNX model
@@ -50,7 +51,8 @@ geometry:
   brink_min_fraction: 0.25  # of those that need a depth (or, below, count as unseen)
   brink_unseen_is_drop: true  # no depth within range beyond a brink bounds the drop from below
   endpoint_sigma_px: 1.5    # 1-sigma pixel error of a segment end (for width errors)
-  max_extension_m: 1.0      # a nosing grows past its detected ends while depth shows it
+  max_extension_m: 1.0      # a nosing grows past its detected ends while depth shows it ...
+  extension_max_gap_px: 8   # ... bridging gaps up to this many pixels (a railing post)
   complete_max_steps: 20    # nosings the step model predicts beyond the last one, sought in depth
   complete_min_support: 0.5 # share of a predicted nosing's samples that must show an edge
 

@@ -21,12 +21,14 @@ def test_near_side_is_taken_at_a_depth_edge():
 def test_flying_pixels_and_holes_do_not_move_the_depth():
     rng = np.random.default_rng(0)
     d = _edge_image()
-    d[99:101] = rng.uniform(2.0, 2.3, (2, 300))          # flying pixels across the edge
+    # Flying pixels: the two rows at the edge, each pixel with probability 1/2.
+    fly = rng.random((2, 300)) < 0.5
+    d[99:101] = np.where(fly, rng.uniform(2.0, 2.3, (2, 300)), d[99:101])
     holes = rng.random(d.shape) < 0.3
     d[holes] = 0.0
     d[5:20, :] = np.nan                                   # and NaN, far from the edge
     _, z = sample_segment_depth(d, np.array([20.0, 100.0, 280.0, 100.0]))
-    assert len(z) > 200
+    assert len(z) > 0.6 * 261                      # 30% holes: most samples still measured
     assert np.median(np.abs(z - 2.0)) < 0.005
     assert np.percentile(np.abs(z - 2.0), 95) < 0.03     # the far side is never taken
 
@@ -56,9 +58,11 @@ def test_crease_takes_the_surface_facing_the_camera():
 
 
 def test_grazing_near_side_is_extrapolated_to_a_brink():
-    # A brink: the grazing floor ends at row 100, the far side is 3 m farther. The nearest
-    # floor pixel used is 2 rows away (7 cm nearer); the extrapolation recovers the edge.
+    # A brink: the grazing floor ends between rows 99 and 100 (v = 99.5), the far side is 3 m
+    # farther. The segment is given a pixel off, on row 101; the samples move onto the depth
+    # edge and the floor is extrapolated to it: 1 / (0.25 - 0.5 * 0.002) m.
     d = _grazing_floor()
     d[:100] = 7.0
-    _, z = sample_segment_depth(d, np.array([20.0, 100.0, 280.0, 100.0]))
-    np.testing.assert_allclose(z, 4.0, rtol=3e-3)
+    px, z = sample_segment_depth(d, np.array([20.0, 101.0, 280.0, 101.0]))
+    np.testing.assert_allclose(px[:, 1], 99.5)
+    np.testing.assert_allclose(z, 1.0 / 0.249, rtol=1e-3)

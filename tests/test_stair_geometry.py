@@ -96,7 +96,7 @@ def _corrupt(depth, seed=0):
     rng = np.random.default_rng(seed)
     d = depth.astype(np.float64).copy()
     up = np.roll(d, 1, axis=0)
-    edge = np.abs(d - up) > 0.1
+    edge = (np.abs(d - up) > 0.1) & (d > 0) & (up > 0)        # no return does not blend
     t = rng.uniform(0, 1, d.shape)
     d = np.where(edge, t * d + (1 - t) * up, d)              # flying pixels between surfaces
     noise = 0.08 / (382.0 * 0.095) * d**2                      # 0.08 px disparity error

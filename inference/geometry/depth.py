@@ -37,6 +37,8 @@ class DepthSamplingConfig:
     #: The sensor's depth noise: sigma(z) = noise_z2 * z^2 (1/m). Stereo cameras: the disparity
     #: error over focal length times baseline; 0.0022 is a D455 at 640x480 (0.08 px, 95 mm).
     noise_z2: float = 0.0022
+    #: Samples move up to this many pixels across the segment onto the depth edge (0: off).
+    snap_px: int = 3
 
     def sigma(self, z: np.ndarray | float) -> np.ndarray | float:
         """1-sigma depth noise (metres) at depth z (metres)."""
@@ -105,6 +107,49 @@ def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int, noise
     return edge, np.abs(slope), partial
 
 
+def _edge_offset(depth: np.ndarray, valid: np.ndarray, pts: np.ndarray, normal: np.ndarray,
+                 cfg: DepthSamplingConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Where, along the normal and within ``snap_px`` of each sample, the depth jumps.
+
+    A line detector places an edge to a pixel or two; on a floor seen at a grazing angle (a
+    brink) one pixel is several centimetres of depth. So where the depth across the sample
+    jumps, the sample moves to the middle of the largest jump (between the two pixels); where it
+    does not (a crease), it stays. Returns the offsets in pixels (n,) and on which side the
+    nearer surface lies (n,): +1 along the normal, -1 against it, 0 where there is no jump.
+    """
+    h, w = depth.shape
+    o = np.arange(-cfg.snap_px, cfg.snap_px + 1, dtype=np.float64)
+    q = pts[:, None, :] + o[None, :, None] * normal[:, None, :]
+    col, row = np.rint(q[..., 0]).astype(np.int64), np.rint(q[..., 1]).astype(np.int64)
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    col, row = np.clip(col, 0, w - 1), np.clip(row, 0, h - 1)
+    d = np.where(inside & valid[row, col], depth[row, col], np.nan).astype(np.float64)
+    step = np.abs(np.diff(d, axis=1))
+    step = np.where(np.isfinite(step), step, -1.0)
+    k = np.argmax(step, axis=1)
+    big = step[np.arange(len(k)), k]
+    near = np.fmin(d[np.arange(len(k)), k], d[np.arange(len(k)), k + 1])
+    with np.errstate(invalid="ignore"):
+        jump = big > np.maximum(np.maximum(cfg.jump_abs_m, cfg.jump_rel * near),
+                                4 * cfg.sigma(near))
+    rows = np.arange(len(k))
+    near_side = np.where(d[rows, k + 1] < d[rows, k], 1, -1)
+    # The jump may be from the far surface to a flying pixel: the edge is where the near surface
+    # itself ends, the first pixel (walking from the jump towards the near side) nearer than
+    # half-way between the two sides' depths.
+    idx = np.arange(len(o))[None, :]
+    on_near = np.where(near_side[:, None] > 0, idx > k[:, None], idx <= k[:, None])
+    near_level = _nanmedian(np.where(on_near, d, np.nan), axis=1)
+    far_level = _nanmedian(np.where(on_near, np.nan, d), axis=1)
+    with np.errstate(invalid="ignore"):
+        level = on_near & (d < 0.5 * (near_level + far_level)[:, None])
+    first = np.where(near_side > 0, np.argmax(level, axis=1),
+                     len(o) - 1 - np.argmax(level[:, ::-1], axis=1))
+    edge = np.where(near_side > 0, o[first] - 0.5, o[first] + 0.5)
+    found = jump & level.any(axis=1)
+    return np.where(found, edge, 0.0), np.where(found, near_side, 0)
+
+
 def sample_segment_depth(depth: np.ndarray, segment: np.ndarray,
                          cfg: DepthSamplingConfig = DepthSamplingConfig()
                          ) -> tuple[np.ndarray, np.ndarray]:
@@ -136,6 +181,10 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
     normal = np.repeat(normals, counts, axis=0)
     offsets = np.arange(cfg.min_offset_px, cfg.min_offset_px + cfg.window_px, dtype=np.float64)
     valid = valid_depth_mask(depth, cfg.min_range_m, cfg.max_range_m)
+    near_side = np.zeros(len(pts), dtype=int)
+    if cfg.snap_px > 0:
+        shift, near_side = _edge_offset(depth, valid, pts, normal, cfg)
+        pts = pts + shift[:, None] * normal
 
     sides = []
     for sign in (1.0, -1.0):
@@ -157,6 +206,9 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
     flatter = np.where(np.isfinite(flatter), flatter, near)
     with np.errstate(invalid="ignore"):
         out = np.where(np.abs(da - db) > jump, near, flatter)
+        # Where the jump was seen, the edge belongs to the surface on its near side: that side's
+        # value or nothing (never the far side's because the near one is a hole).
+        out = np.where(near_side > 0, da, np.where(near_side < 0, db, out))
         # One side measured, the other only glimpsed: if the glimpse is nearer, the measured side
         # may be the background; the sample is undecided and dropped.
         glimpse = np.fmin(pa, pb)

@@ -65,6 +65,8 @@ class StairGeometryConfig:
     endpoint_sigma_px: float = 1.5
     #: How far (metres) a nosing may be grown past its detected ends where depth still shows it.
     max_extension_m: float = 1.0
+    #: Unsupported pixels in a row that end the growth of a nosing.
+    extension_max_gap_px: int = 8
     #: Beyond a brink, no depth within range counts as "lower than the ray at maximum range".
     brink_unseen_is_drop: bool = True
     #: Nosings the step model predicts past the last detected one that are looked for in depth.
@@ -200,8 +202,9 @@ def _extend_by_depth(nosing: Nosing, depth: np.ndarray, intr: Intrinsics,
     """Grow a nosing's 3D extent along its line while the depth image still shows its edge.
 
     Line detectors often stop short of an edge's ends where contrast fades; the depth does not.
-    From each end, step along the 3D line by one pixel's worth; three steps in a row without
-    :func:`~stairloc.inference.geometry.edges.edge_support` end the growth.
+    From each end, step along the 3D line by one pixel's worth; ``extension_max_gap_px`` steps
+    in a row without :func:`~stairloc.inference.geometry.edges.edge_support` end the growth
+    (a gap that short, say behind a railing post, is bridged).
     """
     line = nosing.line
     step = max(float(line.midpoint[2]) / intr.fx, 1e-3)       # metres per pixel at the nosing
@@ -214,9 +217,10 @@ def _extend_by_depth(nosing: Nosing, depth: np.ndarray, intr: Intrinsics,
         pts = line.centroid + t[:, None] * line.direction
         supported = edge_support(pts, line.direction, depth, intr,
                                  _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
-        misses = np.convolve(~supported, np.ones(3, dtype=int), mode="full")[:len(supported)]
-        stop = np.flatnonzero(misses >= 3)
-        n_ok = (stop[0] - 2) if len(stop) else len(supported)
+        gap = cfg.extension_max_gap_px
+        misses = np.convolve(~supported, np.ones(gap, dtype=int), mode="full")[:len(supported)]
+        stop = np.flatnonzero(misses >= gap)
+        n_ok = (stop[0] - gap + 1) if len(stop) else len(supported)
         good = np.flatnonzero(supported[:max(n_ok, 0)])
         if len(good):
             ends[side] = float(t[good[-1]])
