@@ -57,12 +57,21 @@ def test_crease_takes_the_surface_facing_the_camera():
     np.testing.assert_allclose(z, 4.0, rtol=1e-4)
 
 
+def test_grazing_near_side_is_extrapolated_to_a_brink_without_snapping():
+    # Without snapping the segment's own row is taken as the edge: the floor's depth there.
+    d = _grazing_floor()
+    d[:100] = 7.0
+    _, z = sample_segment_depth(d, np.array([20.0, 100.0, 280.0, 100.0]))
+    np.testing.assert_allclose(z, 4.0, rtol=3e-3)
+
+
 def test_grazing_near_side_is_extrapolated_to_a_brink():
     # A brink: the grazing floor ends between rows 99 and 100 (v = 99.5), the far side is 3 m
     # farther. The segment is given a pixel off, on row 101; the samples move onto the depth
     # edge and the floor is extrapolated to it: 1 / (0.25 - 0.5 * 0.002) m.
     d = _grazing_floor()
     d[:100] = 7.0
-    px, z = sample_segment_depth(d, np.array([20.0, 101.0, 280.0, 101.0]))
+    px, z = sample_segment_depth(d, np.array([20.0, 101.0, 280.0, 101.0]),
+                                 DepthSamplingConfig(snap_px=3))
     np.testing.assert_allclose(px[:, 1], 99.5)
     np.testing.assert_allclose(z, 1.0 / 0.249, rtol=1e-3)

@@ -38,7 +38,9 @@ class DepthSamplingConfig:
     #: error over focal length times baseline; 0.0022 is a D455 at 640x480 (0.08 px, 95 mm).
     noise_z2: float = 0.0022
     #: Samples move up to this many pixels across the segment onto the depth edge (0: off).
-    snap_px: int = 3
+    #: Off by default: it helps brinks seen far and level (a pixel of line offset is centimetres
+    #: of depth there) but moved samples off nosings of yawed flights in the benchmark.
+    snap_px: int = 0
 
     def sigma(self, z: np.ndarray | float) -> np.ndarray | float:
         """1-sigma depth noise (metres) at depth z (metres)."""
@@ -129,9 +131,15 @@ def _edge_offset(depth: np.ndarray, valid: np.ndarray, pts: np.ndarray, normal: 
     k = np.argmax(step, axis=1)
     big = step[np.arange(len(k)), k]
     near = np.fmin(d[np.arange(len(k)), k], d[np.arange(len(k)), k + 1])
+    # A discontinuity stands out from the surface's own pixel-to-pixel change: a tread seen at
+    # a grazing angle changes by centimetres per pixel everywhere, which is no edge.
+    others = np.where(np.arange(step.shape[1])[None, :] == k[:, None], np.nan,
+                      np.where(step >= 0, step, np.nan))
+    typical = _nanmedian(others, axis=1)
     with np.errstate(invalid="ignore"):
-        jump = big > np.maximum(np.maximum(cfg.jump_abs_m, cfg.jump_rel * near),
-                                4 * cfg.sigma(near))
+        jump = ((big > np.maximum(np.maximum(cfg.jump_abs_m, cfg.jump_rel * near),
+                                  4 * cfg.sigma(near)))
+                & ~(big <= 3.0 * typical))
     rows = np.arange(len(k))
     near_side = np.where(d[rows, k + 1] < d[rows, k], 1, -1)
     # The jump may be from the far surface to a flying pixel: the edge is where the near surface
