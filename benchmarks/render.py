@@ -22,7 +22,7 @@ def bench_render(configs: tuple[str, ...], frames: int, seed: int = 0,
     runs = []
     for name in configs:
         cfg = load_synth_config(name)
-        render_scene(sample_scene(cfg, seed - 1))                     # warm-up (imports, caches)
+        render_scene(sample_scene(cfg, seed + frames))                # warm-up (imports, caches)
         draw, render = [], []
         for k in range(frames):
             t0 = time.perf_counter()

@@ -132,6 +132,11 @@ def test_bad_config_names_the_field(field, value, message):
         config_from_dict({field: value}, "cfg.yaml")
 
 
+def test_negative_seed_is_refused():
+    with pytest.raises(ConfigError, match="seed: expected a non-negative"):
+        sample_scene(SynthConfig(), -1)
+
+
 def test_camera_inside_geometry_is_refused():
     with pytest.raises(ConfigError, match=r"camera: .* inside the scene geometry"):
         sample_scene(SynthConfig(steps=(12, 12), boxes=(0, 0), posts=(0, 0),

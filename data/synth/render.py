@@ -73,16 +73,21 @@ def _shade(scene: Scene, hits, light: Light, dirs_w: np.ndarray) -> tuple[np.nda
     pts = hits.point.reshape(-1, 3)
     nrm = hits.normal.reshape(-1, 3)
     boxes = all_boxes(list(scene.groups))
-    surface = np.array([b.surface for _, b in boxes] + [scene.floor_surface, "none"])
+    # Surfaces as small integers (string arrays are slow to index and to unique).
+    names_all = [b.surface for _, b in boxes] + [scene.floor_surface, "none"]
+    kinds = sorted(set(names_all))
+    code = np.array([kinds.index(n) for n in names_all], dtype=np.int16)
     sid = np.where(ids >= 0, ids, np.where(ids == FLOOR_PLANE, len(boxes), len(boxes) + 1))
-    names = surface[sid]
+    pix = code[sid]
     albedo = np.zeros((len(ids), 3))
     shiny = np.zeros(len(ids), dtype=bool)
-    for k, name in enumerate(np.unique(names)):
+    for k, name in enumerate(kinds):
         if name == "none":
             continue
-        m = names == name
-        mat = MATERIALS[str(name)]
+        m = pix == k
+        if not m.any():
+            continue
+        mat = MATERIALS[name]
         albedo[m] = shade_albedo(mat, pts[m], nrm[m], scene.seed * 31 + k, dirt=scene.dirt)
         shiny[m] = mat.shiny
     view = -dirs_w / np.linalg.norm(dirs_w, axis=1, keepdims=True)

@@ -416,6 +416,8 @@ def sample_scene(cfg: SynthConfig, seed: int, direction: str | None = None,
     ``distance_m`` is the first nosing's distance along the camera's z, ``lateral_m`` the
     staircase centre's offset along the camera's x (metres).
     """
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed: expected a non-negative whole number, got {seed!r}")
     rng = np.random.default_rng(seed)
     intr = cfg.camera_intrinsics
     pitch = _u(rng, cfg.pitch_deg) if pitch_deg is None else pitch_deg

@@ -62,12 +62,13 @@ def colour_camera(linear: np.ndarray, exposure: float, blur_sigma: float, noise_
                   vignetting: float, rng: np.random.Generator) -> np.ndarray:
     """Linear radiance (H, W, 3) -> RGB uint8 through exposure, vignetting, blur, noise, gamma."""
     h, w = linear.shape[:2]
-    img = linear * exposure
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    r2 = ((u - w / 2) / (w / 2)) ** 2 + ((v - h / 2) / (h / 2)) ** 2
-    img = img * (1.0 - vignetting * np.clip(r2 / 2.0, 0, 1))[..., None]
+    img = (linear * exposure).astype(np.float32)
+    u = ((np.arange(w, dtype=np.float32) - w / 2) / (w / 2)) ** 2
+    v = ((np.arange(h, dtype=np.float32) - h / 2) / (h / 2)) ** 2
+    r2 = v[:, None] + u[None, :]
+    img *= (1.0 - vignetting * np.clip(r2 / 2.0, 0, 1))[..., None]
     if blur_sigma > 0.05:
         img = cv2.GaussianBlur(img, (0, 0), blur_sigma)
-    img = np.clip(img, 0.0, 1.0) ** (1 / 2.2)
-    img = img + rng.normal(0.0, noise_sigma, img.shape)
+    img = np.clip(img, 0.0, 1.0) ** np.float32(1 / 2.2)
+    img += np.float32(noise_sigma) * rng.standard_normal(img.shape, dtype=np.float32)
     return (np.clip(img, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
