@@ -112,10 +112,16 @@ def cmd_lines(args: argparse.Namespace) -> int:
 
 
 def _needs_torch() -> None:
+    """Commands that train or export need the [train] extra; say so instead of a traceback.
+    (Only looked up, never imported here: inference/ stays torch-free.)"""
+    import importlib.util
+
     try:
-        import torch  # noqa: F401
-    except ImportError:
-        raise StairlocError("this command needs torch: pip install 'stairloc[train]'") from None
+        found = importlib.util.find_spec("torch") is not None
+    except (ImportError, ValueError):
+        found = False
+    if not found:
+        raise StairlocError("this command needs torch: pip install 'stairloc[train]'")
 
 
 def cmd_export_mlsd(args: argparse.Namespace) -> int:

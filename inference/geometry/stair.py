@@ -115,7 +115,6 @@ class GeometryResult:
     estimate: StairEstimate | None
     reason: str | None
     kept_segments: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
-    nosing_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     #: How many segments survived each stage (for debugging a frame).
     counts: dict[str, int] = field(default_factory=dict)
 
@@ -145,8 +144,7 @@ def _segment_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
             dropped["depth"] += 1
             continue
         pts = unproject(px, d, intr)
-        z = float(np.median(d))
-        thr = max(cfg.line_outlier_m, cfg.line_outlier_rel * z, 3 * float(depth_cfg.sigma(z)))
+        thr = float(_line_tolerance(np.median(d), cfg, depth_cfg))
         fit, inl = fit_line_robust(pts, thr)
         if inl.sum() < max(cfg.min_points_per_segment, 0.5 * len(pts)):
             dropped["not_straight"] += 1
@@ -545,4 +543,4 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     )
     kept = np.array(sorted(k for n in chain for k in n.segment_ids), dtype=int)
     counts["step_model"] = len(chain)
-    return GeometryResult(estimate, None, kept, pts, counts)
+    return GeometryResult(estimate, None, kept, counts)
