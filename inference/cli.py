@@ -29,9 +29,15 @@ def _frame_from_args(args: argparse.Namespace):
         ground_frame_from_gravity,
     )
 
+    given = [n for n, v in (("--gravity", args.gravity), ("--extrinsics", args.extrinsics),
+                            ("--imu", args.imu)) if v]
+    if len(given) > 1:
+        raise InputError(f"{' and '.join(given)} all set the gravity: give one")
+    if args.imu:
+        from stairloc.inference.geometry.gravity import ground_frame_from_imu
+
+        return ground_frame_from_imu(parse_vector(args.imu, 4, "--imu"), args.camera_height)
     if args.extrinsics:
-        if args.gravity:
-            raise InputError("--gravity and --extrinsics both set the gravity: give one")
         T, base_height = read_extrinsics(args.extrinsics)
         frame = ground_frame_from_extrinsics(T, base_height)
         if args.camera_height is not None:
@@ -224,9 +230,13 @@ def _add_frame_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera-height", type=float, default=None, metavar="H",
                    help="camera height above the floor under it, metres (enables height_m)")
     p.add_argument("--gravity", default=None, metavar="GX,GY,GZ",
-                   help="gravity (down) in the camera frame; default 0,1,0 (camera +y)")
+                   help="gravity (down) in the camera frame; default 0,1,0 (camera +y); write "
+                        "--gravity=-0.1,0.99,0 when the first value is negative")
     p.add_argument("--extrinsics", default=None, metavar="BASE_FROM_CAMERA.yaml",
                    help="camera pose in the robot base frame (z up): gives gravity and height")
+    p.add_argument("--imu", default=None, metavar="QX,QY,QZ,QW",
+                   help="camera orientation world_R_camera (world z up) from an IMU or SLAM; "
+                        "write --imu=-0.1,... when the first value is negative")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -124,6 +124,7 @@ def _bad(args, folder):
     ({"--roi": "a,b"}, "--roi: expected x0,y0,x1,y1"),
     ({"--lines": "NOTONNX"}, "cannot be loaded as an M-LSD ONNX model"),
     ({"--gravity": "0,0,0"}, "gravity: expected a finite, non-zero 3-vector"),
+    ({"--imu": "0,0,0,0"}, "quaternion (x y z w): expected a finite, non-zero 4-vector"),
     ({"--depth-scale": "-1"}, "--depth-scale: expected a positive number"),
 ])
 def test_bad_input_gives_one_line_and_exit_2(frame_files, tmp_path, change, message):
@@ -182,8 +183,10 @@ def test_pitched_camera_with_gravity_or_extrinsics(tmp_path):
               str(tmp_path / "depth.png"), "--intrinsics", str(tmp_path / "cam.yaml")]
     g = ",".join(f"{v:.9f}" for v in f.gravity_camera)
     records = []
-    for extra in (["--gravity", g, "--camera-height", "0.6"],
-                  ["--extrinsics", str(tmp_path / "ext.yaml")]):
+    q_world_cam = ",".join(f"{v:.12f}" for v in matrix_to_quaternion(cam.world_R_camera))
+    for extra in ([f"--gravity={g}", "--camera-height", "0.6"],
+                  ["--extrinsics", str(tmp_path / "ext.yaml")],
+                  [f"--imu={q_world_cam}", "--camera-height", "0.6"]):
         out = tmp_path / "out.json"
         assert main([*common, *extra, "--json", str(out)]) == 0
         records.append(json.loads(out.read_text()))
@@ -191,4 +194,7 @@ def test_pitched_camera_with_gravity_or_extrinsics(tmp_path):
         assert rec["detected"] and rec["direction"] == "up"
         assert abs(rec["height_m"] - 0.17) < 0.01
         assert abs(rec["rise_m"] - 0.17) < 0.005 and abs(rec["yaw_deg"]) < 0.5
-    np.testing.assert_allclose(records[0]["first_step_m"], records[1]["first_step_m"], atol=1e-4)
+    for rec in records[1:]:
+        np.testing.assert_allclose(rec["first_step_m"], records[0]["first_step_m"], atol=1e-4)
+    code, _, err = _run(*common, f"--gravity={g}", f"--imu={q_world_cam}")
+    assert code == 2 and "--gravity and --imu all set the gravity" in err
