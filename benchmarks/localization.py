@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import itertools
 import logging
-import math
 import platform
 import time
 from dataclasses import dataclass, replace
@@ -30,7 +29,8 @@ from stairloc.data.synth.render import Frame, render_scene
 from stairloc.data.synth.scene import SynthConfig, load_synth_config, sample_scene
 from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
-from stairloc.inference.pipeline import Pipeline
+from stairloc.inference.pipeline import Pipeline, box_to_roi
+from stairloc.inference.visualize import encode_png
 
 log = logging.getLogger(__name__)
 
@@ -68,12 +68,7 @@ def _roi_from_truth(frame: Frame, margin: float = 0.05) -> tuple[int, int, int, 
     s = frame.truth["stair"]
     if not s or not s["bbox_xyxy"]:
         return None
-    x0, y0, x1, y1 = s["bbox_xyxy"]
-    mx, my = margin * (x1 - x0), margin * (y1 - y0)
-    w, h = frame.intrinsics.width, frame.intrinsics.height
-    roi = (max(0, math.floor(x0 - mx)), max(0, math.floor(y0 - my)),
-           min(w, math.ceil(x1 + mx)), min(h, math.ceil(y1 + my)))
-    return roi if roi[2] > roi[0] and roi[3] > roi[1] else None
+    return box_to_roi(s["bbox_xyxy"], margin, frame.intrinsics.width, frame.intrinsics.height)
 
 
 def score_frame(pipeline: Pipeline, frame: Frame, gt_roi: bool) -> FrameScore:
@@ -273,8 +268,7 @@ def plot_error_vs_distance(record: dict[str, Any], path: str | Path) -> Path:
             cv2.circle(img, to_px(*p), 4, col, -1, cv2.LINE_AA)
         cv2.putText(img, label, (w - m - 170, m + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.4, col, 1,
                     cv2.LINE_AA)
-    _ok, buf = cv2.imencode(".png", img)
-    return write_bytes_atomic(path, buf.tobytes())
+    return write_bytes_atomic(path, encode_png(img))
 
 
 def bench_localization(pipeline: Pipeline, spec: BenchSpec, json_out: str | Path | None,

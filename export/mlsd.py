@@ -34,9 +34,6 @@ class MLSDExportReport:
     segments_onnx: int
     max_endpoint_diff_px: float
 
-    def as_dict(self) -> dict:
-        return {k: (str(v) if isinstance(v, Path) else v) for k, v in self.__dict__.items()}
-
 
 def _stripes(size: int) -> np.ndarray:
     """A deterministic RGB picture of slanted bands with noise (a stair-like test pattern).

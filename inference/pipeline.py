@@ -48,6 +48,17 @@ def make_line_detector(spec: str, config: PipelineConfig,
                            f"got {spec!r}")
 
 
+def box_to_roi(xyxy, margin: float, width: int, height: int
+               ) -> tuple[int, int, int, int] | None:
+    """A box [x0, y0, x1, y1] (pixels) widened by ``margin`` of its size on each side, rounded
+    outwards and clipped to the image: an ROI (x1, y1 exclusive), or None if empty."""
+    x0, y0, x1, y1 = (float(v) for v in xyxy)
+    mx, my = margin * (x1 - x0), margin * (y1 - y0)
+    roi = (max(0, math.floor(x0 - mx)), max(0, math.floor(y0 - my)),
+           min(width, math.ceil(x1 + mx)), min(height, math.ceil(y1 + my)))
+    return roi if roi[2] > roi[0] and roi[3] > roi[1] else None
+
+
 def merge_segments(segments: Segments, cfg: LinesConfig) -> Segments:
     """Join collinear pieces (score: the best piece's), then drop segments that are too short."""
     if cfg.merge and len(segments) > 1:
@@ -155,20 +166,14 @@ class Pipeline:
         if len(dets) == 0:
             return None, None
         best = int(np.argmax(dets.conf))
-        x0, y0, x1, y1 = dets.xyxy[best]
-        m = self.config.detector.roi_margin
         h, w = rgb.shape[:2]
-        mx, my = m * (x1 - x0), m * (y1 - y0)
-        roi = (max(0, math.floor(x0 - mx)), max(0, math.floor(y0 - my)),
-               min(w, math.ceil(x1 + mx)), min(h, math.ceil(y1 + my)))
+        roi = box_to_roi(dets.xyxy[best], self.config.detector.roi_margin, w, h)
         name = self.detector.names[int(dets.cls[best])]
         info: dict[str, Any] = {"box_xyxy": [float(v) for v in dets.xyxy[best]],
                                 "conf": float(dets.conf[best]), "class": name}
         for word, direction in _DIRECTION_WORDS.items():
             if word in name.lower():
                 info["direction_from_image"] = direction
-        if roi[2] <= roi[0] or roi[3] <= roi[1]:
-            return None, info
         return roi, info
 
     def localize(self, rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,

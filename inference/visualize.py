@@ -59,6 +59,7 @@ def draw_overlay(rgb: np.ndarray, result, intr: Intrinsics) -> np.ndarray:
 
 
 def encode_png(bgr: np.ndarray) -> bytes:
+    """PNG bytes of a BGR (or single-channel, 8- or 16-bit) image."""
     ok, buf = cv2.imencode(".png", bgr)
     if not ok:
         raise RuntimeError("PNG encoding failed")

@@ -12,12 +12,12 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import yaml
 
 from stairloc.data.synth.render import CameraSpec, Frame, render
 from stairloc.data.synth.staircase import StairSpec
+from stairloc.data.synth.writers import depth_to_png_mm
 from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 from stairloc.inference.pipeline import Pipeline
@@ -56,12 +56,8 @@ def _truth(scene: DemoScene, frame: Frame) -> dict:
 
 def _write_frame(folder: Path, frame: Frame) -> None:
     folder.mkdir(parents=True, exist_ok=True)
-    ok_rgb, rgb_png = cv2.imencode(".png", frame.rgb[:, :, ::-1])
-    ok_d, depth_png = cv2.imencode(".png", np.round(frame.depth * 1000).astype(np.uint16))
-    if not (ok_rgb and ok_d):
-        raise RuntimeError("PNG encoding failed")
-    write_bytes_atomic(folder / "rgb.png", rgb_png.tobytes())
-    write_bytes_atomic(folder / "depth.png", depth_png.tobytes())
+    write_bytes_atomic(folder / "rgb.png", encode_png(frame.rgb[:, :, ::-1]))
+    write_bytes_atomic(folder / "depth.png", depth_to_png_mm(frame.depth))
     i = frame.intrinsics
     write_bytes_atomic(folder / "intrinsics.yaml", yaml.safe_dump(
         {"fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy, "width": i.width,

@@ -13,7 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from stairloc.data.synth.raycast import FLOOR_PLANE, NO_HIT, all_boxes, cast, intersect
+from stairloc.data.synth.raycast import (
+    FLOOR_PLANE,
+    NO_HIT,
+    all_boxes,
+    camera_rays,
+    cast,
+    intersect,
+)
 from stairloc.data.synth.scene import Camera, D455_640x480, Light, Scene, SensorConfig
 from stairloc.data.synth.sensor import colour_camera, depth_sensor
 from stairloc.data.synth.staircase import StairSpec
@@ -134,10 +141,7 @@ def render_scene(scene: Scene, clean: bool = False) -> Frame:
     R = cam.world_R_camera
     hits = cast(intr.K, intr.width, intr.height, R, cam.position, list(scene.groups),
                 floor_z=0.0 if scene.floor_plane else None)
-    u, v = np.meshgrid(np.arange(intr.width, dtype=np.float64),
-                       np.arange(intr.height, dtype=np.float64))
-    rays = np.stack(((u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)), -1)
-    dirs_w = rays.reshape(-1, 3) @ R.T
+    dirs_w = camera_rays(intr.K, intr.width, intr.height).reshape(-1, 3) @ R.T
     linear, surf_rad, cos_view, shiny = _shade(scene, hits, scene.light, dirs_w)
     rng = np.random.default_rng([scene.seed, 7])
     if clean:

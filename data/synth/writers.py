@@ -20,26 +20,20 @@ import json
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import yaml
 
 from stairloc.data.synth.render import Frame
 from stairloc.data.synth.truth import CLASS_NAMES
 from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
-
-
-def _png(img: np.ndarray) -> bytes:
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:
-        raise RuntimeError("PNG encoding failed")
-    return buf.tobytes()
+from stairloc.inference.geometry.camera import unproject
+from stairloc.inference.visualize import encode_png
 
 
 def depth_to_png_mm(depth_m: np.ndarray) -> bytes:
     """Float metres -> 16-bit PNG in millimetres (0 stays 0; clipped at 65.535 m)."""
     mm = np.clip(np.round(np.nan_to_num(depth_m) * 1000.0), 0, 65535).astype(np.uint16)
-    return _png(mm)
+    return encode_png(mm)
 
 
 def pcd_bytes(points: np.ndarray) -> bytes:
@@ -63,10 +57,8 @@ def read_pcd(path: str | Path) -> np.ndarray:
 
 def frame_points(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
     """(camera-frame points, gravity-aligned points with the floor at z = 0) of the sensor depth."""
-    intr = frame.intrinsics
     v, u = np.nonzero(frame.depth > 0)
-    z = frame.depth[v, u].astype(np.float64)
-    cam = np.column_stack(((u - intr.cx) / intr.fx * z, (v - intr.cy) / intr.fy * z, z))
+    cam = unproject(np.column_stack((u, v)), frame.depth[v, u], frame.intrinsics)
     world = cam @ frame.camera.world_R_camera.T + frame.camera.position
     world[:, :2] -= frame.camera.position[:2]            # below the camera, floor at z = 0
     return cam, world
@@ -97,7 +89,7 @@ class DatasetWriter:
     def write(self, index: int, frame: Frame, seed: int) -> None:
         name = f"{index:06d}"
         o = self.out
-        rgb_png = _png(frame.rgb[:, :, ::-1])
+        rgb_png = encode_png(frame.rgb[:, :, ::-1])
         write_bytes_atomic(o / "rgb" / f"{name}.png", rgb_png)
         write_bytes_atomic(o / "depth" / f"{name}.png", depth_to_png_mm(frame.depth))
         truth = dict(frame.truth, frame=name, seed=seed)
