@@ -22,8 +22,10 @@ OPSET = 18
 
 
 def export_onnx(model, example: np.ndarray, *, input_name: str, output_name: str,
-                metadata: dict[str, str], dynamic_batch: bool = True, opset: int = OPSET) -> bytes:
+                metadata: dict[str, str], dynamic_batch: bool = True,
+                dynamic_size_multiple: int | None = None, opset: int = OPSET) -> bytes:
     """Export ``model`` (eval mode, CPU) for input like ``example`` (B, C, H, W) float32.
+    ``dynamic_size_multiple``: also let H and W vary, in multiples of it (a network's stride).
 
     Returns the serialized, checked model with ``metadata`` in its ``metadata_props``; the caller
     verifies it and writes it with :func:`write_model`.
@@ -33,7 +35,14 @@ def export_onnx(model, example: np.ndarray, *, input_name: str, output_name: str
 
     model = model.eval().cpu()
     x = torch.from_numpy(np.ascontiguousarray(example, dtype=np.float32))
-    dynamic = {"x": {0: torch.export.Dim("batch", min=1, max=1024)}} if dynamic_batch else None
+    dims: dict[int, object] = {}
+    if dynamic_batch:
+        dims[0] = torch.export.Dim("batch", min=1, max=1024)
+    if dynamic_size_multiple:
+        k = dynamic_size_multiple
+        dims[2] = k * torch.export.Dim("h_cells", min=1, max=4096 // k)
+        dims[3] = k * torch.export.Dim("w_cells", min=1, max=4096 // k)
+    dynamic = {"x": dims} if dims else None
 
     class _Wrapped(torch.nn.Module):  # names the forward argument "x" for dynamic_shapes
         def __init__(self, inner: torch.nn.Module) -> None:

@@ -226,6 +226,84 @@ def cmd_bench_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    _needs_torch()
+    from stairloc.training.trainer import TrainArgs, train
+
+    if args.resume is not None and args.resume is True:
+        args.resume = str(Path(args.out) / "last.pt")
+    targs = TrainArgs(data=args.data, cfg=args.cfg, weights=args.weights, img=args.img,
+                      epochs=args.epochs, batch=args.batch, device=args.device, out=args.out,
+                      hyp=args.hyp, seed=args.seed, workers=args.workers, sync_bn=args.sync_bn,
+                      freeze_bn=args.freeze_bn, resume=args.resume)
+    if not args.resume and not args.data:
+        raise InputError("--data: give the dataset YAML (or --resume)")
+    result = train(targs)
+    m = result["metrics"]
+    summary = (f"mAP@0.5 {m['map50']:.3f}, mAP@0.5:0.95 {m['map50_95']:.3f}" if m else
+               "no val split: best.pt is the lowest training loss")
+    print(f"trained -> {result['out']}/last.pt, best.pt ({summary})")
+    return 0
+
+
+def cmd_val(args: argparse.Namespace) -> int:
+    _needs_torch()
+    from stairloc.training.validate import run_val
+
+    metrics = run_val(args.data, args.weights, args.split, args.img, args.device, args.batch,
+                      args.json, args.plots)
+    print(metrics["table"])
+    return 0
+
+
+def cmd_detect(args: argparse.Namespace) -> int:
+    from stairloc.inference.detect_images import detect_images
+
+    n_images, n_boxes = detect_images(args.weights, _image_files(Path(args.source)), args.img,
+                                      args.conf, args.iou, args.json, args.vis, args.device)
+    print(f"{n_boxes} box(es) in {n_images} image(s) -> {args.json}")
+    return 0
+
+
+def cmd_export_detector(args: argparse.Namespace) -> int:
+    _needs_torch()
+    from stairloc.export.detector import export_detector
+
+    report = export_detector(args.weights, args.out, args.img, args.dynamic)
+    names = ", ".join(report.names[:6]) + (", ..." if len(report.names) > 6 else "")
+    print(f"wrote {report.path}: input {report.img}x{report.img}, {len(report.names)} classes "
+          f"({names}); onnxruntime vs torch: scores {report.max_abs_diff_scores:.1e}, boxes "
+          f"{report.max_abs_diff_boxes_px:.1e} px; {report.detections} detection(s) on the "
+          f"check images agree")
+    return 0
+
+
+def cmd_augment_preview(args: argparse.Namespace) -> int:
+    _needs_torch()
+    from stairloc.training.preview import augment_preview
+
+    path = augment_preview(args.data, args.out, args.hyp, args.img, args.n, args.seed,
+                           args.split)
+    print(f"augmented samples -> {path}")
+    return 0
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    from stairloc.data.label_import import import_coco, import_voc
+
+    if args.format == "voc":
+        names = args.names.split(",") if args.names else None
+        yaml_path, report = import_voc(args.annotations, args.images, args.out, names, args.split)
+    else:
+        yaml_path, report = import_coco(args.annotations, args.images, args.out, args.split)
+    for line in report.lines():
+        log.warning("%s", line)
+    print(f"{report.images} image(s), {report.boxes} box(es) -> {yaml_path}"
+          + (f" ({sum(report.problems.values())} item(s) skipped, see above)"
+             if report.problems else ""))
+    return 0
+
+
 def _add_frame_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--camera-height", type=float, default=None, metavar="H",
                    help="camera height above the floor under it, metres (enables height_m)")
@@ -319,6 +397,73 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_synth)
 
+    p = sub.add_parser("train", help="train or fine-tune the stair detector (needs [train])")
+    p.add_argument("--data", default=None, metavar="DATA.yaml", help="YOLO dataset YAML")
+    p.add_argument("--cfg", default=None, metavar="yolov5n|yolov5s|yolov5m|PATH",
+                   help="architecture (default: the --weights' own, else yolov5n)")
+    p.add_argument("--weights", default="", metavar="CKPT.pt|''",
+                   help="start from these weights (official YOLOv5 or stairloc); '' = scratch")
+    p.add_argument("--img", type=int, default=416, help="training image size (default 416)")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--batch", type=int, default=16, help="total batch over all processes")
+    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    p.add_argument("--out", default="runs/train/exp", help="run folder (default runs/train/exp)")
+    p.add_argument("--hyp", default=None, metavar="TRAIN.yaml",
+                   help="training config (default configs/train.yaml)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2, help="data loader processes")
+    p.add_argument("--sync-bn", action="store_true", help="SyncBatchNorm across GPUs (DDP)")
+    p.add_argument("--freeze-bn", action="store_true",
+                   help="keep BatchNorm statistics fixed (fine-tuning with small batches)")
+    p.add_argument("--resume", nargs="?", const=True, default=None, metavar="LAST.pt",
+                   help="continue a run exactly (default: OUT/last.pt)")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("val", help="mAP of a detector on a dataset split (needs [train])")
+    p.add_argument("--data", required=True, metavar="DATA.yaml")
+    p.add_argument("--weights", required=True, metavar="CKPT.pt")
+    p.add_argument("--split", default="val", choices=["train", "val", "test"])
+    p.add_argument("--img", type=int, default=None, help="default: the training size")
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--json", default=None, metavar="OUT.json")
+    p.add_argument("--plots", default=None, metavar="DIR",
+                   help="write pr_curve.png and confusion_matrix.png here")
+    p.set_defaults(func=cmd_val)
+
+    p = sub.add_parser("detect", help="stair boxes in images (a checkpoint or an ONNX model)")
+    p.add_argument("--weights", required=True, metavar="CKPT.pt|MODEL.onnx")
+    p.add_argument("--source", required=True, metavar="IMG|DIR")
+    p.add_argument("--img", type=int, default=None,
+                   help="input size (default: the model's training or export size)")
+    p.add_argument("--conf", type=float, default=0.25)
+    p.add_argument("--iou", type=float, default=0.45)
+    p.add_argument("--device", default="cpu", help="for .pt weights: cpu, cuda, cuda:N")
+    p.add_argument("--json", required=True, metavar="OUT.json")
+    p.add_argument("--vis", default=None, metavar="DIR", help="write images with boxes here")
+    p.set_defaults(func=cmd_detect)
+
+    p = sub.add_parser("augment-preview", help="a grid of augmented training samples")
+    p.add_argument("--data", required=True, metavar="DATA.yaml")
+    p.add_argument("--out", required=True, metavar="GRID.png")
+    p.add_argument("--hyp", default=None, metavar="TRAIN.yaml")
+    p.add_argument("--img", type=int, default=416)
+    p.add_argument("--n", type=int, default=16, help="samples (default 16)")
+    p.add_argument("--split", default="train", choices=["train", "val", "test"])
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_augment_preview)
+
+    p = sub.add_parser("convert", help="Pascal VOC XML or COCO JSON -> a YOLO dataset")
+    p.add_argument("format", choices=["voc", "coco"])
+    p.add_argument("--annotations", required=True,
+                   metavar="XML_DIR|INSTANCES.json")
+    p.add_argument("--images", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR", help="writes labels/ and data.yaml")
+    p.add_argument("--split", default="train", help="split name to write (default train)")
+    p.add_argument("--names", default=None, metavar="A,B,...",
+                   help="VOC: class names in id order (default: every name found, sorted)")
+    p.set_defaults(func=cmd_convert)
+
     p = sub.add_parser("export", help="export models to ONNX (needs the [train] extra)")
     ex = p.add_subparsers(dest="what", required=True, metavar="WHAT")
     q = ex.add_parser("mlsd", help="official M-LSD-tiny weights -> one ONNX file")
@@ -326,6 +471,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--out", required=True, metavar="FILE.onnx")
     q.add_argument("--img", type=int, default=512, help="input size (default 512)")
     q.set_defaults(func=cmd_export_mlsd)
+    q = ex.add_parser("detector", help="a detector checkpoint -> one ONNX file")
+    q.add_argument("--weights", required=True, metavar="CKPT.pt")
+    q.add_argument("--out", required=True, metavar="FILE.onnx")
+    q.add_argument("--img", type=int, default=None, help="default: the training size")
+    q.add_argument("--dynamic", action="store_true", help="dynamic batch and image size")
+    q.set_defaults(func=cmd_export_detector)
     return parser
 
 

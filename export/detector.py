@@ -1,0 +1,130 @@
+"""``stairloc export detector``: a detector checkpoint as one ONNX file for the runtime.
+
+The graph is the fused model with its Detect decoding, output (1, N, 5 + nc): cx, cy, w, h in
+input pixels, objectness, class scores (sigmoids), as FORMATS.md gives YOLOv5's layout. Metadata:
+class names, input size, strides, anchors, normalisation, training data, provenance, version.
+onnxruntime is checked against torch before anything is written.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stairloc.export.onnx_file import export_onnx, write_model
+from stairloc.inference.detector import YoloOnnxDetector, postprocess
+from stairloc.inference.errors import InputError, StairlocError
+
+log = logging.getLogger(__name__)
+
+#: onnxruntime vs torch: scores (probabilities) to 1e-4 absolute; boxes (input pixels) to 1e-4
+#: of the input size (float32 rounding of values up to S; 0.04 px at 416).
+TOLERANCE = 1e-4
+
+
+@dataclass(frozen=True)
+class DetectorExportReport:
+    path: Path
+    img: int
+    names: list[str]
+    max_abs_diff: float          # over all outputs (box values in pixels)
+    max_abs_diff_scores: float
+    max_abs_diff_boxes_px: float
+    detections: int              # detections (conf 0.25 / IoU 0.45) on the check images, equal
+
+
+def _check_images(img: int, n: int = 2) -> np.ndarray:
+    """Deterministic check inputs: smooth random patterns with bright rectangles (B, 3, S, S)."""
+    rng = np.random.default_rng(0)
+    out = []
+    for _ in range(n):
+        base = rng.uniform(0.2, 0.8, (3, img // 16, img // 16)).astype(np.float32)
+        x = np.repeat(np.repeat(base, 16, 1), 16, 2)
+        for _ in range(3):
+            x0, y0 = rng.integers(0, img - 64, 2)
+            x[:, y0:y0 + 64, x0:x0 + 64] = rng.uniform(0, 1, (3, 1, 1))
+        out.append(x + rng.normal(0, 0.02, x.shape).astype(np.float32))
+    return np.clip(np.stack(out), 0, 1).astype(np.float32)
+
+
+def _data_images(info: dict, img: int, n: int = 4) -> np.ndarray | None:
+    """Up to ``n`` letterboxed validation images of the data the model was trained on."""
+    from stairloc.data.yolo_dataset import load_data_yaml, split_images
+    from stairloc.inference.detector import letterbox
+    from stairloc.inference.errors import StairlocError as _Err
+    from stairloc.inference.frames import read_rgb
+
+    try:
+        spec = load_data_yaml(info["data"])
+        files = split_images(spec, "val" if "val" in spec.splits else "train")[:n]
+        batch = [letterbox(read_rgb(f), img)[0].transpose(2, 0, 1) / 255.0 for f in files]
+    except (KeyError, TypeError, _Err, OSError):
+        return None
+    return np.stack(batch).astype(np.float32) if batch else None
+
+
+def detector_metadata(model, info: dict, img: int) -> dict[str, str]:
+    from stairloc import __version__
+
+    head = model.detect
+    return {
+        "stairloc_model": "yolov5_detector",
+        "names": json.dumps(list(model.names)),
+        "nc": str(model.nc),
+        "imgsz": str(img),
+        "stride": json.dumps([int(s) for s in head.stride.tolist()]),
+        "anchors_px": json.dumps((head.anchors * head.stride.view(-1, 1, 1)).tolist()),
+        "input_format": "RGB letterboxed to SxS (pad 114), /255, NCHW float32",
+        "output_format": "(1, N, 5+nc): cx, cy, w, h (input pixels), objectness, class scores",
+        "training_data": str(info.get("data") or "unknown"),
+        "epochs": str(info.get("epochs") or "unknown"),
+        "pretrained": str(info.get("pretrained") or "none (trained from scratch)"),
+        "stairloc_version": __version__,
+    }
+
+
+def export_detector(weights: str | Path, out: str | Path, img: int | None = None,
+                    dynamic: bool = False) -> DetectorExportReport:
+    """Load, fuse, export, verify onnxruntime against torch, then write ``out`` atomically."""
+    import torch
+
+    from stairloc.training.checkpoint import load_detector
+
+    model, info = load_detector(weights)
+    img = int(img or info.get("img") or 640)
+    if img <= 0 or img % 32:
+        raise InputError(f"--img {img}: expected a positive multiple of 32")
+    model = model.fuse().eval()
+    real = _data_images(info, img) if info.get("data") else None
+    x = _check_images(img) if real is None else np.concatenate([real, _check_images(img)])
+    blob = export_onnx(model, x[:1], input_name="images", output_name="output0",
+                       metadata=detector_metadata(model, info, img), dynamic_batch=dynamic,
+                       dynamic_size_multiple=32 if dynamic else None)
+    with torch.no_grad():
+        ref = model(torch.from_numpy(x)).numpy()
+    runtime = YoloOnnxDetector(blob, input_size=img)
+    got = np.concatenate([runtime.session.run(None, {runtime.input_name: x[k:k + 1]})[0]
+                          for k in range(len(x))])
+    diff = np.abs(got - ref)
+    box_diff, score_diff = float(diff[..., :4].max()), float(diff[..., 4:].max())
+    n_same, agree = 0, True
+    for r, g in zip(ref, got, strict=True):
+        dr, dg = postprocess(r, 0.25, 0.45), postprocess(g, 0.25, 0.45)
+        same = len(dr) == len(dg) and (len(dr) == 0 or (
+            np.array_equal(dr.cls, dg.cls) and np.abs(dr.xyxy - dg.xyxy).max() < 0.01))
+        agree &= bool(same)
+        n_same += len(dr)
+    report = DetectorExportReport(Path(out), img, list(model.names), float(diff.max()),
+                                  score_diff, box_diff, n_same)
+    log.info("onnxruntime vs torch: scores %.2e, boxes %.2e px; %d detections agree: %s",
+             score_diff, box_diff, n_same, agree)
+    if score_diff > TOLERANCE or box_diff > TOLERANCE * img or not agree:
+        raise StairlocError(f"{out}: not written: onnxruntime differs from torch (scores "
+                            f"{score_diff:.2e}, boxes {box_diff:.2e} px, detections agree: "
+                            f"{agree})")
+    write_model(out, blob)
+    return report

@@ -1,0 +1,79 @@
+"""``stairloc detect``: stair boxes in images from an ONNX model or a torch checkpoint.
+
+ONNX models run in onnxruntime (this module stays torch-free); ``.pt`` checkpoints (official
+YOLOv5 or the project's) need the [train] extra and run through the same letterbox and NMS.
+Boxes are [x0, y0, x1, y1] in each image's own pixels.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.detector import YoloOnnxDetector
+from stairloc.inference.errors import InputError, StairlocError
+from stairloc.inference.frames import read_rgb
+
+_COLOURS = [(0, 200, 255), (255, 120, 0), (0, 220, 0), (200, 0, 200), (60, 60, 230)]
+
+
+def open_detector(weights: str | Path, img: int | None, conf: float, iou: float,
+                  device: str = "cpu"):
+    """A detector with ``detect(rgb) -> Detections``, ``names`` and ``input_size``."""
+    path = Path(weights)
+    if not path.is_file():
+        raise InputError(f"{path}: no such model file")
+    if not 0 < conf < 1 or not 0 < iou < 1:
+        raise InputError(f"--conf {conf} / --iou {iou}: expected values in (0, 1)")
+    if img is not None and (img <= 0 or img % 32):
+        raise InputError(f"--img {img}: expected a positive multiple of 32")
+    if path.suffix.lower() == ".onnx":
+        return YoloOnnxDetector(path, conf, iou, input_size=img)
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is None:
+        raise StairlocError(f"{path}: torch checkpoints need torch (pip install "
+                            "'stairloc[train]'), or export it: stairloc export detector")
+    from stairloc.training.torch_detector import TorchDetector
+
+    return TorchDetector(path, conf, iou, img, device)
+
+
+def draw_detections(rgb: np.ndarray, det, names: list[str]) -> np.ndarray:
+    """BGR image with the boxes, class names and confidences."""
+    img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
+    for box, c, k in zip(det.xyxy, det.conf, det.cls, strict=True):
+        colour = _COLOURS[int(k) % len(_COLOURS)]
+        x0, y0, x1, y1 = (int(round(v)) for v in box)
+        cv2.rectangle(img, (x0, y0), (x1, y1), colour, 2)
+        cv2.putText(img, f"{names[int(k)]} {c:.2f}", (x0, max(12, y0 - 4)),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
+    return img
+
+
+def detect_images(weights: str | Path, files: list[Path], img: int | None, conf: float,
+                  iou: float, json_out: str | Path, vis_dir: str | Path | None,
+                  device: str = "cpu") -> tuple[int, int]:
+    """Run the detector on every file; write the JSON (and overlays). (images, boxes)."""
+    detector = open_detector(weights, img, conf, iou, device)
+    records, total = [], 0
+    import sys
+
+    for path in tqdm(files, desc="detect", unit="img", disable=not sys.stderr.isatty()):
+        rgb = read_rgb(path)
+        det = detector.detect(rgb)
+        total += len(det)
+        records.append({"file": path.name,
+                        "xyxy": [[round(float(v), 2) for v in b] for b in det.xyxy],
+                        "conf": [round(float(c), 5) for c in det.conf],
+                        "cls": [int(k) for k in det.cls]})
+        if vis_dir:
+            _, buf = cv2.imencode(".jpg", draw_detections(rgb, det, detector.names))
+            write_bytes_atomic(Path(vis_dir) / f"{path.stem}.jpg", buf.tobytes())
+    write_json_atomic(json_out, {"weights": str(weights), "img": detector.input_size,
+                                 "names": list(detector.names), "images": records})
+    return len(files), total

@@ -1,0 +1,142 @@
+"""Detector training: a tiny model overfits, --resume continues exactly, a 2-process DDP step
+equals one process on the whole batch, torchrun runs the CLI, losses assign targets as YOLOv5."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("kornia")
+
+from stairloc.data.loader import collate_train  # noqa: E402
+from stairloc.training.evaluate import evaluate  # noqa: E402
+from stairloc.training.train_config import LossConfig  # noqa: E402
+from stairloc.training.trainer import TrainArgs, Trainer, train  # noqa: E402
+from stairloc.training.yolo_loss import YoloLoss  # noqa: E402
+from stairloc.training.yolo_model import YoloV5, load_arch  # noqa: E402
+
+from yolo_helpers import fast_hyp, make_dataset  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("STAIRLOC_CACHE_DIR", str(tmp_path / "cache"))
+
+
+def test_tiny_model_overfits_a_handful_of_images(tmp_path):
+    torch.manual_seed(0)
+    data = make_dataset(tmp_path / "ds", n=8, size=128)
+    args = TrainArgs(data=str(data), img=128, epochs=1, batch=8, workers=0,
+                     hyp=str(fast_hyp(tmp_path / "hyp.yaml", 8)), out=str(tmp_path / "run"))
+    tr = Trainer(args)
+    images, targets = collate_train([tr.dataset[i] for i in range(8)])
+    for it in range(160):
+        tr.forward_backward(images, targets, torch.Generator().manual_seed(it))
+        tr.optimizer_step()
+    m = evaluate(tr.model, tr.train_items, 128, tr.device)
+    assert m["map50"] >= 0.9, m["map50"]
+    assert m["per_class"][0]["recall"] > 0.8 and m["per_class"][1]["recall"] > 0.8
+
+
+def test_resume_gives_the_weights_of_an_uninterrupted_run(tmp_path):
+    data = make_dataset(tmp_path / "ds", n=4, size=64)
+    common = dict(data=str(data), img=64, epochs=2, batch=2, workers=0, seed=3)
+    full = train(TrainArgs(**common, out=str(tmp_path / "full")))
+    train(TrainArgs(**common, out=str(tmp_path / "cut"), stop_after=1))
+    resumed = train(TrainArgs(data="", resume=str(tmp_path / "cut" / "last.pt"), workers=0))
+    assert len(full["history"]) == len(resumed["history"]) == 2
+    a = torch.load(tmp_path / "full" / "last.pt", weights_only=True)
+    b = torch.load(tmp_path / "cut" / "last.pt", weights_only=True)
+    assert a["epoch"] == b["epoch"] == 1
+    for key in ("model", "ema"):
+        for name, value in a[key].items():
+            assert torch.equal(value, b[key][name]), f"{key}.{name} differs after resume"
+    assert a["optimizer"]["state"].keys() == b["optimizer"]["state"].keys()
+    assert full["history"][1]["box_loss"] == resumed["history"][1]["box_loss"]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _grads_of(args: TrainArgs, rank: int | None, world: int) -> list[torch.Tensor]:
+    tr = Trainer(args)
+    tr.model.train()
+    tr.freeze_bn()
+    images, targets = collate_train([tr.dataset[i] for i in range(4)])
+    if rank is not None:  # this process's half of the batch, image indices renumbered
+        per = 4 // world
+        keep = (targets[:, 0] >= rank * per) & (targets[:, 0] < (rank + 1) * per)
+        targets = targets[keep].clone()
+        targets[:, 0] -= rank * per
+        images = images[rank * per:(rank + 1) * per]
+    tr.forward_backward(images, targets, torch.Generator().manual_seed(0))
+    return [p.grad.detach().clone() for p in tr.model.parameters()]
+
+
+def _ddp_worker(rank: int, world: int, port: int, args: TrainArgs, out: str) -> None:
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), WORLD_SIZE=str(world),
+                      RANK=str(rank), LOCAL_RANK=str(rank))
+    torch.manual_seed(0)  # the same initial weights in every process
+    grads = _grads_of(args, rank, world)
+    if rank == 0:
+        torch.save(grads, out)
+    torch.distributed.destroy_process_group()
+
+
+def test_two_process_ddp_step_equals_one_process_on_the_whole_batch(tmp_path):
+    data = make_dataset(tmp_path / "ds", n=4, size=64)
+    args = TrainArgs(data=str(data), img=64, epochs=1, batch=4, workers=0, freeze_bn=True,
+                     hyp=str(fast_hyp(tmp_path / "hyp.yaml", 4)), out=str(tmp_path / "run"))
+    out = tmp_path / "ddp_grads.pt"
+    torch.multiprocessing.spawn(_ddp_worker, args=(2, _free_port(), args, str(out)), nprocs=2,
+                                join=True)
+    ddp = torch.load(out, weights_only=True)
+    torch.manual_seed(0)
+    single = _grads_of(args, None, 1)
+    assert len(ddp) == len(single)
+    worst = max(float((a - b).abs().max()) for a, b in zip(ddp, single, strict=True))
+    assert worst <= 1e-5, worst
+    assert max(float(g.abs().max()) for g in single) > 1e-3  # the gradients are not all zero
+
+
+@pytest.mark.slow
+def test_torchrun_trains_with_two_cpu_processes(tmp_path):
+    data = make_dataset(tmp_path / "ds", n=4, size=64)
+    env = {**os.environ, "STAIRLOC_CACHE_DIR": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
+           "--master_port", str(_free_port()), "-m", "stairloc", "train", "--data", str(data),
+           "--img", "64", "--epochs", "1", "--batch", "4", "--workers", "0", "--out",
+           str(tmp_path / "run")]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (tmp_path / "run" / "last.pt").is_file() and (tmp_path / "run" / "best.pt").is_file()
+    assert "trained ->" in proc.stdout
+
+
+def test_target_assignment_follows_the_anchor_ratio_and_neighbour_rule():
+    model = YoloV5(load_arch("yolov5n", 1))
+    loss = YoloLoss(model, LossConfig())
+    p = [torch.zeros(1, 3, 8, 8, 6), torch.zeros(1, 3, 4, 4, 6), torch.zeros(1, 3, 2, 2, 6)]
+    # One box at the P3 cell (2, 3) + (0.3, 0.7): nearest neighbours are left (x frac < 0.5)
+    # and below (y frac > 0.5); 16 x 16 px at 64 px = 2 x 2 cells at stride 8.
+    t = torch.tensor([[0, 0, (2.3) / 8, (3.7) / 8, 16 / 64, 16 / 64]])
+    _, a, gj, gi, tbox, _, _ = loss._assign(p[0], t, 0)
+    anchor_px = (model.detect.anchors[0] * 8).tolist()  # (10,13), (16,30), (33,23)
+    ok = [max(16 / w, w / 16, 16 / h, h / 16) < 4 for w, h in anchor_px]
+    assert sorted(set(a.tolist())) == [i for i, k in enumerate(ok) if k]
+    cells = {(int(x), int(y)) for x, y in zip(gi, gj, strict=True)}
+    assert cells == {(2, 3), (1, 3), (2, 4)}
+    assert torch.allclose(tbox[(gi == 2) & (gj == 3)][0, :2], torch.tensor([0.3, 0.7]))
+    # a 200 px box is too large for every P3 anchor
+    big = torch.tensor([[0, 0, 0.5, 0.5, 200 / 64, 200 / 64]])
+    assert len(loss._assign(p[0], big, 0)[0]) == 0
+    total, parts = loss(p, t, 64)
+    assert torch.isfinite(total) and parts.shape == (3,)

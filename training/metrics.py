@@ -1,0 +1,164 @@
+"""Detection metrics: COCO-style mAP@0.5 and mAP@0.5:0.95, P/R/F1, confusion matrix (numpy).
+
+Matching (per image, per IoU threshold): predictions in descending confidence each take the
+unmatched ground-truth box of their class with the highest IoU at or above the threshold.
+AP is the area under the precision envelope sampled at 101 recall points (0, 0.01, ..., 1), as
+the COCO evaluation does; mAP@0.5:0.95 averages the thresholds 0.50, 0.55, ..., 0.95.
+Boxes are (n, 4) ``x0 y0 x1 y1`` in one image's pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+IOU_THRESHOLDS = np.linspace(0.5, 0.95, 10)
+RECALL_POINTS = np.linspace(0.0, 1.0, 101)
+
+
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n, m) IoU of two sets of ``x0 y0 x1 y1`` boxes."""
+    a, b = np.asarray(a, np.float64).reshape(-1, 4), np.asarray(b, np.float64).reshape(-1, 4)
+    lt = np.maximum(a[:, None, :2], b[None, :, :2])
+    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
+    inter = np.prod((rb - lt).clip(0), axis=2)
+    area_a = np.prod((a[:, 2:] - a[:, :2]).clip(0), axis=1)
+    area_b = np.prod((b[:, 2:] - b[:, :2]).clip(0), axis=1)
+    return inter / np.maximum(area_a[:, None] + area_b[None] - inter, 1e-12)
+
+
+def match_image(pred_xyxy: np.ndarray, pred_conf: np.ndarray, pred_cls: np.ndarray,
+                gt_xyxy: np.ndarray, gt_cls: np.ndarray) -> np.ndarray:
+    """(n_pred, 10) bool: prediction k is a true positive at IoU threshold t."""
+    n = len(pred_xyxy)
+    tp = np.zeros((n, len(IOU_THRESHOLDS)), dtype=bool)
+    if n == 0 or len(gt_xyxy) == 0:
+        return tp
+    iou = box_iou(pred_xyxy, gt_xyxy)
+    iou[np.asarray(pred_cls)[:, None] != np.asarray(gt_cls)[None, :]] = 0.0
+    order = np.argsort(-np.asarray(pred_conf), kind="stable")
+    for t, thr in enumerate(IOU_THRESHOLDS):
+        taken = np.zeros(len(gt_xyxy), dtype=bool)
+        for k in order:
+            cand = np.where(~taken & (iou[k] >= thr))[0]
+            if len(cand):
+                g = cand[np.argmax(iou[k, cand])]
+                taken[g] = True
+                tp[k, t] = True
+    return tp
+
+
+def average_precision(tp: np.ndarray, conf: np.ndarray, n_gt: int
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """AP per IoU threshold (10,) of one class, and its precision and recall curves at the
+    threshold 0.5 in descending confidence."""
+    if n_gt == 0 or len(tp) == 0:
+        return np.zeros(len(IOU_THRESHOLDS)), np.zeros(0), np.zeros(0)
+    order = np.argsort(-conf, kind="stable")
+    tp = tp[order]
+    ctp = np.cumsum(tp, axis=0)
+    cfp = np.cumsum(~tp, axis=0)
+    recall = ctp / n_gt
+    precision = ctp / np.maximum(ctp + cfp, 1e-12)
+    ap = np.zeros(tp.shape[1])
+    for t in range(tp.shape[1]):
+        envelope = np.maximum.accumulate(precision[::-1, t])[::-1]
+        idx = np.searchsorted(recall[:, t], RECALL_POINTS, side="left")
+        ok = idx < len(envelope)
+        ap[t] = np.where(ok, envelope[np.minimum(idx, len(envelope) - 1)], 0.0).mean()
+    return ap, precision[:, 0], recall[:, 0]
+
+
+@dataclass
+class DetectionStats:
+    """Accumulates predictions and ground truth of many images; :meth:`compute` gives metrics."""
+
+    nc: int
+    tp: list[np.ndarray] = field(default_factory=list)
+    conf: list[np.ndarray] = field(default_factory=list)
+    pred_cls: list[np.ndarray] = field(default_factory=list)
+    gt_cls: list[np.ndarray] = field(default_factory=list)
+    confusion: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.confusion = np.zeros((self.nc + 1, self.nc + 1), dtype=np.int64)
+
+    def add(self, pred_xyxy, pred_conf, pred_cls, gt_xyxy, gt_cls,
+            conf_cm: float = 0.25, iou_cm: float = 0.45) -> None:
+        pred_conf, pred_cls = np.asarray(pred_conf), np.asarray(pred_cls).astype(int)
+        gt_cls = np.asarray(gt_cls).astype(int)
+        self.tp.append(match_image(pred_xyxy, pred_conf, pred_cls, gt_xyxy, gt_cls))
+        self.conf.append(pred_conf)
+        self.pred_cls.append(pred_cls)
+        self.gt_cls.append(gt_cls)
+        self._confusion(np.asarray(pred_xyxy).reshape(-1, 4), pred_conf, pred_cls,
+                        np.asarray(gt_xyxy).reshape(-1, 4), gt_cls, conf_cm, iou_cm)
+
+    def _confusion(self, pxy, pconf, pcls, gxy, gcls, conf_cm, iou_cm) -> None:
+        """Rows: predicted class (last = background), columns: true class (last = background)."""
+        keep = pconf >= conf_cm
+        pxy, pcls = pxy[keep], pcls[keep]
+        bg = self.nc
+        iou = box_iou(pxy, gxy)
+        used_p, used_g = set(), set()
+        for flat in np.argsort(-iou, axis=None):
+            k, g = np.unravel_index(flat, iou.shape)
+            if iou[k, g] < iou_cm:
+                break
+            if k in used_p or g in used_g:
+                continue
+            used_p.add(k)
+            used_g.add(g)
+            self.confusion[pcls[k], gcls[g]] += 1
+        for k in range(len(pxy)):
+            if k not in used_p:
+                self.confusion[pcls[k], bg] += 1
+        for g in range(len(gxy)):
+            if g not in used_g:
+                self.confusion[bg, gcls[g]] += 1
+
+    def compute(self) -> dict:
+        """``map50``, ``map50_95``, and per class AP, P, R, F1 at the best mean-F1 confidence."""
+        tp = np.concatenate(self.tp) if self.tp else np.zeros((0, 10), bool)
+        conf = np.concatenate(self.conf) if self.conf else np.zeros(0)
+        pcls = np.concatenate(self.pred_cls) if self.pred_cls else np.zeros(0, int)
+        gcls = np.concatenate(self.gt_cls) if self.gt_cls else np.zeros(0, int)
+        grid = np.linspace(0, 1, 1001)
+        ap = np.zeros((self.nc, 10))
+        p_curve = np.zeros((self.nc, len(grid)))
+        r_curve = np.zeros((self.nc, len(grid)))
+        pr_curves = []
+        n_gt = np.bincount(gcls, minlength=self.nc)[: self.nc]
+        for c in range(self.nc):
+            sel = pcls == c
+            ap[c], prec, rec = average_precision(tp[sel], conf[sel], int(n_gt[c]))
+            pr_curves.append((prec, rec))
+            if sel.any() and n_gt[c]:
+                order = np.argsort(-conf[sel], kind="stable")
+                cs = conf[sel][order]
+                ctp = np.cumsum(tp[sel][order, 0])
+                npred = np.arange(1, len(cs) + 1)
+                # At confidence threshold x: predictions with conf >= x.
+                count = np.searchsorted(-cs, -grid, side="right")
+                ok = count > 0
+                last = np.maximum(count - 1, 0)
+                p_curve[c] = np.where(ok, ctp[last] / npred[last], 1.0)
+                r_curve[c] = np.where(ok, ctp[last] / n_gt[c], 0.0)
+        f1 = 2 * p_curve * r_curve / np.maximum(p_curve + r_curve, 1e-12)
+        present = n_gt > 0
+        mean_f1 = f1[present].mean(0) if present.any() else np.zeros(len(grid))
+        best = int(np.argmax(mean_f1))
+        per_class = []
+        for c in range(self.nc):
+            per_class.append({"class": c, "instances": int(n_gt[c]),
+                              "ap50": float(ap[c, 0]), "ap50_95": float(ap[c].mean()),
+                              "precision": float(p_curve[c, best]) if n_gt[c] else 0.0,
+                              "recall": float(r_curve[c, best]), "f1": float(f1[c, best])})
+        return {"map50": float(ap[present, 0].mean()) if present.any() else 0.0,
+                "map50_95": float(ap[present].mean()) if present.any() else 0.0,
+                "precision": float(p_curve[present, best].mean()) if present.any() else 0.0,
+                "recall": float(r_curve[present, best].mean()) if present.any() else 0.0,
+                "f1": float(mean_f1[best]), "best_conf": float(grid[best]),
+                "per_class": per_class, "confusion": self.confusion.tolist(),
+                "_pr_curves": pr_curves}
