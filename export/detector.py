@@ -34,7 +34,7 @@ class DetectorExportReport:
     max_abs_diff: float          # over all outputs (box values in pixels)
     max_abs_diff_scores: float
     max_abs_diff_boxes_px: float
-    detections: int              # detections (conf 0.25 / IoU 0.45) on the check images, equal
+    detections: int              # detections (conf 0.25, IoU 0.45) on the check images
 
 
 def _check_images(img: int, n: int = 2) -> np.ndarray:
@@ -44,9 +44,10 @@ def _check_images(img: int, n: int = 2) -> np.ndarray:
     for _ in range(n):
         base = rng.uniform(0.2, 0.8, (3, img // 16, img // 16)).astype(np.float32)
         x = np.repeat(np.repeat(base, 16, 1), 16, 2)
+        side = img // 4
         for _ in range(3):
-            x0, y0 = rng.integers(0, img - 64, 2)
-            x[:, y0:y0 + 64, x0:x0 + 64] = rng.uniform(0, 1, (3, 1, 1))
+            x0, y0 = rng.integers(0, img - side + 1, 2)
+            x[:, y0:y0 + side, x0:x0 + side] = rng.uniform(0, 1, (3, 1, 1))
         out.append(x + rng.normal(0, 0.02, x.shape).astype(np.float32))
     return np.clip(np.stack(out), 0, 1).astype(np.float32)
 
@@ -65,6 +66,26 @@ def _data_images(info: dict, img: int, n: int = 4) -> np.ndarray | None:
     except (KeyError, TypeError, _Err, OSError):
         return None
     return np.stack(batch).astype(np.float32) if batch else None
+
+
+def candidates_agree(ref: np.ndarray, got: np.ndarray, conf: float = 0.25,
+                     tie: float = 1e-4) -> bool:
+    """Both runtimes put the same rows above the confidence threshold (rows within ``tie`` of it
+    excepted) with the same best class. NMS is the same code for both, so equal candidates mean
+    equal detections up to exact score ties."""
+    for r, g in zip(ref, got, strict=True):
+        sr = r[:, 5:] * r[:, 4:5]
+        sg = g[:, 5:] * g[:, 4:5]
+        best_r, best_g = sr.max(1), sg.max(1)
+        differ = (best_r > conf) != (best_g > conf)
+        if (differ & (np.abs(best_r - conf) > tie)).any():
+            return False
+        both = (best_r > conf) & (best_g > conf)
+        close = np.abs(np.sort(sr[both], 1)[:, -1] - np.sort(sr[both], 1)[:, -2]) <= tie \
+            if sr.shape[1] > 1 else np.zeros(int(both.sum()), bool)
+        if ((sr[both].argmax(1) != sg[both].argmax(1)) & ~close).any():
+            return False
+    return True
 
 
 def detector_metadata(model, info: dict, img: int) -> dict[str, str]:
@@ -111,17 +132,14 @@ def export_detector(weights: str | Path, out: str | Path, img: int | None = None
                           for k in range(len(x))])
     diff = np.abs(got - ref)
     box_diff, score_diff = float(diff[..., :4].max()), float(diff[..., 4:].max())
-    n_same, agree = 0, True
-    for r, g in zip(ref, got, strict=True):
-        dr, dg = postprocess(r, 0.25, 0.45), postprocess(g, 0.25, 0.45)
-        same = len(dr) == len(dg) and (len(dr) == 0 or (
-            np.array_equal(dr.cls, dg.cls) and np.abs(dr.xyxy - dg.xyxy).max() < 0.01))
-        agree &= bool(same)
-        n_same += len(dr)
+    agree, n_det = candidates_agree(ref, got), 0
+    for r in ref:
+        n_det += len(postprocess(r, 0.25, 0.45))
     report = DetectorExportReport(Path(out), img, list(model.names), float(diff.max()),
-                                  score_diff, box_diff, n_same)
-    log.info("onnxruntime vs torch: scores %.2e, boxes %.2e px; %d detections agree: %s",
-             score_diff, box_diff, n_same, agree)
+                                  score_diff, box_diff, n_det)
+    log.info("onnxruntime vs torch: scores %.2e, boxes %.2e px; %d detections; same "
+             "candidates: %s",
+             score_diff, box_diff, n_det, agree)
     if score_diff > TOLERANCE or box_diff > TOLERANCE * img or not agree:
         raise StairlocError(f"{out}: not written: onnxruntime differs from torch (scores "
                             f"{score_diff:.2e}, boxes {box_diff:.2e} px, detections agree: "

@@ -235,7 +235,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     targs = TrainArgs(data=args.data, cfg=args.cfg, weights=args.weights, img=args.img,
                       epochs=args.epochs, batch=args.batch, device=args.device, out=args.out,
                       hyp=args.hyp, seed=args.seed, workers=args.workers, sync_bn=args.sync_bn,
-                      freeze_bn=args.freeze_bn, resume=args.resume)
+                      freeze_bn=args.freeze_bn, resume=args.resume, amp=args.amp)
     if not args.resume and not args.data:
         raise InputError("--data: give the dataset YAML (or --resume)")
     result = train(targs)
@@ -273,8 +273,8 @@ def cmd_export_detector(args: argparse.Namespace) -> int:
     names = ", ".join(report.names[:6]) + (", ..." if len(report.names) > 6 else "")
     print(f"wrote {report.path}: input {report.img}x{report.img}, {len(report.names)} classes "
           f"({names}); onnxruntime vs torch: scores {report.max_abs_diff_scores:.1e}, boxes "
-          f"{report.max_abs_diff_boxes_px:.1e} px; {report.detections} detection(s) on the "
-          f"check images agree")
+          f"{report.max_abs_diff_boxes_px:.1e} px; the same candidates above conf 0.25 "
+          f"({report.detections} detection(s) on the check images)")
     return 0
 
 
@@ -415,6 +415,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sync-bn", action="store_true", help="SyncBatchNorm across GPUs (DDP)")
     p.add_argument("--freeze-bn", action="store_true",
                    help="keep BatchNorm statistics fixed (fine-tuning with small batches)")
+    p.add_argument("--amp", default="auto", choices=["auto", "on", "off"],
+                   help="mixed precision: auto = fp16 on CUDA, bf16 on CPUs with native bf16")
     p.add_argument("--resume", nargs="?", const=True, default=None, metavar="LAST.pt",
                    help="continue a run exactly (default: OUT/last.pt)")
     p.set_defaults(func=cmd_train)

@@ -94,6 +94,7 @@ def _ddp_worker(rank: int, world: int, port: int, args: TrainArgs, out: str) -> 
 def test_two_process_ddp_step_equals_one_process_on_the_whole_batch(tmp_path):
     data = make_dataset(tmp_path / "ds", n=4, size=64)
     args = TrainArgs(data=str(data), img=64, epochs=1, batch=4, workers=0, freeze_bn=True,
+                     amp="off",
                      hyp=str(fast_hyp(tmp_path / "hyp.yaml", 4)), out=str(tmp_path / "run"))
     out = tmp_path / "ddp_grads.pt"
     torch.multiprocessing.spawn(_ddp_worker, args=(2, _free_port(), args, str(out)), nprocs=2,

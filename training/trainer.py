@@ -67,6 +67,9 @@ class TrainArgs:
     workers: int = 2
     sync_bn: bool = False
     freeze_bn: bool = False
+    #: Mixed precision: "auto" = fp16 on CUDA, bf16 on CPUs with native bf16 (AVX512-BF16/AMX),
+    #: else fp32; "on" forces it, "off" trains in fp32.
+    amp: str = "auto"
     resume: str | None = None
     #: Stop after this many epochs (a deliberate interruption; tests use it for --resume).
     stop_after: int | None = None
@@ -185,6 +188,20 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
+def amp_dtype(mode: str, device: torch.device) -> torch.dtype | None:
+    """The autocast dtype for ``--amp auto|on|off`` on ``device`` (None: fp32)."""
+    if mode not in ("auto", "on", "off"):
+        raise InputError(f"--amp {mode}: expected auto, on or off")
+    if mode == "off":
+        return None
+    if device.type == "cuda":
+        return torch.float16
+    native_bf16 = bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    if mode == "on" or native_bf16:
+        return torch.bfloat16
+    return None
+
+
 def _is_oom(exc: BaseException) -> bool:
     text = str(exc)
     return isinstance(exc, torch.OutOfMemoryError) or "out of memory" in text \
@@ -235,7 +252,7 @@ class Trainer:
                 log.warning("%s val: %s", self.spec.yaml_path, line)
 
         self.model, self.pretrained = build_model(args, self.spec.nc, self.spec.names)
-        self.model.to(self.device)
+        self.model.to(self.device, memory_format=torch.channels_last)
         if args.sync_bn and self.world > 1:
             if self.device.type == "cpu":
                 raise InputError("--sync-bn: torch's SyncBatchNorm needs GPUs (use --freeze-bn "
@@ -246,7 +263,8 @@ class Trainer:
         decay = self.cfg.weight_decay * args.batch * self.accumulate / self.cfg.nbs
         self.optimizer = build_optimizer(self.model, self.cfg, decay)
         self.ema = ModelEMA(self.model, self.cfg.ema_decay, self.cfg.ema_tau)
-        self.scaler = torch.amp.GradScaler("cuda", enabled=self.device.type == "cuda")
+        self.amp_dtype = amp_dtype(args.amp, self.device)
+        self.scaler = torch.amp.GradScaler("cuda", enabled=self.amp_dtype == torch.float16)
         self.start_epoch, self.best_fitness, self.history = 0, -1.0, []
         if resume_ckpt is not None:
             self._restore(resume_ckpt)
@@ -315,7 +333,9 @@ class Trainer:
         """Augment one batch on the device, run the model, back-propagate; loss components."""
         images = images.to(self.device, non_blocking=True)
         x, t = self.augment(images, targets, generator)
-        with torch.autocast("cuda", enabled=self.device.type == "cuda"):
+        x = x.contiguous(memory_format=torch.channels_last)
+        with torch.autocast(self.device.type, dtype=self.amp_dtype or torch.float32,
+                            enabled=self.amp_dtype is not None):
             preds = self.ddp(x)
         loss, parts = self.loss_fn([p.float() for p in preds], t, self.args.img)
         if not torch.isfinite(loss):
@@ -423,6 +443,7 @@ class Trainer:
                "map50": metrics["map50"] if metrics else None,
                "map50_95": metrics["map50_95"] if metrics else None,
                "lr": self.optimizer.param_groups[0]["lr"], "train_seconds": seconds,
+               "precision_mode": str(self.amp_dtype or torch.float32).replace("torch.", ""),
                "train_images_per_s": images / max(seconds, 1e-9)}
         self.history.append(row)
         improved = fitness > self.best_fitness
@@ -459,7 +480,7 @@ class Trainer:
             {k: v for k, v in r.items()} for r in self.history]})
         if tb is not None:
             for k, v in row.items():
-                if k != "epoch" and v is not None:
+                if k != "epoch" and isinstance(v, (int, float)):
                     tb.add_scalar(k, v, row["epoch"])
             tb.flush()
         plot_history(self.history, self.out / "results.png")
