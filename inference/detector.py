@@ -120,6 +120,9 @@ class YoloOnnxDetector:
                                    f"output of shape (1, N, 5 + nc), found {out_shape})")
         meta = metadata(self.session)
         fixed = static_dim(inputs[0].shape[2])
+        if input_size and fixed and int(input_size) != fixed:
+            raise ModelFormatError(f"{self.path}: exported for {fixed}x{fixed} input, asked for "
+                                   f"{input_size} (export with --dynamic for other sizes)")
         self.input_size = int(input_size or fixed or meta.get("imgsz", meta.get("input_size", 640)))
         self.input_name = inputs[0].name
         self.nc = n_cols - 5
