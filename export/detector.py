@@ -111,6 +111,15 @@ def detector_metadata(model, info: dict, img: int) -> dict[str, str]:
 def export_detector(weights: str | Path, out: str | Path, img: int | None = None,
                     dynamic: bool = False) -> DetectorExportReport:
     """Load, fuse, export, verify onnxruntime against torch, then write ``out`` atomically."""
+    blob, report, _ = build_detector_onnx(weights, img, dynamic, out=out)
+    write_model(out, blob)
+    return report
+
+
+def build_detector_onnx(weights: str | Path, img: int | None = None, dynamic: bool = False,
+                        check_images: np.ndarray | None = None, out: str | Path = "det.onnx"):
+    """(verified ONNX bytes, parity report, the fused torch model). ``check_images``: extra
+    (B, 3, S, S) inputs in [0, 1] for the parity check (e.g. calibration images)."""
     import torch
 
     from stairloc.training.checkpoint import load_detector
@@ -122,6 +131,8 @@ def export_detector(weights: str | Path, out: str | Path, img: int | None = None
     model = model.fuse().eval()
     real = _data_images(info, img) if info.get("data") else None
     x = _check_images(img) if real is None else np.concatenate([real, _check_images(img)])
+    if check_images is not None:
+        x = np.concatenate([check_images.astype(np.float32), x])
     blob = export_onnx(model, x[:1], input_name="images", output_name="output0",
                        metadata=detector_metadata(model, info, img), dynamic_batch=dynamic,
                        dynamic_size_multiple=32 if dynamic else None)
@@ -144,5 +155,4 @@ def export_detector(weights: str | Path, out: str | Path, img: int | None = None
         raise StairlocError(f"{out}: not written: onnxruntime differs from torch (scores "
                             f"{score_diff:.2e}, boxes {box_diff:.2e} px, detections agree: "
                             f"{agree})")
-    write_model(out, blob)
-    return report
+    return blob, report, model

@@ -54,6 +54,15 @@ def export_mlsd(weights: str | Path, out: str | Path, input_size: int = 512,
 
     Nothing is written when the weights do not load or the parity check fails.
     """
+    blob, report = build_mlsd_onnx(weights, input_size, seed, out)
+    write_model(out, blob)
+    return report
+
+
+def build_mlsd_onnx(weights: str | Path, input_size: int = 512, seed: int = 0,
+                    out: str | Path = "mlsd.onnx") -> tuple[bytes, MLSDExportReport]:
+    """The verified ONNX bytes of the official weights and the parity report (nothing written;
+    ``out`` only names the file in messages)."""
     import torch
 
     from stairloc import __version__
@@ -95,5 +104,4 @@ def export_mlsd(weights: str | Path, out: str | Path, input_size: int = 512,
         raise StairlocError(f"{out}: not written: onnxruntime output differs from torch "
                             f"({report.max_abs_diff:.2e} max abs, {report.relative_diff:.1e} "
                             f"relative; {len(seg_ref)} vs {len(seg_got)} segments)")
-    write_model(out, blob)
-    return report
+    return blob, report

@@ -47,10 +47,32 @@ def _frame_from_args(args: argparse.Namespace):
     return ground_frame_from_gravity(gravity, args.camera_height)
 
 
+def _make_pipeline(args: argparse.Namespace, detector: bool = True):
+    """The pipeline of an inference command: from --bundle, else from --config/--lines/
+    --detector."""
+    from stairloc.inference.pipeline import Pipeline
+
+    if getattr(args, "bundle", None):
+        if detector and getattr(args, "detector", None):
+            raise InputError("--bundle and --detector both give a detector: give one")
+        return Pipeline.from_bundle(args.bundle, args.precision, args.threads, args.config,
+                                    args.lines)
+    return Pipeline.from_files(args.config, args.lines,
+                               getattr(args, "detector", None) if detector else None,
+                               args.threads)
+
+
+def _models_record(pipeline) -> dict:
+    out = {"lines": pipeline.lines.name,
+           "detector": str(pipeline.detector.path) if pipeline.detector else None}
+    if pipeline.bundle is not None:
+        out.update(bundle=str(pipeline.bundle.root), precision=pipeline.bundle.precision)
+    return out
+
+
 def cmd_localize(args: argparse.Namespace) -> int:
     from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
     from stairloc.inference.frames import parse_roi, read_depth, read_intrinsics, read_rgb
-    from stairloc.inference.pipeline import Pipeline
     from stairloc.inference.visualize import draw_overlay, encode_png
 
     rgb = read_rgb(args.rgb)
@@ -58,9 +80,10 @@ def cmd_localize(args: argparse.Namespace) -> int:
     intr = read_intrinsics(args.intrinsics)
     roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi else None
     frame = _frame_from_args(args)
-    pipeline = Pipeline.from_files(args.config, args.lines, args.detector, args.threads)
+    pipeline = _make_pipeline(args)
     result = pipeline.localize(rgb, depth, intr, frame=frame, roi=roi)
     record = result.to_json()
+    record["models"] = _models_record(pipeline)
     record["inputs"] = {"rgb": str(args.rgb), "depth": str(args.depth),
                         "intrinsics": str(args.intrinsics)}
     if args.json:
@@ -98,8 +121,11 @@ def cmd_lines(args: argparse.Namespace) -> int:
     from stairloc.inference.lines.base import detect_in_roi
     from stairloc.inference.pipeline import make_line_detector
 
-    cfg = load_config(args.config)
-    detector = make_line_detector(args.lines or cfg.lines.backend, cfg, args.threads)
+    if args.bundle:
+        detector = _make_pipeline(args, detector=False).lines
+    else:
+        cfg = load_config(args.config)
+        detector = make_line_detector(args.lines or cfg.lines.backend, cfg, args.threads)
     images = []
     for path in tqdm(_image_files(Path(args.source)), desc="lines", unit="img",
                      disable=not sys.stderr.isatty()):
@@ -144,9 +170,8 @@ def cmd_export_mlsd(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from stairloc.data.synth.demo import format_table, run_demo
-    from stairloc.inference.pipeline import Pipeline
 
-    pipeline = Pipeline.from_files(args.config, args.lines, None, args.threads)
+    pipeline = _make_pipeline(args, detector=False)
     rows = run_demo(args.out, pipeline, seed=args.seed)
     print(f"line backend: {pipeline.lines.name}; frames, overlays and results.json in {args.out}")
     print(format_table(rows))
@@ -190,11 +215,10 @@ def _jsonable(obj):
 
 def cmd_bench_localization(args: argparse.Namespace) -> int:
     from stairloc.benchmarks.localization import BenchSpec, bench_localization
-    from stairloc.inference.pipeline import Pipeline
 
     if args.frames <= 0:
         raise InputError(f"--frames: expected a positive number, got {args.frames}")
-    pipeline = Pipeline.from_files(args.config, args.lines, args.detector, args.threads)
+    pipeline = _make_pipeline(args)
     placements = tuple(args.configs.split(",")) if args.configs else None
     if placements:
         from stairloc.benchmarks.localization import PLACEMENTS
@@ -206,9 +230,8 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
     frames = 2 if args.quick and args.frames == 10 else args.frames
     spec = BenchSpec(frames=frames, quick=args.quick, gt_roi=args.gt_roi, seed=args.seed,
                      placements=placements)
-    models = {"lines": pipeline.lines.name,
-              "lines_file": str(args.lines) if args.lines and args.lines != "lsd" else None,
-              "detector": str(args.detector) if args.detector else None}
+    models = {**_models_record(pipeline),
+              "lines_file": str(args.lines) if args.lines and args.lines != "lsd" else None}
     record, table = bench_localization(pipeline, spec, args.json, models)
     print(table)
     if args.json:
@@ -278,6 +301,17 @@ def cmd_export_detector(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export_bundle(args: argparse.Namespace) -> int:
+    _needs_torch()
+    from stairloc.export.bundle import bundle_summary, export_bundle
+
+    manifest = export_bundle(args.detector, args.out, args.mlsd, args.img, args.int8, args.calib,
+                             args.half, args.dynamic, args.config)
+    print(f"wrote bundle {args.out}: {bundle_summary(manifest)}; parity in "
+          f"{Path(args.out) / 'parity.json'}")
+    return 0
+
+
 def cmd_augment_preview(args: argparse.Namespace) -> int:
     _needs_torch()
     from stairloc.training.preview import augment_preview
@@ -302,6 +336,13 @@ def cmd_convert(args: argparse.Namespace) -> int:
           + (f" ({sum(report.problems.values())} item(s) skipped, see above)"
              if report.problems else ""))
     return 0
+
+
+def _add_bundle_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--bundle", default=None, metavar="DIR",
+                   help="a bundle from 'stairloc export bundle' (models + config, verified)")
+    p.add_argument("--precision", default=None, choices=["fp32", "int8", "fp16"],
+                   help="which of the bundle's models (default: the bundle's own)")
 
 
 def _add_frame_args(p: argparse.ArgumentParser) -> None:
@@ -338,6 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="YOLOv5-format stair detector ONNX giving the ROI")
     p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd",
                    help="line backend (default: the config's, 'lsd')")
+    _add_bundle_args(p)
     _add_frame_args(p)
     p.add_argument("--config", default=None, help="pipeline YAML (default: configs/pipeline.yaml)")
     p.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
@@ -348,6 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("lines", help="line segments of images, for debugging a line model")
     p.add_argument("--source", required=True, metavar="IMG|DIR")
     p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    _add_bundle_args(p)
     p.add_argument("--roi", default=None, metavar="X0,Y0,X1,Y1")
     p.add_argument("--config", default=None)
     p.add_argument("--threads", type=int, default=None)
@@ -357,6 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="render synthetic RGB-D staircases, localize, compare")
     p.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
     p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    _add_bundle_args(p)
     p.add_argument("--config", default=None)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--seed", type=int, default=0)
@@ -384,6 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--gt-roi", action="store_true", help="use the true box instead of a detector")
     q.add_argument("--detector", default=None, metavar="DET.onnx")
     q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    _add_bundle_args(q)
     q.add_argument("--config", default=None, help="pipeline YAML")
     q.add_argument("--threads", type=int, default=None)
     q.add_argument("--seed", type=int, default=1000)
@@ -479,6 +524,21 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--img", type=int, default=None, help="default: the training size")
     q.add_argument("--dynamic", action="store_true", help="dynamic batch and image size")
     q.set_defaults(func=cmd_export_detector)
+    q = ex.add_parser("bundle", help="detector + lines + config -> one verified bundle folder")
+    q.add_argument("--detector", required=True, metavar="CKPT.pt")
+    q.add_argument("--mlsd", default=None, metavar="WEIGHTS.pth",
+                   help="official M-LSD-tiny weights (default: the weight-free LSD backend)")
+    q.add_argument("--out", required=True, metavar="BUNDLE/")
+    q.add_argument("--img", type=int, default=None, help="detector input (default: training)")
+    q.add_argument("--int8", action="store_true",
+                   help="add int8 models (static quantisation; needs --calib); default then")
+    q.add_argument("--calib", default=None, metavar="IMAGES_DIR",
+                   help="calibration and parity images (a few dozen typical frames)")
+    q.add_argument("--half", action="store_true", help="add fp16 models for GPU providers")
+    q.add_argument("--dynamic", action="store_true", help="detector with dynamic input size")
+    q.add_argument("--config", default=None, metavar="PIPELINE.yaml",
+                   help="pipeline config to ship (default: the packaged one)")
+    q.set_defaults(func=cmd_export_bundle)
     return parser
 
 

@@ -146,6 +146,7 @@ class Pipeline:
         self.config = config or PipelineConfig()
         self.lines = lines or LSDLineDetector(self.config.lines.min_length_px)
         self.detector = detector
+        self.bundle = None  # set by from_bundle
 
     @classmethod
     def from_files(cls, config: str | Path | None = None, lines: str | None = None,
@@ -159,6 +160,30 @@ class Pipeline:
             det = YoloOnnxDetector(detector, cfg.detector.conf_threshold,
                                    cfg.detector.iou_threshold, threads=threads)
         return cls(cfg, line_det, det)
+
+    @classmethod
+    def from_bundle(cls, root: str | Path, precision: str | None = None,
+                    threads: int | None = None, config: str | Path | None = None,
+                    lines: str | None = None) -> Pipeline:
+        """Build from a verified bundle (:mod:`stairloc.inference.bundle`): its config, detector
+        and line model for ``precision`` (default: the bundle's). ``config`` / ``lines``
+        override the bundle's."""
+        from stairloc.inference.bundle import check_model_kind, load_bundle
+
+        bundle = load_bundle(root, precision)
+        cfg = load_config(config or bundle.config)
+        line_det = make_line_detector(lines or bundle.lines, cfg, threads)
+        if lines is None and bundle.lines != "lsd":
+            check_model_kind(line_det.session, "lines", Path(bundle.lines))
+            line_det.name = f"mlsd-onnx-{bundle.precision}"
+        det = None
+        if bundle.detector is not None:
+            det = YoloOnnxDetector(bundle.detector, cfg.detector.conf_threshold,
+                                   cfg.detector.iou_threshold, threads=threads)
+            check_model_kind(det.session, "detector", bundle.detector)
+        pipeline = cls(cfg, line_det, det)
+        pipeline.bundle = bundle
+        return pipeline
 
     def _detect_roi(self, rgb: np.ndarray) -> tuple[tuple[int, int, int, int] | None,
                                                    dict[str, Any] | None]:

@@ -1,0 +1,250 @@
+"""``stairloc export bundle``: both models, their precisions, the config and a manifest, in one
+folder the robot loads with ``--bundle`` (see :mod:`stairloc.inference.bundle` for the layout).
+
+The bundle is assembled in a temporary folder beside ``out`` and renamed into place at the end:
+a failed export (bad weights, unreadable calibration images, a parity failure) leaves nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import platform
+import shutil
+import tempfile
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from stairloc import __version__
+from stairloc.export.compare import match_boxes, match_segments
+from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.bundle import FORMAT, MANIFEST, sha256_file
+from stairloc.inference.config import default_config_path, load_config
+from stairloc.inference.detector import YoloOnnxDetector, letterbox, postprocess
+from stairloc.inference.errors import InputError
+from stairloc.inference.frames import read_rgb
+from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector, mlsd_decode, mlsd_preprocess
+
+log = logging.getLogger(__name__)
+
+_IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+
+
+def read_calibration_images(folder: str | Path, limit: int = 64) -> list[np.ndarray]:
+    """RGB images of a folder (sorted, at most ``limit``); InputError naming a bad one."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"--calib {folder}: no such folder")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)[:limit]
+    if not files:
+        raise InputError(f"--calib {folder}: no images ({', '.join(_IMAGE_SUFFIXES)})")
+    return [read_rgb(f) for f in files]
+
+
+def _session_outputs(blob: bytes, name: str, xs: list[np.ndarray]) -> list[np.ndarray] | str:
+    import onnxruntime as ort
+
+    try:
+        s = ort.InferenceSession(blob, providers=["CPUExecutionProvider"])
+        return [s.run(None, {name: x})[0] for x in xs]
+    except Exception as exc:  # an fp16 graph may have no CPU kernels
+        return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+
+
+def _compare_detector(ref: list[np.ndarray], got: list[np.ndarray], conf: float) -> dict:
+    n_ref = n_got = matched = 0
+    score_diff = 0.0
+    for r, g in zip(ref, got, strict=True):
+        score_diff = max(score_diff, float(np.abs(r[0, :, 4:] - g[0, :, 4:]).max()))
+        dr, dg = postprocess(r[0], conf, 0.45), postprocess(g[0], conf, 0.45)
+        n_ref, n_got = n_ref + len(dr), n_got + len(dg)
+        matched += match_boxes(dr.xyxy, dr.cls, dg.xyxy, dg.cls, 0.5)
+    return {"images": len(ref), "detections_fp32": n_ref, "detections": n_got,
+            "matched_iou50_same_class": matched, "max_abs_diff_scores": score_diff}
+
+
+def _compare_lines(ref: list[np.ndarray], got: list[np.ndarray], size: int) -> dict:
+    n_ref = n_got = matched = 0
+    for r, g in zip(ref, got, strict=True):
+        sr = mlsd_decode(r[0], (size, size), size)
+        sg = mlsd_decode(g[0], (size, size), size)
+        n_ref, n_got = n_ref + len(sr), n_got + len(sg)
+        matched += match_segments(sr.xyxy, sg.xyxy, 2.0)
+    return {"images": len(ref), "segments_fp32": n_ref, "segments": n_got,
+            "matched_within_2px": matched}
+
+
+def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None = None,
+                  img: int | None = None, int8: bool = False, calib: str | Path | None = None,
+                  half: bool = False, dynamic: bool = False, config: str | Path | None = None,
+                  extra_files: dict[str, Path] | None = None) -> dict:
+    """Build the bundle; returns its manifest."""
+    from stairloc.export.detector import build_detector_onnx
+    from stairloc.export.mlsd import build_mlsd_onnx
+    from stairloc.export.precision import quantize_int8, simplify, to_fp16
+    from stairloc.training.checkpoint import load_detector
+
+    out = Path(out)
+    if int8 and not calib:
+        raise InputError("--int8 needs --calib IMAGES_DIR (static quantisation is calibrated)")
+    config_path = Path(config) if config else default_config_path()
+    load_config(config_path)  # a bad config fails before any export
+    images = read_calibration_images(calib) if calib else []
+    _, info = load_detector(detector)
+    det_img = int(img or info.get("img") or 640)
+    det_inputs = [(letterbox(im, det_img)[0].transpose(2, 0, 1)[None] / 255.0)
+                  .astype(np.float32) for im in images]
+    det_blob, det_report, torch_det = build_detector_onnx(
+        detector, det_img, dynamic, np.concatenate(det_inputs) if det_inputs else None)
+    det_blob = simplify(det_blob)
+    files: dict[str, bytes] = {"detector.onnx": det_blob}
+    parity: dict = {"detector": {"fp32": {
+        "torch_vs_onnxruntime": {"max_abs_diff_scores": det_report.max_abs_diff_scores,
+                                 "max_abs_diff_boxes_px": det_report.max_abs_diff_boxes_px,
+                                 "candidates_agree": True,
+                                 "detections": det_report.detections}}}}
+    models: dict = {"detector": {"fp32": "detector.onnx"}, "lines": {"backend": "lsd"}}
+    conf = load_config(config_path).detector.conf_threshold
+    ref_det = _session_outputs(det_blob, "images", det_inputs) if det_inputs else []
+    if isinstance(ref_det, str):
+        raise InputError(f"the simplified detector does not run: {ref_det}")
+    if ref_det:  # the simplified graph against torch on the calibration images
+        import torch
+
+        with torch.no_grad():
+            t_out = [torch_det(torch.from_numpy(x)).numpy() for x in det_inputs]
+        parity["detector"]["fp32"]["simplified_vs_torch"] = _compare_detector(t_out, ref_det,
+                                                                              conf)
+    if int8:
+        blob = quantize_int8(det_blob, "images", det_inputs, float_head_convs=3)
+        files["detector.int8.onnx"] = blob
+        models["detector"]["int8"] = "detector.int8.onnx"
+        got = _session_outputs(blob, "images", det_inputs)
+        parity["detector"]["int8"] = (_compare_detector(ref_det, got, conf)
+                                      if not isinstance(got, str) else {"error": got})
+    if half:
+        blob = to_fp16(det_blob)
+        files["detector.fp16.onnx"] = blob
+        models["detector"]["fp16"] = "detector.fp16.onnx"
+        got = _session_outputs(blob, "images", det_inputs[:2]) if det_inputs else []
+        parity["detector"]["fp16"] = (
+            {"runs_on_cpu": False, "error": got} if isinstance(got, str) else
+            {"runs_on_cpu": True, **(_compare_detector(ref_det[:2], got, conf) if got else {})})
+
+    mlsd_meta = None
+    if mlsd:
+        size = 512
+        blob, rep = build_mlsd_onnx(mlsd, size, out="mlsd.onnx")
+        blob = simplify(blob)
+        files["mlsd.onnx"] = blob
+        models["lines"] = {"backend": "mlsd", "fp32": "mlsd.onnx", "input_size": size}
+        mlsd_meta = {"source_weights": Path(mlsd).name, "license": "Apache-2.0 (M-LSD, NAVER)"}
+        parity["lines"] = {"fp32": {"torch_vs_onnxruntime": {
+            "max_abs_diff": rep.max_abs_diff, "relative_diff": rep.relative_diff,
+            "segments_torch": rep.segments_torch, "segments_onnx": rep.segments_onnx}}}
+        line_inputs = [mlsd_preprocess(im, size) for im in images]
+        ref_lines = _session_outputs(blob, "image", line_inputs) if line_inputs else []
+        if int8:
+            q = quantize_int8(blob, "image", line_inputs, float_head_convs=1)
+            files["mlsd.int8.onnx"] = q
+            models["lines"]["int8"] = "mlsd.int8.onnx"
+            got = _session_outputs(q, "image", line_inputs)
+            parity["lines"]["int8"] = (_compare_lines(ref_lines, got, size)
+                                       if not isinstance(got, str) else {"error": got})
+        if half:
+            h = to_fp16(blob)
+            files["mlsd.fp16.onnx"] = h
+            models["lines"]["fp16"] = "mlsd.fp16.onnx"
+            got = _session_outputs(h, "image", line_inputs[:2]) if line_inputs else []
+            parity["lines"]["fp16"] = ({"runs_on_cpu": False, "error": got}
+                                       if isinstance(got, str) else {"runs_on_cpu": True})
+    # Every model must load in this onnxruntime before the bundle is written.
+    for name, blob in files.items():
+        kind = "detector" if name.startswith("detector") else "lines"
+        if kind == "detector":
+            YoloOnnxDetector(blob, input_size=None if dynamic else det_img)
+        else:
+            MLSDOnnxLineDetector(blob)
+
+    import onnx
+    import onnxruntime
+    import torch
+
+    det_names = list(torch_det.names)
+    manifest = {
+        "format": FORMAT, "version": 1, "name": out.name,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "default_precision": "int8" if int8 else "fp32",
+        "models": models,
+        "detector": {"names": det_names, "imgsz": det_img, "dynamic": dynamic,
+                     "stride": [int(s) for s in torch_det.detect.stride.tolist()],
+                     "anchors_px": (torch_det.detect.anchors
+                                    * torch_det.detect.stride.view(-1, 1, 1)).tolist(),
+                     "normalisation": "RGB letterbox (114), /255",
+                     "training_data": info.get("data"), "epochs": info.get("epochs"),
+                     "pretrained": info.get("pretrained"), "metrics": info.get("metrics")},
+        "lines": mlsd_meta or {"backend": "lsd (OpenCV LineSegmentDetector, no weights)"},
+        "pipeline_config_file": "pipeline.yaml",
+        "pipeline_config": _yaml_dict(config_path),
+        "versions": {"stairloc": __version__, "onnx_opset": 18, "onnx": onnx.__version__,
+                     "onnxruntime": onnxruntime.__version__, "torch": torch.__version__,
+                     "python": platform.python_version()},
+        "files": {},
+    }
+    return _write_bundle(out, files, config_path, parity, manifest, extra_files or {})
+
+
+def _yaml_dict(path: Path) -> dict:
+    import yaml
+
+    return yaml.safe_load(path.read_text()) or {}
+
+
+def _write_bundle(out: Path, files: dict[str, bytes], config_path: Path, parity: dict,
+                  manifest: dict, extra: dict[str, Path]) -> dict:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        for name, blob in files.items():
+            write_bytes_atomic(tmp / name, blob)
+        shutil.copyfile(config_path, tmp / "pipeline.yaml")
+        write_json_atomic(tmp / "parity.json", parity)
+        for name, src in extra.items():
+            shutil.copyfile(src, tmp / name)
+        for path in sorted(tmp.iterdir()):
+            manifest["files"][path.name] = {"sha256": sha256_file(path),
+                                            "bytes": path.stat().st_size}
+        write_json_atomic(tmp / MANIFEST, manifest)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp made it private
+        old = None
+        if out.exists():
+            old = out.with_name(f".{out.name}.old")
+            if old.exists():
+                shutil.rmtree(old)
+            os.replace(out, old)
+        os.replace(tmp, out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    log.info("bundle %s: %s", out, ", ".join(f"{k} ({v['bytes'] / 1e6:.1f} MB)"
+                                             for k, v in manifest["files"].items()))
+    return manifest
+
+
+def bundle_summary(manifest: dict) -> str:
+    total = sum(v["bytes"] for v in manifest["files"].values()) / 1e6
+    return (f"{len(manifest['files'])} files, {total:.1f} MB; detector "
+            f"{'/'.join(manifest['models']['detector'])}, lines "
+            f"{manifest['models']['lines'].get('backend')}; default precision "
+            f"{manifest['default_precision']}")
+
+
+def load_parity(root: Path) -> dict:
+    return json.loads((root / "parity.json").read_text())

@@ -1,0 +1,179 @@
+"""Bundles: export (fp32, int8, fp16), manifest checksums, loading with --bundle, and refusal of
+tampered, incomplete or mismatched bundles; nothing half-written."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("onnx")
+
+from stairloc.inference.bundle import load_bundle, sha256_file  # noqa: E402
+from stairloc.inference.cli import main  # noqa: E402
+from stairloc.inference.errors import ModelFormatError  # noqa: E402
+from stairloc.inference.pipeline import Pipeline  # noqa: E402
+from stairloc.training.checkpoint import save_checkpoint  # noqa: E402
+from stairloc.training.yolo_model import YoloV5, load_arch  # noqa: E402
+
+from conftest import shared_path  # noqa: E402
+
+NAMES = ["stair_down", "stair_up"]
+
+
+def _rigged(path):
+    torch.manual_seed(0)
+    model = YoloV5(load_arch("yolov5n", 2), NAMES).eval()
+    with torch.no_grad():
+        for level, conv in enumerate(model.detect.m):
+            conv.weight.mul_(0.2 if level == 2 else 0.0)
+            b = conv.bias.view(3, 7)
+            b[:, 4] = -10.0
+            if level == 2:
+                b[0, 4] = 3.0
+            b[:, 5], b[:, 6] = -4.0, 4.0
+    save_checkpoint(path, {"arch": model.arch, "names": NAMES, "model": model.state_dict(),
+                           "info": {"img": 64, "epochs": 1}})
+    return path
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("bundle")
+    calib = tmp / "calib"
+    calib.mkdir()
+    rng = np.random.default_rng(0)
+    for k in range(3):
+        cv2.imwrite(str(calib / f"{k}.png"), rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
+    out = tmp / "b"
+    assert main(["export", "bundle", "--detector", str(_rigged(tmp / "d.pt")), "--out", str(out),
+                 "--int8", "--calib", str(calib), "--half"]) == 0
+    return out
+
+
+def test_manifest_lists_every_file_with_its_checksum(bundle):
+    m = json.loads((bundle / "manifest.json").read_text())
+    assert m["format"] == "stairloc-bundle" and m["default_precision"] == "int8"
+    assert m["models"]["detector"] == {"fp32": "detector.onnx", "int8": "detector.int8.onnx",
+                                       "fp16": "detector.fp16.onnx"}
+    assert m["models"]["lines"] == {"backend": "lsd"}
+    assert m["detector"]["names"] == NAMES and m["detector"]["imgsz"] == 64
+    assert set(m["files"]) == {p.name for p in bundle.iterdir()} - {"manifest.json"}
+    for name, entry in m["files"].items():
+        assert entry["sha256"] == sha256_file(bundle / name)
+    assert m["pipeline_config"]["detector"]["conf_threshold"] == 0.25
+    parity = json.loads((bundle / "parity.json").read_text())
+    assert parity["detector"]["fp32"]["torch_vs_onnxruntime"]["max_abs_diff_scores"] < 1e-4
+    assert parity["detector"]["int8"]["images"] == 3
+
+
+@pytest.mark.parametrize("precision", ["fp32", "int8", None])
+def test_pipeline_from_bundle(bundle, precision):
+    pipe = Pipeline.from_bundle(bundle, precision)
+    assert pipe.bundle.precision == (precision or "int8")
+    assert pipe.lines.name == "lsd" and pipe.detector.names == NAMES
+    rgb = np.full((120, 160, 3), 128, np.uint8)
+    from stairloc.inference.geometry.camera import Intrinsics
+
+    res = pipe.localize(rgb, np.full((120, 160), 2.0, np.float32),
+                        Intrinsics(100, 100, 80, 60, 160, 120))
+    assert res.detection["class"] == "stair_up"
+
+
+def _copy(bundle, tmp_path):
+    dst = tmp_path / "copy"
+    shutil.copytree(bundle, dst)
+    return dst
+
+
+def test_tampered_incomplete_and_mismatched_bundles_are_refused(bundle, tmp_path):
+    b = _copy(bundle, tmp_path)
+    data = bytearray((b / "detector.onnx").read_bytes())
+    data[-10] ^= 0xFF
+    (b / "detector.onnx").write_bytes(bytes(data))
+    with pytest.raises(ModelFormatError, match=r"detector\.onnx: checksum mismatch"):
+        load_bundle(b)
+    shutil.rmtree(b)
+    b = _copy(bundle, tmp_path)
+    (b / "detector.int8.onnx").unlink()
+    with pytest.raises(ModelFormatError, match=r"missing detector\.int8\.onnx"):
+        load_bundle(b)
+    shutil.rmtree(b)
+    b = _copy(bundle, tmp_path)
+    (b / "manifest.json").unlink()
+    with pytest.raises(ModelFormatError, match=r"no manifest\.json"):
+        load_bundle(b)
+    shutil.rmtree(b)
+    # a model of the wrong kind, checksums made consistent: the runtime's kind check refuses it
+    b = _copy(bundle, tmp_path)
+    m = json.loads((b / "manifest.json").read_text())
+    m["models"]["lines"] = {"backend": "mlsd", "fp32": "detector.onnx",
+                            "int8": "detector.int8.onnx"}
+    (b / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ModelFormatError, match=r"not an M-LSD model|lists it as the lines"):
+        Pipeline.from_bundle(b)
+    with pytest.raises(ModelFormatError, match="no fp16 lines model"):
+        load_bundle(b, "fp16")
+
+
+def test_cli_localize_with_bundle_and_one_line_errors(bundle, tmp_path, capsys):
+    import yaml
+
+    from stairloc.data.synth.render import CameraSpec, render
+    from stairloc.data.synth.staircase import StairSpec
+
+    f = render(StairSpec("up", origin_xy=(0.0, 2.5)), CameraSpec())
+    cv2.imwrite(str(tmp_path / "rgb.png"), f.rgb[:, :, ::-1])
+    np.save(tmp_path / "depth.npy", f.depth)
+    i = f.intrinsics
+    (tmp_path / "cam.yaml").write_text(yaml.safe_dump(
+        {"fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy, "width": i.width, "height": i.height}))
+    frame = ["--rgb", str(tmp_path / "rgb.png"), "--depth", str(tmp_path / "depth.npy"),
+             "--intrinsics", str(tmp_path / "cam.yaml")]
+    out = tmp_path / "r.json"
+    assert main(["localize", *frame, "--bundle", str(bundle), "--precision", "fp32",
+                 "--json", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert record["models"]["bundle"] == str(bundle) and record["models"]["precision"] == "fp32"
+    assert record["models"]["lines"] == "lsd" and record["line_backend"] == "lsd"
+    capsys.readouterr()
+    code = main(["localize", *frame, "--bundle", str(tmp_path / "nope"), "--json", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "nope: no such folder" in err
+
+
+def test_bad_calibration_images_leave_nothing(tmp_path, capsys):
+    ckpt = _rigged(tmp_path / "d.pt")
+    calib = tmp_path / "calib"
+    calib.mkdir()
+    (calib / "broken.png").write_bytes(b"\x89PNG nope")
+    code = main(["export", "bundle", "--detector", str(ckpt), "--out", str(tmp_path / "b"),
+                 "--int8", "--calib", str(calib)])
+    err = capsys.readouterr().err
+    assert code == 2 and "broken.png" in err and "Traceback" not in err
+    assert not (tmp_path / "b").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".b.")]
+    code = main(["export", "bundle", "--detector", str(ckpt), "--out", str(tmp_path / "b"),
+                 "--int8"])
+    assert code == 2 and "--int8 needs --calib" in capsys.readouterr().err
+
+
+def test_bundle_with_the_official_mlsd(tmp_path):
+    weights = shared_path("weights", "mlsd_tiny_512_fp32.pth")
+    calib = tmp_path / "calib"
+    calib.mkdir()
+    rng = np.random.default_rng(1)
+    for k in range(2):
+        cv2.imwrite(str(calib / f"{k}.png"), rng.integers(0, 255, (96, 128, 3), dtype=np.uint8))
+    out = tmp_path / "b"
+    assert main(["export", "bundle", "--detector", str(_rigged(tmp_path / "d.pt")), "--mlsd",
+                 str(weights), "--out", str(out), "--int8", "--calib", str(calib)]) == 0
+    for precision in ("fp32", "int8"):
+        pipe = Pipeline.from_bundle(out, precision)
+        assert pipe.lines.name == f"mlsd-onnx-{precision}"
+    parity = json.loads((out / "parity.json").read_text())
+    assert parity["lines"]["fp32"]["torch_vs_onnxruntime"]["relative_diff"] < 1e-4
