@@ -239,6 +239,51 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_latency(args: argparse.Namespace) -> int:
+    import os
+
+    from stairloc.benchmarks.latency import bench_latency
+    from stairloc.inference.pipeline import Pipeline
+
+    if args.frames <= 0:
+        raise InputError(f"--frames: expected a positive number, got {args.frames}")
+    try:
+        threads = [int(t) for t in args.threads.split(",")]
+    except ValueError:
+        raise InputError(f"--threads {args.threads}: expected numbers like 1,2") from None
+    if any(t <= 0 for t in threads):
+        raise InputError(f"--threads {args.threads}: expected positive thread counts")
+    if args.no_spin:
+        os.environ["STAIRLOC_ORT_SPIN"] = "0"
+    if args.bundle:
+        from stairloc.inference.bundle import read_manifest
+
+        have = [p for p in ("fp32", "int8", "fp16")
+                if p in read_manifest(args.bundle)["models"]["detector"]]
+        if "fp16" in have and not _gpu_provider():
+            have.remove("fp16")  # fp16 is for GPU execution providers
+        precisions = args.precision.split(",") if args.precision else have
+
+        def make(precision, n):
+            return Pipeline.from_bundle(args.bundle, precision, n, args.config, args.lines)
+    else:
+        precisions = ["fp32"]
+
+        def make(precision, n):
+            return Pipeline.from_files(args.config, args.lines, args.detector, n)
+    _, table = bench_latency(make, precisions, threads, args.frames, args.seed,
+                             json_out=args.json)
+    print(table)
+    return 0
+
+
+def _gpu_provider() -> bool:
+    import onnxruntime
+
+    return any(p in onnxruntime.get_available_providers()
+               for p in ("CUDAExecutionProvider", "TensorrtExecutionProvider"))
+
+
 def cmd_bench_synth(args: argparse.Namespace) -> int:
     from stairloc.benchmarks.render import bench_render
 
@@ -435,6 +480,21 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", default=None, metavar="OUT.json",
                    help="write the record here (and OUT.md, OUT.png beside it)")
     q.set_defaults(func=cmd_bench_localization)
+    q = bench.add_parser("latency", help="per-stage and end-to-end time on 640x480 frames")
+    q.add_argument("--bundle", default=None, metavar="DIR")
+    q.add_argument("--precision", default=None, metavar="fp32,int8,...",
+                   help="default: every precision the bundle has (fp16 only with a GPU)")
+    q.add_argument("--detector", default=None, metavar="DET.onnx")
+    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    q.add_argument("--config", default=None)
+    q.add_argument("--threads", default="1,2", metavar="N,...",
+                   help="onnxruntime intra-op threads to try (default 1,2)")
+    q.add_argument("--no-spin", action="store_true",
+                   help="idle onnxruntime threads sleep instead of spinning")
+    q.add_argument("--frames", type=int, default=50)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--json", default=None, metavar="OUT.json")
+    q.set_defaults(func=cmd_bench_latency)
     q = bench.add_parser("synth", help="renderer speed (frames/s at the configs' size)")
     q.add_argument("--configs", default="indoor,outdoor", metavar="NAME,...")
     q.add_argument("--frames", type=int, default=20)

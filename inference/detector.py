@@ -8,6 +8,7 @@ Boxes come back as [x0, y0, x1, y1] in the original image's pixels.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -137,7 +138,9 @@ class YoloOnnxDetector:
     def detect(self, rgb: np.ndarray) -> Detections:
         """Detections in the pixels of ``rgb`` (H, W, 3) uint8 RGB."""
         x, lb = self.preprocess(rgb)
+        t = time.perf_counter()
         raw = self.session.run(None, {self.input_name: x})[0][0]
+        self.last_net_ms = (time.perf_counter() - t) * 1e3
         det = postprocess(raw, self.conf_threshold, self.iou_threshold)
         h, w = rgb.shape[:2]
         return Detections(lb.to_image(det.xyxy, w, h), det.conf, det.cls)

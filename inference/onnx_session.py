@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import onnxruntime as ort
@@ -12,7 +13,9 @@ from stairloc.inference.errors import ModelFormatError
 def open_session(source: str | Path | bytes, what: str, threads: int | None = None,
                  providers: list[str] | None = None) -> ort.InferenceSession:
     """An onnxruntime session of a model file or serialized model (``what`` names the expected
-    model in errors). ``threads`` sets intra-op threads (None: one per core)."""
+    model in errors). ``threads`` sets intra-op threads (None: one per core).
+    ``STAIRLOC_ORT_SPIN=0`` stops idle worker threads from spinning (two models sharing few
+    cores); providers default to ``STAIRLOC_ORT_PROVIDERS`` (comma list) or the CPU."""
     path = "<in-memory model>" if isinstance(source, bytes) else Path(source)
     if isinstance(path, Path) and not path.is_file():
         raise ModelFormatError(f"{path}: no such file (expected {what} ONNX model)")
@@ -21,6 +24,11 @@ def open_session(source: str | Path | bytes, what: str, threads: int | None = No
     if threads is not None:
         opts.intra_op_num_threads = int(threads)
         opts.inter_op_num_threads = 1
+    spin = os.environ.get("STAIRLOC_ORT_SPIN")
+    if spin in ("0", "1"):
+        opts.add_session_config_entry("session.intra_op.allow_spinning", spin)
+    if providers is None and os.environ.get("STAIRLOC_ORT_PROVIDERS"):
+        providers = os.environ["STAIRLOC_ORT_PROVIDERS"].split(",")
     try:
         model = source if isinstance(source, bytes) else str(path)
         return ort.InferenceSession(model, sess_options=opts,

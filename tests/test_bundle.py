@@ -177,3 +177,20 @@ def test_bundle_with_the_official_mlsd(tmp_path):
         assert pipe.lines.name == f"mlsd-onnx-{precision}"
     parity = json.loads((out / "parity.json").read_text())
     assert parity["lines"]["fp32"]["torch_vs_onnxruntime"]["relative_diff"] < 1e-4
+
+
+def test_bench_latency_json(bundle, tmp_path, capsys):
+    out = tmp_path / "lat.json"
+    assert main(["bench", "latency", "--bundle", str(bundle), "--frames", "2", "--threads", "1",
+                 "--json", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    runs = rec["runs"]
+    assert {(r["precision"], r["mode"]) for r in runs} == {
+        ("fp32", "sequential"), ("fp32", "overlapped"), ("int8", "sequential"),
+        ("int8", "overlapped")}          # fp16 only where a GPU provider exists
+    for r in runs:
+        assert r["threads"] == 1 and r["fps"] > 0 and r["latency_ms"] > 0
+        assert set(r["ms"]) >= {"pre", "detector", "lines", "geometry", "total"}
+        assert r["ms"]["total"] >= r["ms"]["lines"] + r["ms"]["geometry"]
+    assert rec["machine"]["cores"] >= 1
+    assert "| precision |" in capsys.readouterr().out

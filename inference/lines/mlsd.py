@@ -9,6 +9,7 @@ than a threshold (in output-map pixels), then scaled to the input image's pixels
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -100,5 +101,8 @@ class MLSDOnnxLineDetector:
         h, w = rgb.shape[:2]
         if h < 2 or w < 2:
             return Segments.empty()
-        tp = self.raw(mlsd_preprocess(rgb, self.input_size))[0]
+        x = mlsd_preprocess(rgb, self.input_size)
+        t = time.perf_counter()
+        tp = self.raw(x)[0]
+        self.last_net_ms = (time.perf_counter() - t) * 1e3
         return mlsd_decode(tp, (w, h), self.input_size, self.cfg)
