@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 
-.PHONY: install install-base demo test lint clean
+.PHONY: install install-base demo test lint clean models
 
 # Full development install: runtime + [train] (torch, from this machine's local wheels) + [dev].
 $(BIN)/.stamp-full: pyproject.toml
@@ -27,6 +27,15 @@ demo: $(BIN)/.stamp-base
 
 test: $(BIN)/.stamp-full
 	$(BIN)/python -m pytest -q
+
+# The default bundle: synthetic frames + stairs-rf photos, YOLOv5n from scratch, int8 export.
+# Resumable (rerun after an interruption). STAIRS_RF: the stairs-rf YOLO export.
+STAIRS_RF ?= ../shared/datasets/stairs-rf
+EPOCHS    ?= 30
+SYNTH     ?= 300
+models: $(BIN)/.stamp-full
+	$(BIN)/python -m stairloc.training.default_bundle --stairs-rf $(STAIRS_RF) \
+	    --work runs/models --out bundles/default --epochs $(EPOCHS) --synth $(SYNTH)
 
 lint: $(BIN)/.stamp-full
 	$(BIN)/ruff check .

@@ -28,6 +28,15 @@ PRECISIONS = ("fp32", "int8", "fp16")
 MODEL_KINDS = {"detector": "yolov5_detector", "lines": "mlsd_tiny"}
 
 
+#: Where the project's default bundle lives inside the package (``make models`` writes it).
+DEFAULT_BUNDLE = Path(__file__).resolve().parents[1] / "bundles" / "default"
+
+
+def default_bundle() -> Path | None:
+    """The packaged default bundle, or None when this install has none."""
+    return DEFAULT_BUNDLE if (DEFAULT_BUNDLE / MANIFEST).is_file() else None
+
+
 def sha256_file(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:

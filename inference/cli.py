@@ -50,12 +50,16 @@ def _frame_from_args(args: argparse.Namespace):
 def _make_pipeline(args: argparse.Namespace, detector: bool = True):
     """The pipeline of an inference command: from --bundle, else from --config/--lines/
     --detector."""
+    from stairloc.inference.bundle import default_bundle
     from stairloc.inference.pipeline import Pipeline
 
-    if getattr(args, "bundle", None):
-        if detector and getattr(args, "detector", None):
-            raise InputError("--bundle and --detector both give a detector: give one")
-        return Pipeline.from_bundle(args.bundle, args.precision, args.threads, args.config,
+    bundle = getattr(args, "bundle", None)
+    if bundle and detector and getattr(args, "detector", None):
+        raise InputError("--bundle and --detector both give a detector: give one")
+    if not bundle and not getattr(args, "detector", None) and not args.lines:
+        bundle = default_bundle()  # None until the project ships one (make models)
+    if bundle:
+        return Pipeline.from_bundle(bundle, args.precision, args.threads, args.config,
                                     args.lines)
     return Pipeline.from_files(args.config, args.lines,
                                getattr(args, "detector", None) if detector else None,

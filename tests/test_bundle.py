@@ -194,3 +194,16 @@ def test_bench_latency_json(bundle, tmp_path, capsys):
         assert r["ms"]["total"] >= r["ms"]["lines"] + r["ms"]["geometry"]
     assert rec["machine"]["cores"] >= 1
     assert "| precision |" in capsys.readouterr().out
+
+
+def test_commands_without_models_use_the_default_bundle(bundle, tmp_path, monkeypatch, capsys):
+    from stairloc.inference import bundle as bundle_mod
+
+    monkeypatch.setattr(bundle_mod, "DEFAULT_BUNDLE", bundle)
+    assert bundle_mod.default_bundle() == bundle
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out)]) == 0
+    assert "line backend: lsd" in capsys.readouterr().out
+    # an explicit line backend or detector bypasses the default bundle
+    monkeypatch.setattr(bundle_mod, "DEFAULT_BUNDLE", tmp_path / "none")
+    assert bundle_mod.default_bundle() is None

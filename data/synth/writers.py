@@ -104,8 +104,8 @@ class DatasetWriter:
             cam, ground = frame_points(frame)
             write_bytes_atomic(o / "pcd" / f"{name}_camera.pcd", pcd_bytes(cam))
             write_bytes_atomic(o / "pcd" / f"{name}_ground.pcd", pcd_bytes(ground))
-        split = "val" if (len(self.frames) % max(1, round(1 / self.val_fraction)) == 0
-                          and self.val_fraction > 0) else "train"
+        split = "val" if (self.val_fraction > 0 and len(self.frames)
+                          % max(1, round(1 / self.val_fraction)) == 0) else "train"
         write_bytes_atomic(o / "yolo" / "images" / split / f"{name}.png", rgb_png)
         write_bytes_atomic(o / "yolo" / "labels" / split / f"{name}.txt",
                            yolo_label(truth, frame.intrinsics.width,

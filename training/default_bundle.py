@@ -1,0 +1,181 @@
+"""``make models``: reproduce the project's default bundle (``bundles/default/``).
+
+Steps, each resumable (a rerun skips what is done and resumes training from ``last.pt``):
+
+1. render synthetic RGB-D staircases (indoor and outdoor configs) into YOLO datasets;
+2. train a YOLOv5n detector **from scratch** (no official weights: nothing AGPL-3.0 enters it) on
+   the synthetic frames plus the stairs-rf training photos (CC BY 4.0);
+3. validate it on the stairs-rf validation photos;
+4. export the bundle (fp32 and int8 detector, the weight-free LSD line backend, the pipeline
+   config) with a model card that records data, epochs, metrics and time.
+
+    python -m stairloc.training.default_bundle --stairs-rf ../shared/datasets/stairs-rf \
+        --work runs/models --out bundles/default --epochs 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import time
+from pathlib import Path
+
+import yaml
+
+from stairloc import __version__
+from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.errors import InputError, StairlocError
+
+log = logging.getLogger(__name__)
+
+NAMES = ["stair_down", "stair_up"]
+STAIRS_RF_CREDIT = ("stairs-rf: \"stair\" dataset v1 by Roboflow Universe user yob4 "
+                    "(https://universe.roboflow.com/yob4/stair-ulenm), CC BY 4.0; 792 training "
+                    "photos (two augmented copies per source photo), 60 validation photos")
+
+
+def render_synthetic(work: Path, per_config: int, seed: int) -> list[Path]:
+    """YOLO datasets of ``per_config`` frames per synthetic config; their image folders."""
+    from stairloc.data.synth.render import render_scene
+    from stairloc.data.synth.scene import load_synth_config, sample_scene
+    from stairloc.data.synth.writers import DatasetWriter
+
+    folders = []
+    for k, name in enumerate(("indoor", "outdoor")):
+        out = work / f"synth_{name}"
+        first_seed = seed + 100_000 * k
+        index = out / "index.json"
+        done = index.is_file() and yaml.safe_load(index.read_text()).get("n") == per_config
+        if not done:
+            cfg = load_synth_config(name)
+            writer = DatasetWriter(out, 0.0, pcd=False)
+            for i in range(per_config):
+                writer.write(i, render_scene(sample_scene(cfg, first_seed + i)), first_seed + i)
+            writer.close({"config_file": name, "seed": first_seed, "n": per_config,
+                          "synth": dataclasses.asdict(cfg)})
+            log.info("rendered %d %s frames -> %s", per_config, name, out)
+        folders.append(out / "yolo" / "images" / "train")
+    return folders
+
+
+def write_data_yaml(work: Path, synth: list[Path], stairs_rf: Path) -> Path:
+    """Training: synthetic frames + stairs-rf train; validation: stairs-rf valid."""
+    for sub in ("train/images", "valid/images"):
+        if not (stairs_rf / sub).is_dir():
+            raise InputError(f"--stairs-rf {stairs_rf}: no {sub} folder (expected the "
+                             "stairs-rf YOLO export)")
+    data = {"train": [str(p.resolve()) for p in synth] + [str((stairs_rf / "train" / "images")
+                                                              .resolve())],
+            "val": str((stairs_rf / "valid" / "images").resolve()), "names": NAMES}
+    path = work / "data.yaml"
+    write_bytes_atomic(path, yaml.safe_dump(data, sort_keys=False).encode())
+    return path
+
+
+def model_card(info: dict) -> str:
+    m = info["metrics"]
+    rows = "\n".join(f"| {c['name']} | {c['instances']} | {c['precision']:.3f} | "
+                     f"{c['recall']:.3f} | {c['ap50']:.3f} | {c['ap50_95']:.3f} |"
+                     for c in m["per_class"])
+    return f"""# stairloc default bundle
+
+- **Detector**: YOLOv5n (v6 P5, 1.77 M parameters), {info['img']}x{info['img']} input, classes
+  {', '.join(NAMES)}; trained **from scratch** by stairloc's own trainer (no pretrained weights)
+  for {info['epochs']} epochs, seed {info['seed']}, in {info['train_minutes']:.0f} min on
+  {info['machine']}.
+- **Lines**: OpenCV's LSD (no weights). The official M-LSD-tiny (Apache-2.0) is not shipped; add
+  it with `stairloc export bundle --mlsd mlsd_tiny_512_fp32.pth`.
+- **Training data**: {info['synthetic_frames']} synthetic frames rendered by `stairloc synth`
+  (configs indoor and outdoor) and {STAIRS_RF_CREDIT}.
+- **Licence**: the weights are the project's (Apache-2.0); the stairs-rf photos they were
+  trained on are CC BY 4.0 — credit them as above when you redistribute this model.
+- stairloc {__version__}; reproduce with `make models`.
+
+## stairs-rf validation photos (60 images, conf 0.001, IoU 0.6)
+
+mAP@0.5 **{m['map50']:.3f}**, mAP@0.5:0.95 **{m['map50_95']:.3f}**, precision {m['precision']:.3f},
+recall {m['recall']:.3f} at confidence {m['best_conf']:.2f}.
+
+| class | boxes | P | R | AP50 | AP50-95 |
+|---|---|---|---|---|---|
+{rows}
+
+Note: stairs-rf boxes cover the nearest steps; the synthetic boxes cover the visible flight.
+"""
+
+
+def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path,
+                        epochs: int = 30, synth_per_config: int = 300, img: int = 416,
+                        batch: int = 16, seed: int = 0, workers: int = 1) -> dict:
+    import platform
+
+    from stairloc.export.bundle import export_bundle
+    from stairloc.training.trainer import TrainArgs, train
+    from stairloc.training.validate import validate_checkpoint
+
+    stairs_rf, work, out = Path(stairs_rf), Path(work), Path(out)
+    work.mkdir(parents=True, exist_ok=True)
+    synth = render_synthetic(work, synth_per_config, seed)
+    data = write_data_yaml(work, synth, stairs_rf)
+    run = work / "detector"
+    args = TrainArgs(data=str(data), cfg="yolov5n", weights="", img=img, epochs=epochs,
+                     batch=batch, out=str(run), seed=seed, workers=workers)
+    t0 = time.perf_counter()
+    if (run / "last.pt").is_file():
+        args.resume = str(run / "last.pt")
+    try:
+        result = train(args)
+        history = result["history"]
+    except StairlocError as exc:
+        if "nothing to resume" not in str(exc):
+            raise
+        from stairloc.training.checkpoint import read_checkpoint
+
+        history = read_checkpoint(run / "last.pt")["history"]
+    log.info("training took %.0f s in this call", time.perf_counter() - t0)
+    metrics = validate_checkpoint(data, run / "best.pt", "val", img)
+    calib = work / "calib"
+    calib.mkdir(exist_ok=True)
+    for p in sorted(synth[0].glob("*.png"))[:16] + sorted(synth[1].glob("*.png"))[:16]:
+        target = calib / f"{p.parent.parent.parent.parent.name}_{p.name}"
+        if not target.exists():
+            target.write_bytes(p.read_bytes())
+    info = {"img": img, "epochs": len(history), "seed": seed, "metrics": metrics,
+            "train_minutes": sum(h["train_seconds"] for h in history) / 60,
+            "machine": f"{platform.processor() or platform.machine()}, "
+                       f"{__import__('os').cpu_count()} cores",
+            "synthetic_frames": 2 * synth_per_config}
+    card = work / "MODEL_CARD.md"
+    write_bytes_atomic(card, model_card(info).encode())
+    manifest = export_bundle(run / "best.pt", out, int8=True, calib=calib,
+                             extra_files={"MODEL_CARD.md": card})
+    write_json_atomic(work / "default_bundle.json", {"info": info, "bundle": str(out)})
+    return manifest
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description="Reproduce the default bundle (make models).")
+    p.add_argument("--stairs-rf", required=True, help="the stairs-rf YOLO export folder")
+    p.add_argument("--work", default="runs/models")
+    p.add_argument("--out", default="bundles/default")
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--synth", type=int, default=300, help="synthetic frames per config")
+    p.add_argument("--img", type=int, default=416)
+    p.add_argument("--batch", type=int, default=16)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args()
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    try:
+        from stairloc.export.bundle import bundle_summary
+
+        manifest = make_default_bundle(a.stairs_rf, a.work, a.out, a.epochs, a.synth, a.img,
+                                       a.batch, a.seed, a.workers)
+    except StairlocError as exc:
+        raise SystemExit(f"stairloc: error: {exc}") from None
+    print(f"default bundle -> {a.out}: {bundle_summary(manifest)}")
+
+
+if __name__ == "__main__":
+    main()
