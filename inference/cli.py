@@ -310,6 +310,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                       freeze_bn=args.freeze_bn, resume=args.resume, amp=args.amp)
     if not args.resume and not args.data:
         raise InputError("--data: give the dataset YAML (or --resume)")
+    logging.getLogger("stairloc.training").setLevel(logging.INFO)  # one line per epoch
     result = train(targs)
     m = result["metrics"]
     summary = (f"mAP@0.5 {m['map50']:.3f}, mAP@0.5:0.95 {m['map50_95']:.3f}" if m else
