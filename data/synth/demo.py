@@ -51,7 +51,7 @@ def _truth(scene: DemoScene, frame: Frame) -> dict:
     # The scene's own yaw: stair yaw less camera yaw (both about world z; the demo has no roll).
     yaw = (math.degrees(scene.stair.yaw_rad) - scene.camera.yaw_deg + 90.0) % 180.0 - 90.0
     return {"first_step_m": first.tolist(), "yaw_deg": yaw, "direction": scene.stair.direction,
-            "rise_m": scene.stair.rise, "run_m": scene.stair.run}
+            "rise_m": scene.stair.rise, "run_m": scene.stair.run, "width_m": scene.stair.width}
 
 
 def _write_frame(folder: Path, frame: Frame) -> None:
@@ -82,7 +82,51 @@ def run_demo(out: str | Path, pipeline: Pipeline, seed: int = 0) -> list[dict]:
         rows.append(row)
     write_json_atomic(out / "results.json", {"line_backend": pipeline.lines.name,
                                              "scenes": rows})
+    write_bytes_atomic(out / "top_view.png", encode_png(top_view(rows)))
     return rows
+
+
+_COLOURS = [(80, 80, 230), (60, 180, 60), (230, 140, 30), (200, 60, 200), (30, 200, 220)]
+
+
+def top_view(rows: list[dict], size: int = 640, extent_m: float = 6.0) -> np.ndarray:
+    """BGR plot of the ground seen from above (camera x to the right, camera z up the image,
+    metres): per scene the true first-step nosing (thin line, hollow dot) and the estimate
+    (thick line, filled dot), each drawn along its yaw."""
+    import cv2
+
+    img = np.full((size, size, 3), 255, np.uint8)
+    scale = (size - 40) / extent_m
+    origin = (size // 2, size - 20)
+
+    def px(x: float, z: float) -> tuple[int, int]:
+        return int(round(origin[0] + x * scale)), int(round(origin[1] - z * scale))
+
+    for m in range(int(extent_m) + 1):            # 1 m grid
+        cv2.line(img, px(-extent_m / 2, m), px(extent_m / 2, m), (225, 225, 225), 1)
+        cv2.putText(img, f"{m} m", (4, px(0, m)[1] - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                    (150, 150, 150), 1, cv2.LINE_AA)
+    for x in range(-int(extent_m // 2), int(extent_m // 2) + 1):
+        cv2.line(img, px(x, 0), px(x, extent_m), (235, 235, 235), 1)
+    cv2.circle(img, origin, 6, (0, 0, 0), -1)     # the camera
+    for k, r in enumerate(rows):
+        colour = _COLOURS[k % len(_COLOURS)]
+        t, e = r["truth"], r["estimate"]
+        width = float(t.get("width_m") or 1.0)
+        for rec, thick, filled in ((t, 1, False), (e, 3, True)):
+            if not rec.get("first_step_m"):
+                continue
+            x, _, z = rec["first_step_m"]
+            yaw = np.radians(rec["yaw_deg"])
+            dx, dz = np.cos(yaw) * width / 2, np.sin(yaw) * width / 2
+            cv2.line(img, px(x - dx, z - dz), px(x + dx, z + dz), colour, thick, cv2.LINE_AA)
+            cv2.circle(img, px(x, z), 5, colour, -1 if filled else 1, cv2.LINE_AA)
+        cv2.putText(img, r["scene"], (10, 18 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour,
+                    1, cv2.LINE_AA)
+    cv2.putText(img, "camera x right, z forward; thin: truth, thick: estimate",
+                (size - 400, size - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (90, 90, 90), 1,
+                cv2.LINE_AA)
+    return img
 
 
 def format_table(rows: list[dict]) -> str:

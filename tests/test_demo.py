@@ -1,0 +1,23 @@
+"""The demo's top-view plot puts truth and estimate where their camera-frame x, z say."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stairloc.data.synth.demo import _COLOURS, top_view
+
+
+def test_top_view_draws_points_at_their_ground_position():
+    rows = [{"scene": "a", "truth": {"first_step_m": [1.0, 0.5, 2.0], "yaw_deg": 0.0,
+                                     "width_m": 1.0},
+             "estimate": {"first_step_m": [1.0, 0.5, 2.0], "yaw_deg": 0.0}}]
+    img = top_view(rows, size=640, extent_m=6.0)
+    scale = 600 / 6.0
+    u, v = int(320 + 1.0 * scale), int(620 - 2.0 * scale)
+    colour = np.array(_COLOURS[0])
+    assert np.abs(img[v, u].astype(int) - colour).max() < 40        # the dot
+    assert np.abs(img[v, u + 40].astype(int) - colour).max() < 40   # the nosing, along x
+    assert np.abs(img[v - 40, u].astype(int) - 255).max() < 40      # nothing 0.4 m behind
+    # a missing estimate draws only the truth, and nothing fails
+    rows[0]["estimate"] = {"first_step_m": None, "yaw_deg": None}
+    assert top_view(rows).shape == (640, 640, 3)
