@@ -42,6 +42,12 @@ def _hypotheses(n: int, k: int, iterations: int, rng: np.random.Generator) -> li
         total = total * (n - i) // (i + 1)
     if total <= iterations:
         return list(combinations(range(n), k))
+    if k == 1:
+        return [(int(i),) for i in rng.integers(0, n, iterations)]
+    if k == 2:  # vectorised: j differs from i
+        i = rng.integers(0, n, iterations)
+        j = (i + rng.integers(1, n, iterations)) % n
+        return list(zip(i.tolist(), j.tolist(), strict=True))
     return [tuple(rng.choice(n, size=k, replace=False)) for _ in range(iterations)]
 
 
@@ -153,6 +159,9 @@ def merge_collinear(segments: np.ndarray, angle_tolerance_deg: float = 2.0,
         ang, length = segment_angles(segs), segment_lengths(segs)
         group = np.full(len(segs), -1)
         out = []
+        # A short piece's angle is uncertain: allow what ``distance_px`` at its ends implies.
+        tol_j = np.maximum(tol, np.arctan2(2.0 * distance_px, np.maximum(length, 1e-9)))
+        ends_all = segs.reshape(-1, 2, 2)
         for i in order:
             if group[i] >= 0:
                 continue
@@ -160,18 +169,19 @@ def merge_collinear(segments: np.ndarray, angle_tolerance_deg: float = 2.0,
             p0, d = segs[i, :2], (segs[i, 2:] - segs[i, :2]) / max(length[i], 1e-9)
             normal = np.array([-d[1], d[0]])
             t_lo, t_hi = 0.0, float(length[i])
-            # A short piece's angle is uncertain: allow what ``distance_px`` at its ends implies.
-            tol_j = np.maximum(tol, np.arctan2(2.0 * distance_px, np.maximum(length, 1e-9)))
             free = np.flatnonzero((group < 0) & (axial_difference(ang, ang[i]) <= tol_j))
-            for j in free:
-                ends = segs[j].reshape(2, 2) - p0
-                if np.max(np.abs(ends @ normal)) > distance_px:
-                    continue
-                t = ends @ d
-                if t.min() > t_hi + gap_px or t.max() < t_lo - gap_px:
-                    continue
-                t_lo, t_hi = min(t_lo, float(t.min())), max(t_hi, float(t.max()))
-                group[j] = group[i]
+            if len(free):
+                # Distances to the line do not depend on the growing span: test them at once,
+                # then chain the near pieces in order (the span grows as they join).
+                ends = ends_all[free] - p0
+                near = np.abs(ends @ normal).max(axis=1) <= distance_px
+                t = ends[near] @ d
+                for j, lo, hi in zip(free[near].tolist(), t.min(axis=1).tolist(),
+                                     t.max(axis=1).tolist(), strict=True):
+                    if lo > t_hi + gap_px or hi < t_lo - gap_px:
+                        continue
+                    t_lo, t_hi = min(t_lo, lo), max(t_hi, hi)
+                    group[j] = group[i]
             out.append(np.concatenate([p0 + t_lo * d, p0 + t_hi * d]))
         label = group[label]
         done = len(out) == len(segs)
