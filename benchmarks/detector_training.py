@@ -25,7 +25,7 @@ from stairloc.inference.atomic import write_json_atomic
 
 def run(data: str, weights: str, img: int, epochs: int, batch: int, out: Path, workers: int,
         seed: int, only: str | None = None) -> dict:
-    from stairloc.training.trainer import TrainArgs, train
+    from stairloc.training.trainer import TrainArgs, train_resumable
     from stairloc.training.validate import validate_checkpoint
 
     runs = []
@@ -36,18 +36,9 @@ def run(data: str, weights: str, img: int, epochs: int, batch: int, out: Path, w
         run_dir = out / name.replace("-", "_")
         args = TrainArgs(data=data, cfg="yolov5n", weights=w, img=img, epochs=epochs,
                          batch=batch, out=str(run_dir), seed=seed, workers=workers)
-        last = run_dir / "last.pt"
-        if last.is_file():
-            args.resume = str(last)
         t0 = time.perf_counter()
-        try:
-            result = train(args)
-        except Exception as exc:  # a finished run has nothing to resume
-            if "nothing to resume" not in str(exc):
-                raise
-            result = {"history": torch.load(last, weights_only=False)["history"]}
+        history = train_resumable(args)
         wall = time.perf_counter() - t0
-        history = result["history"]
         metrics = validate_checkpoint(data, run_dir / "best.pt", "val", img)
         runs.append({"run": name, "weights": w or None, "epochs": len(history),
                      "map50": metrics["map50"], "map50_95": metrics["map50_95"],

@@ -28,11 +28,11 @@ import numpy as np
 
 from stairloc.inference.atomic import write_json_atomic
 from stairloc.inference.errors import ConfigError, InputError
+from stairloc.inference.frames import IMAGE_SUFFIXES
 from stairloc.inference.yamlfile import read_yaml_mapping
 
 log = logging.getLogger(__name__)
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 SPLIT_KEYS = {"train": "train", "val": "val", "valid": "val", "test": "test"}
 _CACHE_VERSION = 1
 #: Boxes narrower or lower than this (fraction of the image side) are degenerate.

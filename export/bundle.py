@@ -25,23 +25,17 @@ from stairloc.inference.bundle import FORMAT, MANIFEST, sha256_file
 from stairloc.inference.config import default_config_path, load_config
 from stairloc.inference.detector import YoloOnnxDetector, letterbox, postprocess
 from stairloc.inference.errors import InputError
-from stairloc.inference.frames import read_rgb
+from stairloc.inference.frames import image_files, read_rgb
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector, mlsd_decode, mlsd_preprocess
 
 log = logging.getLogger(__name__)
 
-_IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
-
 
 def read_calibration_images(folder: str | Path, limit: int = 64) -> list[np.ndarray]:
     """RGB images of a folder (sorted, at most ``limit``); InputError naming a bad one."""
-    folder = Path(folder)
-    if not folder.is_dir():
+    if not Path(folder).is_dir():
         raise InputError(f"--calib {folder}: no such folder")
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)[:limit]
-    if not files:
-        raise InputError(f"--calib {folder}: no images ({', '.join(_IMAGE_SUFFIXES)})")
-    return [read_rgb(f) for f in files]
+    return [read_rgb(f) for f in image_files(folder, "--calib")[:limit]]
 
 
 def _session_outputs(blob: bytes, name: str, xs: list[np.ndarray]) -> list[np.ndarray] | str:

@@ -19,7 +19,6 @@ from stairloc.inference.errors import InputError, StairlocError
 
 log = logging.getLogger("stairloc")
 
-_IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 
 
 def _frame_from_args(args: argparse.Namespace):
@@ -105,23 +104,12 @@ def cmd_localize(args: argparse.Namespace) -> int:
     return 0
 
 
-def _image_files(source: Path) -> list[Path]:
-    if source.is_dir():
-        files = sorted(p for p in source.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
-        if not files:
-            raise InputError(f"{source}: no images ({', '.join(sorted(_IMAGE_SUFFIXES))}) in it")
-        return files
-    if not source.exists():
-        raise InputError(f"{source}: no such file or folder")
-    return [source]
-
-
 def cmd_lines(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from stairloc.inference.atomic import write_json_atomic
     from stairloc.inference.config import load_config
-    from stairloc.inference.frames import parse_roi, read_rgb
+    from stairloc.inference.frames import image_files, parse_roi, read_rgb
     from stairloc.inference.lines.base import detect_in_roi
     from stairloc.inference.pipeline import make_line_detector
 
@@ -131,7 +119,7 @@ def cmd_lines(args: argparse.Namespace) -> int:
         cfg = load_config(args.config)
         detector = make_line_detector(args.lines or cfg.lines.backend, cfg, args.threads)
     images = []
-    for path in tqdm(_image_files(Path(args.source)), desc="lines", unit="img",
+    for path in tqdm(image_files(args.source), desc="lines", unit="img",
                      disable=not sys.stderr.isatty()):
         rgb = read_rgb(path)
         roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi else None
@@ -331,8 +319,9 @@ def cmd_val(args: argparse.Namespace) -> int:
 
 def cmd_detect(args: argparse.Namespace) -> int:
     from stairloc.inference.detect_images import detect_images
+    from stairloc.inference.frames import image_files
 
-    n_images, n_boxes = detect_images(args.weights, _image_files(Path(args.source)), args.img,
+    n_images, n_boxes = detect_images(args.weights, image_files(args.source), args.img,
                                       args.conf, args.iou, args.json, args.vis, args.device)
     print(f"{n_boxes} box(es) in {n_images} image(s) -> {args.json}")
     return 0

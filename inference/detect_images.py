@@ -17,8 +17,7 @@ from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.detector import YoloOnnxDetector
 from stairloc.inference.errors import InputError, StairlocError
 from stairloc.inference.frames import read_rgb
-
-_COLOURS = [(0, 200, 255), (255, 120, 0), (0, 220, 0), (200, 0, 200), (60, 60, 230)]
+from stairloc.inference.visualize import draw_boxes
 
 
 def open_detector(weights: str | Path, img: int | None, conf: float, iou: float,
@@ -43,18 +42,6 @@ def open_detector(weights: str | Path, img: int | None, conf: float, iou: float,
     return TorchDetector(path, conf, iou, img, device)
 
 
-def draw_detections(rgb: np.ndarray, det, names: list[str]) -> np.ndarray:
-    """BGR image with the boxes, class names and confidences."""
-    img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
-    for box, c, k in zip(det.xyxy, det.conf, det.cls, strict=True):
-        colour = _COLOURS[int(k) % len(_COLOURS)]
-        x0, y0, x1, y1 = (int(round(v)) for v in box)
-        cv2.rectangle(img, (x0, y0), (x1, y1), colour, 2)
-        cv2.putText(img, f"{names[int(k)]} {c:.2f}", (x0, max(12, y0 - 4)),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
-    return img
-
-
 def detect_images(weights: str | Path, files: list[Path], img: int | None, conf: float,
                   iou: float, json_out: str | Path, vis_dir: str | Path | None,
                   device: str = "cpu") -> tuple[int, int]:
@@ -72,7 +59,9 @@ def detect_images(weights: str | Path, files: list[Path], img: int | None, conf:
                         "conf": [round(float(c), 5) for c in det.conf],
                         "cls": [int(k) for k in det.cls]})
         if vis_dir:
-            _, buf = cv2.imencode(".jpg", draw_detections(rgb, det, detector.names))
+            bgr = np.ascontiguousarray(rgb[:, :, ::-1])
+            _, buf = cv2.imencode(".jpg", draw_boxes(bgr, det.xyxy, det.cls, detector.names,
+                                                     det.conf))
             write_bytes_atomic(Path(vis_dir) / f"{path.stem}.jpg", buf.tobytes())
     write_json_atomic(json_out, {"weights": str(weights), "img": detector.input_size,
                                  "names": list(detector.names), "images": records})

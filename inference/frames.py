@@ -28,6 +28,24 @@ from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import quaternion_to_matrix
 from stairloc.inference.yamlfile import read_yaml_mapping
 
+#: Image files the commands read from folders.
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+
+
+def image_files(source: str | Path, what: str = "") -> list[Path]:
+    """A folder's images (sorted; not recursive) or one file; InputError naming ``source`` (and
+    the option ``what``) when there is nothing to read."""
+    source = Path(source)
+    label = f"{what} {source}" if what else str(source)
+    if source.is_dir():
+        files = sorted(p for p in source.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not files:
+            raise InputError(f"{label}: no images ({', '.join(IMAGE_SUFFIXES)}) in it")
+        return files
+    if not source.exists():
+        raise InputError(f"{label}: no such file or folder")
+    return [source]
+
 
 def read_rgb(path: str | Path) -> np.ndarray:
     """An image file as RGB uint8 (H, W, 3)."""

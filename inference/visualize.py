@@ -64,3 +64,19 @@ def encode_png(bgr: np.ndarray) -> bytes:
     if not ok:
         raise RuntimeError("PNG encoding failed")
     return buf.tobytes()
+
+
+_BOX_COLOURS = [(0, 200, 255), (255, 120, 0), (0, 220, 0), (200, 0, 200), (60, 60, 230)]
+
+
+def draw_boxes(bgr: np.ndarray, xyxy, cls, names: list[str], conf=None) -> np.ndarray:
+    """Draw boxes [x0, y0, x1, y1] (pixels) with their class names (and confidences) in place
+    on a BGR image; returns it."""
+    for k, (box, c) in enumerate(zip(xyxy, cls, strict=True)):
+        colour = _BOX_COLOURS[int(c) % len(_BOX_COLOURS)]
+        x0, y0, x1, y1 = (int(round(float(v))) for v in box)
+        cv2.rectangle(bgr, (x0, y0), (x1, y1), colour, 2)
+        label = names[int(c)] + ("" if conf is None else f" {float(conf[k]):.2f}")
+        cv2.putText(bgr, label, (x0 + 2, max(12, y0 - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    colour, 1, cv2.LINE_AA)
+    return bgr

@@ -17,28 +17,10 @@ from stairloc.inference.bundle import load_bundle, sha256_file  # noqa: E402
 from stairloc.inference.cli import main  # noqa: E402
 from stairloc.inference.errors import ModelFormatError  # noqa: E402
 from stairloc.inference.pipeline import Pipeline  # noqa: E402
-from stairloc.training.checkpoint import save_checkpoint  # noqa: E402
-from stairloc.training.yolo_model import YoloV5, load_arch  # noqa: E402
 
 from conftest import shared_path  # noqa: E402
-
-NAMES = ["stair_down", "stair_up"]
-
-
-def _rigged(path):
-    torch.manual_seed(0)
-    model = YoloV5(load_arch("yolov5n", 2), NAMES).eval()
-    with torch.no_grad():
-        for level, conv in enumerate(model.detect.m):
-            conv.weight.mul_(0.2 if level == 2 else 0.0)
-            b = conv.bias.view(3, 7)
-            b[:, 4] = -10.0
-            if level == 2:
-                b[0, 4] = 3.0
-            b[:, 5], b[:, 6] = -4.0, 4.0
-    save_checkpoint(path, {"arch": model.arch, "names": NAMES, "model": model.state_dict(),
-                           "info": {"img": 64, "epochs": 1}})
-    return path
+from yolo_helpers import STAIR_NAMES as NAMES  # noqa: E402
+from yolo_helpers import rigged_checkpoint  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +32,8 @@ def bundle(tmp_path_factory):
     for k in range(3):
         cv2.imwrite(str(calib / f"{k}.png"), rng.integers(0, 255, (48, 64, 3), dtype=np.uint8))
     out = tmp / "b"
-    assert main(["export", "bundle", "--detector", str(_rigged(tmp / "d.pt")), "--out", str(out),
+    ckpt = rigged_checkpoint(tmp / "d.pt")
+    assert main(["export", "bundle", "--detector", str(ckpt), "--out", str(out),
                  "--int8", "--calib", str(calib), "--half"]) == 0
     return out
 
@@ -147,7 +130,7 @@ def test_cli_localize_with_bundle_and_one_line_errors(bundle, tmp_path, capsys):
 
 
 def test_bad_calibration_images_leave_nothing(tmp_path, capsys):
-    ckpt = _rigged(tmp_path / "d.pt")
+    ckpt = rigged_checkpoint(tmp_path / "d.pt")
     calib = tmp_path / "calib"
     calib.mkdir()
     (calib / "broken.png").write_bytes(b"\x89PNG nope")
@@ -170,7 +153,8 @@ def test_bundle_with_the_official_mlsd(tmp_path):
     for k in range(2):
         cv2.imwrite(str(calib / f"{k}.png"), rng.integers(0, 255, (96, 128, 3), dtype=np.uint8))
     out = tmp_path / "b"
-    assert main(["export", "bundle", "--detector", str(_rigged(tmp_path / "d.pt")), "--mlsd",
+    ckpt = rigged_checkpoint(tmp_path / "d.pt")
+    assert main(["export", "bundle", "--detector", str(ckpt), "--mlsd",
                  str(weights), "--out", str(out), "--int8", "--calib", str(calib)]) == 0
     for precision in ("fp32", "int8"):
         pipe = Pipeline.from_bundle(out, precision)

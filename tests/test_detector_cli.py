@@ -13,12 +13,9 @@ torch = pytest.importorskip("torch")
 onnx = pytest.importorskip("onnx")
 
 from stairloc.inference.cli import main  # noqa: E402
-from stairloc.training.checkpoint import save_checkpoint  # noqa: E402
-from stairloc.training.yolo_model import YoloV5, load_arch  # noqa: E402
 
-from yolo_helpers import make_dataset  # noqa: E402
-
-NAMES = ["stair_down", "stair_up"]
+from yolo_helpers import STAIR_NAMES as NAMES  # noqa: E402
+from yolo_helpers import make_dataset, rigged_checkpoint  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -28,22 +25,7 @@ def _cache(tmp_path, monkeypatch):
 
 @pytest.fixture
 def rigged_ckpt(tmp_path):
-    """A yolov5n checkpoint (64 px) whose head is rigged to see a few large 'stair_up' boxes:
-    only the stride-32 level's first anchor has objectness, the class logits favour class 1."""
-    torch.manual_seed(0)
-    model = YoloV5(load_arch("yolov5n", 2), NAMES).eval()
-    with torch.no_grad():
-        for level, conv in enumerate(model.detect.m):
-            conv.weight.mul_(0.2 if level == 2 else 0.0)
-            b = conv.bias.view(3, 7)
-            b[:, 4] = -10.0
-            if level == 2:
-                b[0, 4] = 3.0
-            b[:, 5], b[:, 6] = -4.0, 4.0
-    path = tmp_path / "rigged.pt"
-    save_checkpoint(path, {"arch": model.arch, "names": NAMES, "model": model.state_dict(),
-                           "info": {"img": 64, "epochs": 1}})
-    return path
+    return rigged_checkpoint(tmp_path / "rigged.pt")
 
 
 def _image(path, seed=0, size=(80, 120)):

@@ -26,12 +26,12 @@ def _run(cmd, **kw):
 @pytest.mark.slow
 def test_base_install_has_no_torch_and_runs_the_robot_commands(tmp_path):
     pytest.importorskip("torch")  # to build the bundle the fresh venv will load
-    from test_bundle import _rigged
-
     from stairloc.export.bundle import export_bundle
 
+    from yolo_helpers import rigged_checkpoint
+
     bundle = tmp_path / "bundle"
-    export_bundle(_rigged(tmp_path / "d.pt"), bundle)
+    export_bundle(rigged_checkpoint(tmp_path / "d.pt"), bundle)
 
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=True).create(env_dir)

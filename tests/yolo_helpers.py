@@ -56,3 +56,30 @@ def fast_hyp(path: Path, batch: int, **extra: object) -> Path:
     lines += [f"{k}: {v}" for k, v in extra.items()]
     path.write_text("\n".join(lines) + "\n" + NO_AUGMENT)
     return path
+
+
+STAIR_NAMES = ["stair_down", "stair_up"]
+
+
+def rigged_checkpoint(path: Path) -> Path:
+    """A yolov5n checkpoint (64 px, classes stair_down / stair_up) whose head is rigged to see a
+    few large 'stair_up' boxes in any image: only the stride-32 level's first anchor has
+    objectness, and the class logits favour class 1."""
+    import torch
+
+    from stairloc.training.checkpoint import save_checkpoint
+    from stairloc.training.yolo_model import YoloV5, load_arch
+
+    torch.manual_seed(0)
+    model = YoloV5(load_arch("yolov5n", 2), STAIR_NAMES).eval()
+    with torch.no_grad():
+        for level, conv in enumerate(model.detect.m):
+            conv.weight.mul_(0.2 if level == 2 else 0.0)
+            b = conv.bias.view(3, 7)
+            b[:, 4] = -10.0
+            if level == 2:
+                b[0, 4] = 3.0
+            b[:, 5], b[:, 6] = -4.0, 4.0
+    save_checkpoint(path, {"arch": model.arch, "names": STAIR_NAMES,
+                           "model": model.state_dict(), "info": {"img": 64, "epochs": 1}})
+    return path

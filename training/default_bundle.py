@@ -111,7 +111,7 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
     import platform
 
     from stairloc.export.bundle import export_bundle
-    from stairloc.training.trainer import TrainArgs, train
+    from stairloc.training.trainer import TrainArgs, train_resumable
     from stairloc.training.validate import validate_checkpoint
 
     stairs_rf, work, out = Path(stairs_rf), Path(work), Path(out)
@@ -122,17 +122,7 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
     args = TrainArgs(data=str(data), cfg="yolov5n", weights="", img=img, epochs=epochs,
                      batch=batch, out=str(run), seed=seed, workers=workers)
     t0 = time.perf_counter()
-    if (run / "last.pt").is_file():
-        args.resume = str(run / "last.pt")
-    try:
-        result = train(args)
-        history = result["history"]
-    except StairlocError as exc:
-        if "nothing to resume" not in str(exc):
-            raise
-        from stairloc.training.checkpoint import read_checkpoint
-
-        history = read_checkpoint(run / "last.pt")["history"]
+    history = train_resumable(args)
     log.info("training took %.0f s in this call", time.perf_counter() - t0)
     metrics = validate_checkpoint(data, run / "best.pt", "val", img)
     calib = work / "calib"

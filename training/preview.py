@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
@@ -15,10 +14,8 @@ from stairloc.data.loader import TrainDataset, collate_train
 from stairloc.data.yolo_dataset import check_split, load_data_yaml
 from stairloc.inference.atomic import write_bytes_atomic
 from stairloc.inference.errors import InputError
-from stairloc.inference.visualize import encode_png
+from stairloc.inference.visualize import draw_boxes, encode_png
 from stairloc.training.train_config import load_train_config
-
-_COLOURS = [(0, 200, 255), (255, 120, 0), (0, 220, 0), (200, 0, 200)]
 
 
 def augment_preview(data: str, out: str | Path, hyp: str | None = None, img: int = 416,
@@ -39,15 +36,10 @@ def augment_preview(data: str, out: str | Path, hyp: str | None = None, img: int
     for k in range(n):
         tile = np.ascontiguousarray((x[k].permute(1, 2, 0).numpy() * 255).round()
                                     .astype(np.uint8)[:, :, ::-1])
-        for row in t[t[:, 0] == k].numpy():
-            c, cx, cy, w, h = row[1:]
-            p0 = (int((cx - w / 2) * img), int((cy - h / 2) * img))
-            p1 = (int((cx + w / 2) * img), int((cy + h / 2) * img))
-            colour = _COLOURS[int(c) % len(_COLOURS)]
-            cv2.rectangle(tile, p0, p1, colour, 2)
-            cv2.putText(tile, spec.names[int(c)], (p0[0] + 2, max(12, p0[1] - 3)),
-                        cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
-        tiles.append(tile)
+        rows = t[t[:, 0] == k].numpy()
+        c, cx, cy, w, h = rows[:, 1:].T
+        xyxy = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], 1) * img
+        tiles.append(draw_boxes(tile, xyxy, c, spec.names))
     cols = math.ceil(math.sqrt(n))
     rows = math.ceil(n / cols)
     grid = np.full((rows * img, cols * img, 3), 255, np.uint8)

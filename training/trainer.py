@@ -522,6 +522,18 @@ def plot_history(history: list[dict], path: Path) -> None:
     write_bytes_atomic(path, buf.getvalue())
 
 
+def train_resumable(args: TrainArgs) -> list[dict]:
+    """Train, or continue from ``OUT/last.pt`` when an earlier call was interrupted; the run's
+    per-epoch history (read from the checkpoint when the run had already finished)."""
+    last = Path(args.out) / "last.pt"
+    if last.is_file():
+        ckpt = read_checkpoint(last)
+        if int(ckpt["epoch"]) + 1 >= int(ckpt["args"]["epochs"]):
+            return list(ckpt["history"])
+        args = dataclasses.replace(args, resume=str(last))
+    return train(args)["history"]
+
+
 def train(args: TrainArgs) -> dict:
     """Train (or resume) a detector; see :class:`Trainer`."""
     try:
