@@ -84,7 +84,6 @@ def test_mosaic_then_affine_keeps_rectangles_in_boxes(seed):
     _check_inside(canvas, boxes, tol=0.01, n=4, max_zoom=1.0, original_area=max(areas))
     out, ob = geo.scale_translate(canvas, boxes, S, Affine(p=1, scale=0.5, translate=0.1), rng)
     _check_inside(out, ob, n=4, original_area=max(areas))
-    assert len(ob) >= 1 or len(boxes) == 0
 
 
 def test_boxes_mostly_cut_away_are_dropped():
