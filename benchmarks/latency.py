@@ -35,12 +35,6 @@ def _frames(n: int, seed: int):
     return out
 
 
-def _net_ms(pipeline) -> tuple[float, float]:
-    det = getattr(pipeline.detector, "last_net_ms", 0.0) if pipeline.detector else 0.0
-    lines = getattr(pipeline.lines, "last_net_ms", 0.0)
-    return det, lines
-
-
 def _detect(pipeline, rgb: np.ndarray):
     t = time.perf_counter()
     roi, _ = pipeline._detect_roi(rgb)

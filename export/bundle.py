@@ -7,7 +7,6 @@ a failed export (bad weights, unreadable calibration images, a parity failure) l
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import platform
@@ -239,6 +238,3 @@ def bundle_summary(manifest: dict) -> str:
             f"{manifest['models']['lines'].get('backend')}; default precision "
             f"{manifest['default_precision']}")
 
-
-def load_parity(root: Path) -> dict:
-    return json.loads((root / "parity.json").read_text())

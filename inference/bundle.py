@@ -56,10 +56,6 @@ class Bundle:
     lines: str                  # "lsd" or the path of an M-LSD ONNX file
     config: Path
 
-    @property
-    def name(self) -> str:
-        return str(self.manifest.get("name") or self.root.name)
-
 
 def _fail(root: Path, message: str) -> ModelFormatError:
     return ModelFormatError(f"bundle {root}: {message}")
