@@ -31,7 +31,7 @@ test: $(BIN)/.stamp-full
 # The default bundle: synthetic frames + stairs-rf photos, YOLOv5n from scratch, int8 export.
 # Resumable (rerun after an interruption). STAIRS_RF: the stairs-rf YOLO export.
 STAIRS_RF ?= ../shared/datasets/stairs-rf
-EPOCHS    ?= 30
+EPOCHS    ?= 60
 SYNTH     ?= 300
 models: $(BIN)/.stamp-full
 	$(BIN)/python -m stairloc.training.default_bundle --stairs-rf $(STAIRS_RF) \
