@@ -56,14 +56,13 @@ def _data_images(info: dict, img: int, n: int = 4) -> np.ndarray | None:
     """Up to ``n`` letterboxed validation images of the data the model was trained on."""
     from stairloc.data.yolo_dataset import load_data_yaml, split_images
     from stairloc.inference.detector import letterbox
-    from stairloc.inference.errors import StairlocError as _Err
     from stairloc.inference.frames import read_rgb
 
     try:
         spec = load_data_yaml(info["data"])
         files = split_images(spec, "val" if "val" in spec.splits else "train")[:n]
         batch = [letterbox(read_rgb(f), img)[0].transpose(2, 0, 1) / 255.0 for f in files]
-    except (KeyError, TypeError, _Err, OSError):
+    except (KeyError, TypeError, StairlocError, OSError):
         return None
     return np.stack(batch).astype(np.float32) if batch else None
 
