@@ -53,12 +53,23 @@ def valid_depth_mask(depth: np.ndarray, min_range_m: float, max_range_m: float) 
         return np.isfinite(depth) & (depth >= min_range_m) & (depth <= max_range_m)
 
 
+def segments_samples(segments: np.ndarray, spacing_px: float = 1.0
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Points about ``spacing_px`` apart along each segment [u0, v0, u1, v1] (pixels), ends
+    included, all segments stacked: (points (T, 2), count per segment (N,))."""
+    segments = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    d = segments[:, 2:] - segments[:, :2]
+    counts = np.maximum(2, np.ceil(np.hypot(d[:, 0], d[:, 1]) / spacing_px).astype(np.int64)
+                        + 1)
+    owner = np.repeat(np.arange(len(segments)), counts)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    t = (np.arange(owner.size) - starts[owner]) / (counts[owner] - 1)
+    return segments[owner, :2] + t[:, None] * d[owner], counts
+
+
 def segment_samples(segment: np.ndarray, spacing_px: float = 1.0) -> np.ndarray:
     """Points (n, 2) about ``spacing_px`` apart along segment [u0, v0, u1, v1], ends included."""
-    u0, v0, u1, v1 = (float(c) for c in segment)
-    n = max(2, int(np.ceil(np.hypot(u1 - u0, v1 - v0) / spacing_px)) + 1)
-    t = np.linspace(0.0, 1.0, n)
-    return np.column_stack((u0 + t * (u1 - u0), v0 + t * (v1 - v0)))
+    return segments_samples(segment, spacing_px)[0]
 
 
 def _nanmedian(a: np.ndarray, axis: int = 1) -> np.ndarray:
@@ -69,8 +80,8 @@ def _nanmedian(a: np.ndarray, axis: int = 1) -> np.ndarray:
     assert axis == 1 and a.ndim == 2
     s = np.sort(a, axis=1)                     # NaN sorts last
     n = np.sum(~np.isnan(a), axis=1)
-    lo = np.clip((n - 1) // 2, 0, a.shape[1] - 1)
-    hi = np.clip(n // 2, 0, a.shape[1] - 1)
+    lo = np.maximum((n - 1) // 2, 0)
+    hi = np.minimum(n // 2, a.shape[1] - 1)
     rows = np.arange(a.shape[0])
     med = 0.5 * (s[rows, lo] + s[rows, hi])
     return np.where(n > 0, med, np.nan)
@@ -109,7 +120,18 @@ def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int, noise
     return edge, np.abs(slope), partial
 
 
-def _edge_offset(depth: np.ndarray, valid: np.ndarray, pts: np.ndarray, normal: np.ndarray,
+def _read_depth(depth: np.ndarray, col: np.ndarray, row: np.ndarray,
+                cfg: DepthSamplingConfig) -> np.ndarray:
+    """Depth (float64, metres) at integer pixels (col, row) of any shape; NaN outside the image
+    or where the value is a hole. Only the pixels read are checked, not the whole image."""
+    h, w = depth.shape
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    vals = depth[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)].astype(np.float64)
+    ok = inside & valid_depth_mask(vals, cfg.min_range_m, cfg.max_range_m)
+    return np.where(ok, vals, np.nan)
+
+
+def _edge_offset(depth: np.ndarray, pts: np.ndarray, normal: np.ndarray,
                  cfg: DepthSamplingConfig) -> tuple[np.ndarray, np.ndarray]:
     """Where, along the normal and within ``snap_px`` of each sample, the depth jumps.
 
@@ -119,13 +141,10 @@ def _edge_offset(depth: np.ndarray, valid: np.ndarray, pts: np.ndarray, normal: 
     does not (a crease), it stays. Returns the offsets in pixels (n,) and on which side the
     nearer surface lies (n,): +1 along the normal, -1 against it, 0 where there is no jump.
     """
-    h, w = depth.shape
     o = np.arange(-cfg.snap_px, cfg.snap_px + 1, dtype=np.float64)
     q = pts[:, None, :] + o[None, :, None] * normal[:, None, :]
-    col, row = np.rint(q[..., 0]).astype(np.int64), np.rint(q[..., 1]).astype(np.int64)
-    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-    col, row = np.clip(col, 0, w - 1), np.clip(row, 0, h - 1)
-    d = np.where(inside & valid[row, col], depth[row, col], np.nan).astype(np.float64)
+    d = _read_depth(depth, np.rint(q[..., 0]).astype(np.int64),
+                    np.rint(q[..., 1]).astype(np.int64), cfg)
     step = np.abs(np.diff(d, axis=1))
     step = np.where(np.isfinite(step), step, -1.0)
     k = np.argmax(step, axis=1)
@@ -176,22 +195,18 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
     Returns:
         Per segment, (pixels (n, 2), depth (n,)) of the samples that got a depth (maybe empty).
     """
-    h, w = depth.shape
     segments = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
     if len(segments) == 0:
         return []
-    per = [segment_samples(s) for s in segments]
-    counts = [len(p) for p in per]
-    pts = np.concatenate(per)
+    pts, counts = segments_samples(segments)
     d = segments[:, 2:] - segments[:, :2]
     normals = np.column_stack((-d[:, 1], d[:, 0])) / np.maximum(
         np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
     normal = np.repeat(normals, counts, axis=0)
     offsets = np.arange(cfg.min_offset_px, cfg.min_offset_px + cfg.window_px, dtype=np.float64)
-    valid = valid_depth_mask(depth, cfg.min_range_m, cfg.max_range_m)
     near_side = np.zeros(len(pts), dtype=int)
     if cfg.snap_px > 0:
-        shift, near_side = _edge_offset(depth, valid, pts, normal, cfg)
+        shift, near_side = _edge_offset(depth, pts, normal, cfg)
         pts = pts + shift[:, None] * normal
 
     sides = []
@@ -199,9 +214,7 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
         q = pts[:, None, :] + sign * offsets[None, :, None] * normal[:, None, :]
         col = np.rint(q[..., 0]).astype(np.int64)
         row = np.rint(q[..., 1]).astype(np.int64)
-        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        col, row = np.clip(col, 0, w - 1), np.clip(row, 0, h - 1)
-        vals = np.where(inside & valid[row, col], depth[row, col], np.nan).astype(np.float64)
+        vals = _read_depth(depth, col, row, cfg)
         # The true distance of each (rounded) pixel from the segment, not the nominal offset.
         dist = np.abs((col - pts[:, None, 0]) * normal[:, None, 0]
                       + (row - pts[:, None, 1]) * normal[:, None, 1])
@@ -222,13 +235,9 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
         glimpse = np.fmin(pa, pb)
         out = np.where(np.isfinite(glimpse) & (glimpse < out - jump), np.nan, out)
         ok = np.isfinite(out) & (out >= cfg.min_range_m) & (out <= cfg.max_range_m)
-    result = []
-    start = 0
-    for n in counts:
-        k = ok[start:start + n]
-        result.append((pts[start:start + n][k], out[start:start + n][k]))
-        start += n
-    return result
+    cuts = np.cumsum(counts)[:-1]
+    return [(p[k], o[k]) for p, o, k in zip(np.split(pts, cuts), np.split(out, cuts),
+                                             np.split(ok, cuts), strict=True)]
 
 
 def sample_behind(depth: np.ndarray, segment: np.ndarray, direction: np.ndarray,

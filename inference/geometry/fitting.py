@@ -6,6 +6,7 @@ metres). Angles in radians.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,17 +51,114 @@ class LineFit:
         return float(np.sqrt(sigma2 / spread))
 
 
+class _Ragged:
+    """Point sets of different sizes stacked into one (T, d) array, for batched fits."""
+
+    def __init__(self, point_sets: Sequence[np.ndarray]) -> None:
+        sets = [np.asarray(p, dtype=np.float64) for p in point_sets]
+        self.counts = np.array([len(p) for p in sets], dtype=np.int64)
+        if (self.counts < 1).any():
+            raise ValueError("every point set needs at least one point")
+        self.starts = np.concatenate(([0], np.cumsum(self.counts)[:-1]))
+        self.points = np.concatenate(sets) if len(sets) > 1 else sets[0]
+        self.owner = np.repeat(np.arange(len(sets)), self.counts)
+
+    def sums(self, x: np.ndarray) -> np.ndarray:
+        """Per-set sums of per-point values ``x`` (T, ...)."""
+        return np.add.reduceat(x, self.starts, axis=0)
+
+
+def _tls(r: _Ragged, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid and principal direction (S, d) of each set's points where ``keep`` (T,)."""
+    k = keep.astype(np.float64)
+    count = np.maximum(r.sums(k), 1.0)
+    centroid = r.sums(r.points * k[:, None]) / count[:, None]
+    rel = (r.points - centroid[r.owner]) * k[:, None]
+    # The d x d scatter matrix's top eigenvector is the SVD's first right singular vector, at a
+    # fraction of the cost.
+    _, vecs = np.linalg.eigh(r.sums(rel[:, :, None] * rel[:, None, :]))
+    return centroid, vecs[:, :, -1]
+
+
+def _fits(r: _Ragged, keep: np.ndarray, centroid: np.ndarray, direction: np.ndarray
+          ) -> list[LineFit]:
+    rel = r.points - centroid[r.owner]
+    t = np.einsum("td,td->t", rel, direction[r.owner])
+    perp = rel - t[:, None] * direction[r.owner]
+    k = keep.astype(np.float64)
+    count = r.sums(k)
+    rms = np.sqrt(r.sums(np.einsum("td,td->t", perp, perp) * k) / np.maximum(count, 1.0))
+    lo = np.minimum.reduceat(np.where(keep, t, np.inf), r.starts)
+    hi = np.maximum.reduceat(np.where(keep, t, -np.inf), r.starts)
+    return [LineFit(centroid[i], direction[i], (float(lo[i]), float(hi[i])), float(rms[i]),
+                    int(count[i])) for i in range(len(r.counts))]
+
+
+def fit_lines(point_sets: Sequence[np.ndarray]) -> list[LineFit]:
+    """TLS line through each point set (N_i, d), N_i >= 1, all sets in one batched pass."""
+    r = _Ragged(point_sets)
+    keep = np.ones(len(r.points), dtype=bool)
+    return _fits(r, keep, *_tls(r, keep))
+
+
 def fit_line(points: np.ndarray) -> LineFit:
     """TLS line through points (N, d), N >= 2: the principal axis of their covariance."""
-    pts = np.asarray(points, dtype=np.float64)
-    c = pts.mean(axis=0)
-    rel = pts - c
-    _, _, vt = np.linalg.svd(rel, full_matrices=False)
-    d = vt[0]
-    t = rel @ d
-    perp = rel - np.outer(t, d)
-    rms = float(np.sqrt(np.mean(np.sum(perp**2, axis=1))))
-    return LineFit(c, d, (float(t.min()), float(t.max())), rms, len(pts))
+    return fit_lines([points])[0]
+
+
+def fit_lines_robust(point_sets: Sequence[np.ndarray], thresholds: Sequence[float] | np.ndarray,
+                     rounds: int = 3, hypotheses: int = 64, seed: int = 0
+                     ) -> list[tuple[LineFit, np.ndarray]]:
+    """:func:`fit_line_robust` for many point sets at once (one threshold each, same units as
+    the points): the hypotheses of every set are scored in one batched pass."""
+    r = _Ragged(point_sets)
+    n_sets = len(r.counts)
+    thr2 = np.asarray(thresholds, dtype=np.float64).reshape(n_sets)[r.owner] ** 2
+    rng = np.random.default_rng(seed)
+    n = r.counts[:, None]
+    i = np.minimum((rng.random((n_sets, hypotheses)) * n).astype(np.int64), n - 1)
+    j = (i + 1 + (rng.random((n_sets, hypotheses)) * np.maximum(n - 1, 1)).astype(np.int64)) % n
+    # Centred per set, so that distances of a few millimetres are not lost to rounding.
+    mean = r.sums(r.points) / r.counts[:, None]
+    p = r.points - mean[r.owner]
+    a = p[r.starts[:, None] + i]                              # (S, H, d)
+    d = p[r.starts[:, None] + j] - a
+    norm = np.linalg.norm(d, axis=2)
+    ok = norm > 1e-9
+    d = d / np.where(ok, norm, 1.0)[:, :, None]
+    # Squared distance of every point from each hypothesis line of its set, by batched matrix
+    # products over the sets zero-padded to one length: |p - a|^2 - ((p - a) . d)^2. float32
+    # is plenty for centimetre thresholds on centred points and halves the memory traffic.
+    local = np.arange(len(p)) - r.starts[r.owner]
+    padded = np.zeros((n_sets, int(r.counts.max()), p.shape[1]), np.float32)
+    padded[r.owner, local] = p
+    a32, d32 = a.astype(np.float32), d.astype(np.float32)
+    along = padded @ d32.transpose(0, 2, 1) - np.einsum("shd,shd->sh", a32, d32)[:, None, :]
+    dist2 = (np.einsum("snd,snd->sn", padded, padded)[:, :, None]
+             - 2.0 * (padded @ a32.transpose(0, 2, 1))
+             + np.einsum("shd,shd->sh", a32, a32)[:, None, :] - along**2)
+    inside = (dist2 <= thr2[r.starts][:, None, None]) & ok[:, None, :]
+    inside &= (np.arange(padded.shape[1])[None, :] < r.counts[:, None])[:, :, None]
+    best = np.argmax(inside.sum(axis=1), axis=1)
+    keep = inside[r.owner, local, best[r.owner]]
+    few = (r.sums(keep.astype(np.int64)) < 2) | (r.counts < 3)
+    keep = keep | few[r.owner]
+    centroid, direction = _tls(r, keep)
+    active = r.counts >= 3
+    for _ in range(rounds):
+        rel = r.points - centroid[r.owner]
+        t = np.einsum("td,td->t", rel, direction[r.owner])
+        perp = rel - t[:, None] * direction[r.owner]
+        new = np.einsum("td,td->t", perp, perp) <= thr2
+        changed = r.sums((new != keep).astype(np.int64)) > 0
+        active &= changed & (r.sums(new.astype(np.int64)) >= 2)
+        if not active.any():
+            break
+        keep = np.where(active[r.owner], new, keep)
+        centroid, direction = _tls(r, keep)
+    fits = _fits(r, keep, centroid, direction)
+    masks = np.split(keep, r.starts[1:])
+    return list(zip(fits, masks, strict=True))
 
 
 def fit_line_robust(points: np.ndarray, threshold: float, rounds: int = 3,
@@ -71,32 +169,7 @@ def fit_line_robust(points: np.ndarray, threshold: float, rounds: int = 3,
     units). The best consensus is refitted by TLS and its inliers recomputed ``rounds`` times.
     Returns the final fit and the inlier mask.
     """
-    pts = np.asarray(points, dtype=np.float64)
-    n = len(pts)
-    if n < 3:
-        return fit_line(pts), np.ones(n, dtype=bool)
-    rng = np.random.default_rng(seed)
-    i = rng.integers(0, n, hypotheses)
-    j = (i + rng.integers(1, n, hypotheses)) % n             # j != i
-    a, d = pts[i], pts[j] - pts[i]
-    norm = np.linalg.norm(d, axis=1)
-    ok = norm > 1e-9
-    a, d = a[ok], d[ok] / norm[ok, None]
-    rel = pts[None, :, :] - a[:, None, :]                     # (H, N, d)
-    along = np.einsum("hnd,hd->hn", rel, d)
-    dist2 = np.sum(rel**2, axis=2) - along**2
-    support = (dist2 <= threshold**2).sum(axis=1)
-    keep = dist2[int(np.argmax(support))] <= threshold**2 if len(support) else np.ones(n, bool)
-    if keep.sum() < 2:
-        keep = np.ones(n, dtype=bool)
-    fit = fit_line(pts[keep])
-    for _ in range(rounds):
-        new = np.linalg.norm(fit.residuals(pts), axis=1) <= threshold
-        if new.sum() < 2 or np.array_equal(new, keep):
-            break
-        keep = new
-        fit = fit_line(pts[keep])
-    return fit, keep
+    return fit_lines_robust([points], [threshold], rounds, hypotheses, seed)[0]
 
 
 def axial_mean(angles: np.ndarray, weights: np.ndarray | None = None) -> tuple[float, float]:

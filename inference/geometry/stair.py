@@ -33,6 +33,8 @@ from stairloc.inference.geometry.fitting import (
     axial_mean,
     fit_line,
     fit_line_robust,
+    fit_lines,
+    fit_lines_robust,
     ransac_axial,
     wrap_axial,
 )
@@ -138,24 +140,32 @@ def _segment_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     lines, dropped = [], {"depth": 0, "not_straight": 0, "not_horizontal": 0}
     max_tilt = math.sin(math.radians(cfg.max_tilt_deg))
     samples = sample_segments_depth(depth, segments, depth_cfg)
+    ids, point_sets, thresholds = [], [], []
     for k, (seg, (px, d)) in enumerate(zip(segments, samples, strict=True)):
         n_samples = max(2, math.ceil(math.hypot(seg[2] - seg[0], seg[3] - seg[1])) + 1)
         if len(d) < max(cfg.min_points_per_segment, cfg.min_depth_fraction * n_samples):
             dropped["depth"] += 1
             continue
-        pts = unproject(px, d, intr)
-        thr = float(_line_tolerance(np.median(d), cfg, depth_cfg))
-        fit, inl = fit_line_robust(pts, thr)
+        ids.append(k)
+        point_sets.append(unproject(px, d, intr))
+        thresholds.append(float(_line_tolerance(np.median(d), cfg, depth_cfg)))
+    if not ids:
+        return lines, dropped
+    straight = []
+    for k, pts, (fit, inl) in zip(ids, point_sets, fit_lines_robust(point_sets, thresholds),
+                                  strict=True):
         if inl.sum() < max(cfg.min_points_per_segment, 0.5 * len(pts)):
             dropped["not_straight"] += 1
-            continue
-        if abs(float(fit.direction @ frame.gravity)) > max_tilt:
+        elif abs(float(fit.direction @ frame.gravity)) > max_tilt:
             dropped["not_horizontal"] += 1
-            continue
-        g = frame.to_ground(pts[inl])
-        ground = fit_line(g[:, [0, 2]])
+        else:
+            straight.append((k, pts[inl], fit))
+    if not straight:
+        return lines, dropped
+    grounds = fit_lines([frame.to_ground(pts)[:, [0, 2]] for _, pts, _ in straight])
+    for (k, pts, fit), ground in zip(straight, grounds, strict=True):
         angle = wrap_axial(math.atan2(ground.direction[1], ground.direction[0]))
-        lines.append(_SegmentLine(k, pts[inl], fit, angle))
+        lines.append(_SegmentLine(k, pts, fit, angle))
     return lines, dropped
 
 
