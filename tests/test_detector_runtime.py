@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from stairloc.inference.detector import YoloOnnxDetector, letterbox, nms, postprocess
 from stairloc.inference.errors import ModelFormatError
@@ -34,6 +36,33 @@ def test_nms_is_class_aware():
     keep = nms(np.array([[0, 0, 10, 10], [1, 1, 11, 11], [20, 20, 30, 30.0]]),
                np.array([0.5, 0.9, 0.1]), 0.5)
     assert keep.tolist() == [1, 2]
+
+
+def _greedy_nms(boxes, scores, thr):
+    order = list(np.argsort(-scores, kind="stable"))
+    keep = []
+    while order:
+        i = order.pop(0)
+        keep.append(i)
+        x0 = np.maximum(boxes[i, 0], boxes[order, 0])
+        y0 = np.maximum(boxes[i, 1], boxes[order, 1])
+        x1 = np.minimum(boxes[i, 2], boxes[order, 2])
+        y1 = np.minimum(boxes[i, 3], boxes[order, 3])
+        inter = np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None)
+        area = lambda b: (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])  # noqa: E731
+        iou = inter / (area(boxes[i]) + area(boxes[order]) - inter)
+        order = [j for j, v in zip(order, iou, strict=True) if v <= thr]
+    return keep
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 60), st.integers(0, 10_000), st.floats(0.1, 0.9))
+def test_nms_keeps_what_greedy_suppression_keeps(n, seed, thr):
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(0, 200, (n, 2))
+    boxes = np.concatenate([xy, xy + rng.uniform(2, 80, (n, 2))], axis=1)
+    scores = rng.permutation(n).astype(np.float64) / max(n, 1) + 0.01  # distinct
+    assert nms(boxes, scores, thr).tolist() == _greedy_nms(boxes, scores, thr)
 
 
 def _detector_file(tmp_path, rows, names, size=320):
@@ -97,3 +126,19 @@ def test_pipeline_reports_when_the_detector_finds_nothing(tmp_path):
     path.write_bytes(constant_output_model((1, 3, 320, 320), np.zeros((1, 10, 7), np.float32)))
     res = Pipeline.from_files(detector=path).localize(frame.rgb, frame.depth, frame.intrinsics)
     assert not res.detected and "detector found no staircase" in res.reason
+
+
+def test_nchw_from_uint8_matches_the_obvious_conversion():
+    from stairloc.inference.lines.mlsd import mlsd_preprocess
+    from stairloc.inference.tensor import nchw_from_uint8
+
+    img = np.random.default_rng(0).integers(0, 256, (48, 64, 3), dtype=np.uint8)
+    want = img.astype(np.float32).transpose(2, 0, 1)[None] / 127.5 - 1.0
+    got = nchw_from_uint8(img, 1 / 127.5, -1.0)
+    assert got.shape == (1, 3, 48, 64) and got.dtype == np.float32
+    np.testing.assert_allclose(got, want, atol=2e-7)
+    # M-LSD's input: the resized image and a fourth channel of ones, all scaled x / 127.5 - 1.
+    x = mlsd_preprocess(img, 32)
+    assert x.shape == (1, 4, 32, 32)
+    np.testing.assert_allclose(x[0, 3], 1 / 127.5 - 1.0)
+    assert x[0, :3].min() >= -1.0 and x[0, :3].max() <= 1.0

@@ -19,6 +19,7 @@ import numpy as np
 from stairloc.inference.errors import ModelFormatError
 from stairloc.inference.lines.base import Segments
 from stairloc.inference.onnx_session import metadata, open_session, static_dim
+from stairloc.inference.tensor import nchw_from_uint8
 
 
 @dataclass(frozen=True)
@@ -32,34 +33,31 @@ class MLSDDecodeConfig:
 
 def mlsd_preprocess(rgb: np.ndarray, size: int) -> np.ndarray:
     """RGB uint8 (H, W, 3) -> (1, 4, size, size) float32 network input."""
-    resized = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA).astype(np.float32)
-    x = np.concatenate([resized, np.ones((size, size, 1), np.float32)], axis=2)
-    x = x / 127.5 - 1.0
-    return np.ascontiguousarray(x.transpose(2, 0, 1)[None])
+    resized = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
+    x = np.empty((1, 4, size, size), np.float32)
+    nchw_from_uint8(resized, 1.0 / 127.5, -1.0, out=x)
+    x[0, 3] = 1.0 / 127.5 - 1.0  # the channel of ones, normalised like the others
+    return x
 
 
 def _max_pool3(a: np.ndarray) -> np.ndarray:
-    p = np.pad(a, 1, mode="constant", constant_values=-np.inf)
-    h, w = a.shape
-    out = p[1:h + 1, 1:w + 1].copy()
-    for dy in (0, 1, 2):
-        for dx in (0, 1, 2):
-            np.maximum(out, p[dy:dy + h, dx:dx + w], out=out)
-    return out
+    """3x3 maximum filter; outside the map counts as -inf (OpenCV's default for dilation)."""
+    return cv2.dilate(a, np.ones((3, 3), np.uint8))
 
 
 def mlsd_decode(tp: np.ndarray, image_size: tuple[int, int], input_size: int,
                 cfg: MLSDDecodeConfig = MLSDDecodeConfig()) -> Segments:
     """Decode one (9, S/2, S/2) tri-point output into segments in pixels of an image
     ``image_size`` = (width, height) that was resized to ``input_size`` for the network."""
-    center = 1.0 / (1.0 + np.exp(-tp[0].astype(np.float64)))
-    peaks = np.where(center == _max_pool3(center), center, 0.0)
-    flat = peaks.reshape(-1)
+    # Peaks and ranking on the logits (the sigmoid is monotonic), the sigmoid for the top k only.
+    logits = tp[0].astype(np.float32)
+    flat = np.where(logits == _max_pool3(logits), logits, -np.inf).reshape(-1)
     k = min(cfg.top_k, flat.size)
     idx = np.argpartition(-flat, k - 1)[:k]
     idx = idx[np.argsort(-flat[idx], kind="stable")]
-    score = flat[idx]
-    w_map = center.shape[1]
+    # Non-peaks (-inf) clipped to a logit whose score is ~1e-35, far below any threshold.
+    score = 1.0 / (1.0 + np.exp(-np.maximum(flat[idx].astype(np.float64), -80.0)))
+    w_map = logits.shape[1]
     y, x = np.divmod(idx, w_map)
     disp = tp[1:5].reshape(4, -1)[:, idx]
     x0, y0, x1, y1 = x + disp[0], y + disp[1], x + disp[2], y + disp[3]
