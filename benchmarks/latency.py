@@ -1,11 +1,15 @@
 """``stairloc bench latency``: time per stage and end to end on 640x480 synthetic RGB-D frames.
 
 For every precision the bundle has (or the given models) and every thread count: the pipeline
-run frame after frame ("sequential"), and with the detector of frame t+1 running in a second
-thread while lines and geometry of frame t run ("overlapped"; onnxruntime releases the GIL, so
-the two networks share the cores). Stages: ``pre`` (input checks, depth mask), ``detector`` and
-``lines`` (each with its own pre/post-processing), ``geometry``; ``networks`` is the time inside
-onnxruntime, ``pre_post`` everything else but geometry.
+run frame after frame ("sequential"), and as a stream (``stairloc.inference.stream``: the
+detector of frame t+2, the line model of t+1 and the geometry of t in three threads at once;
+onnxruntime releases the GIL, so the stages share the cores). Stages: ``pre`` (input checks),
+``detector`` and ``lines`` (each with its own pre/post-processing), ``geometry`` (from merging
+collinear pieces to the estimate);
+``networks`` is the time inside onnxruntime, ``pre_post`` everything else but geometry, and the
+shares are those of each frame's processing time (the sum of its stages). The
+stage times are medians of compute time per frame; ``latency_ms`` is the median time from a
+frame entering to its result (in a stream: including the wait behind the frames before it).
 """
 
 from __future__ import annotations
@@ -13,7 +17,6 @@ from __future__ import annotations
 import os
 import platform
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -35,79 +38,74 @@ def _frames(n: int, seed: int):
     return out
 
 
-def _detect(pipeline, rgb: np.ndarray):
-    t = time.perf_counter()
-    roi, _ = pipeline._detect_roi(rgb)
-    return roi, (time.perf_counter() - t) * 1e3, getattr(pipeline.detector, "last_net_ms", 0.0)
+def _full_cascade(pipeline):
+    """The pipeline, but where its detector finds nothing the lines and geometry still run on
+    the whole image: the benchmark times the full cascade every frame, the worst case."""
+    detect = pipeline.detect_stage
 
+    def detect_stage(work):
+        work = detect(work)
+        if work.roi is None:
+            h, w = work.depth.shape
+            work.roi = (0, 0, w, h)
+        return work
 
-def _rest(pipeline, frame, roi, det_ms: float, det_net: float, rows: list, nets: list) -> None:
-    """Lines and geometry of one frame in ``roi`` (the whole image when the detector found
-    nothing: the benchmark times the full cascade every frame, the worst case)."""
-    rgb, depth, intr = frame
-    if roi is None:
-        h, w = depth.shape
-        roi = (0, 0, w, h)
-    res = pipeline.localize(rgb, depth, intr, roi=roi)
-    timings = dict(res.timings_ms)
-    timings["detector"] = det_ms
-    timings["total"] = timings["total"] + det_ms
-    rows.append(timings)
-    nets.append((det_net, getattr(pipeline.lines, "last_net_ms", 0.0)))
+    pipeline.detect_stage = detect_stage
+    return pipeline
 
 
 def run_sequential(pipeline, frames, n: int) -> dict[str, Any]:
-    """Detector, then lines and geometry, frame after frame."""
-    rows, nets = [], []
+    """Detector, lines and geometry, frame after frame."""
+    results = []
     t0 = time.perf_counter()
     for k in range(n):
-        frame = frames[k % len(frames)]
-        roi, det_ms, det_net = _detect(pipeline, frame[0]) if pipeline.detector else \
-            (None, 0.0, 0.0)
-        _rest(pipeline, frame, roi, det_ms, det_net, rows, nets)
-    return _summary(rows, nets, n / (time.perf_counter() - t0))
+        results.append(pipeline.localize(*frames[k % len(frames)]))
+    return _summary(results, n / (time.perf_counter() - t0))
 
 
-def run_overlapped(pipeline, frames, n: int) -> dict[str, Any]:
-    """Detector of the next frame in a worker thread while this frame's lines + geometry run."""
-    rows, nets = [], []
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        t0 = time.perf_counter()
-        pending = pool.submit(_detect, pipeline, frames[0][0])
-        for k in range(n):
-            roi, det_ms, det_net = pending.result()
-            if k + 1 < n:
-                pending = pool.submit(_detect, pipeline, frames[(k + 1) % len(frames)][0])
-            _rest(pipeline, frames[k % len(frames)], roi, det_ms, det_net, rows, nets)
-        wall = time.perf_counter() - t0
-    return _summary(rows, nets, n / wall)
+def run_stream(pipeline, frames, n: int) -> dict[str, Any]:
+    """:func:`~stairloc.inference.stream.localize_stream`: detector of frame t+2, lines of
+    t+1 and geometry of t at once, in three threads."""
+    from stairloc.inference.stream import localize_stream
+
+    t0 = time.perf_counter()
+    results = list(localize_stream(pipeline, (frames[k % len(frames)] for k in range(n))))
+    return _summary(results, n / (time.perf_counter() - t0))
 
 
-def _summary(rows: list[dict], nets: list[tuple[float, float]], fps: float) -> dict[str, Any]:
+def _summary(results: list, fps: float) -> dict[str, Any]:
+    rows = [r.timings_ms for r in results]
     ms = {k: float(np.median([r.get(k, 0.0) for r in rows]))
           for k in ("pre", "detector", "lines", "geometry", "total")}
-    net = float(np.median([a + b for a, b in nets]))
-    ms["networks"] = net
-    ms["pre_post"] = max(0.0, ms["pre"] + ms["detector"] + ms["lines"] - net)
-    return {"fps": fps, "latency_ms": ms["total"], "ms": ms,
-            "pre_post_share": ms["pre_post"] / max(1000.0 / fps, 1e-9)}
+    ms["networks"] = float(np.median([sum(r.net_ms.values()) for r in results]))
+    # Everything outside onnxruntime but the geometry: input checks, resizing, normalising,
+    # decoding, NMS, merging segments.
+    ms["pre_post"] = float(np.median([r["pre"] + r["detector"] + r["lines"]
+                                      - sum(res.net_ms.values())
+                                      for r, res in zip(rows, results, strict=True)]))
+    latency = float(np.median([r.get("latency", r["total"]) for r in rows]))
+    # Shares of each frame's own processing time (the sum of its stages): in a stream the
+    # frames overlap, so the interval between results (1 / fps) is shorter than a frame's work.
+    pre_post = [(r["pre"] + r["detector"] + r["lines"] - sum(res.net_ms.values())) / r["total"]
+                for r, res in zip(rows, results, strict=True)]
+    return {"fps": fps, "latency_ms": latency, "ms": ms,
+            "pre_post_share": float(np.median(pre_post)),
+            "geometry_share": float(np.median([r["geometry"] / r["total"] for r in rows]))}
 
 
 def bench_latency(make_pipeline, precisions: list[str], threads: list[int], frames: int,
-                  seed: int, modes: tuple[str, ...] = ("sequential", "overlapped"),
+                  seed: int, modes: tuple[str, ...] = ("sequential", "stream"),
                   json_out: str | Path | None = None) -> tuple[dict[str, Any], str]:
     """``make_pipeline(precision, threads)`` builds one pipeline per run."""
     scenes = _frames(min(frames, 6), seed)
     runs = []
     for precision in precisions:
         for n_threads in threads:
-            pipeline = make_pipeline(precision, n_threads)
+            pipeline = _full_cascade(make_pipeline(precision, n_threads))
             for k in range(2):  # warm-up: sessions, caches
                 pipeline.localize(*scenes[k % len(scenes)])
             for mode in modes:
-                if mode == "overlapped" and pipeline.detector is None:
-                    continue
-                fn = run_sequential if mode == "sequential" else run_overlapped
+                fn = run_sequential if mode == "sequential" else run_stream
                 r = fn(pipeline, scenes, frames)
                 runs.append({"precision": precision, "threads": n_threads, "mode": mode,
                              "lines": pipeline.lines.name,
@@ -130,12 +128,13 @@ def _ort_version() -> str:
 
 def format_table(runs: list[dict]) -> str:
     head = ("| precision | threads | mode | lines | fps | latency ms | pre | detector | lines "
-            "| geometry | networks | pre+post share |")
-    lines = [head, "|" + "---|" * 12]
+            "| geometry | networks | pre+post share | geometry share |")
+    lines = [head, "|" + "---|" * 13]
     for r in runs:
         m = r["ms"]
         lines.append(f"| {r['precision']} | {r['threads']} | {r['mode']} | {r['lines']} | "
                      f"{r['fps']:.1f} | {r['latency_ms']:.1f} | {m['pre']:.1f} | "
                      f"{m['detector']:.1f} | {m['lines']:.1f} | {m['geometry']:.1f} | "
-                     f"{m['networks']:.1f} | {100 * r['pre_post_share']:.0f}% |")
+                     f"{m['networks']:.1f} | {100 * r['pre_post_share']:.0f}% | "
+                     f"{100 * r['geometry_share']:.0f}% |")
     return "\n".join(lines)

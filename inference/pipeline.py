@@ -85,6 +85,8 @@ class LocalizationResult:
     timings_ms: dict[str, float]
     detection: dict[str, Any] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    #: Of the detector and lines times, how much was inside onnxruntime (ms).
+    net_ms: dict[str, float] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         """The documented JSON record (``stairloc localize --json``); finite numbers or null."""
@@ -136,6 +138,32 @@ def _finite(obj: Any, ndigits: int = 6) -> Any:
     if isinstance(obj, np.bool_):
         return bool(obj)
     return obj
+
+
+@dataclass
+class FrameWork:
+    """One frame on its way through the stages (:meth:`Pipeline.prepare` -> ``detect_stage``
+    -> ``lines_stage`` -> ``geometry_stage``). Pixels (u, v); depth in metres."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    intrinsics: Intrinsics
+    frame: GroundFrame
+    roi: tuple[int, int, int, int] | None
+    roi_given: bool
+    detection: dict[str, Any] | None = None
+    segments: Segments = field(default_factory=Segments.empty)
+    timings: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
+    #: Of the detector and lines times, how much was inside onnxruntime (ms).
+    net_ms: dict[str, float] = field(default_factory=dict)
+
+
+#: The stages of :attr:`LocalizationResult.timings_ms` (ms); "total" is their sum.
+STAGES = ("pre", "detector", "lines", "geometry")
+
+
+def _stage_sum(timings: dict[str, float]) -> float:
+    return sum(timings[k] for k in STAGES)
 
 
 class Pipeline:
@@ -213,52 +241,85 @@ class Pipeline:
             frame: gravity and camera height; default gravity along camera +y, height unknown.
             roi: (x0, y0, x1, y1) pixels, x1/y1 exclusive; overrides the detector.
         """
+        work = self.detect_stage(self.prepare(rgb, depth, intrinsics, frame, roi))
+        return self.geometry_stage(self.lines_stage(work))
+
+    # The three stages of one frame, in order. stairloc.inference.stream runs them in separate
+    # threads so that consecutive frames overlap; localize() runs them one after the other.
+
+    def prepare(self, rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
+                frame: GroundFrame | None = None,
+                roi: tuple[int, int, int, int] | None = None) -> FrameWork:
+        """Check the inputs (see :meth:`localize`), including that some depth is valid."""
         t_start = time.perf_counter()
-        timings = {"pre": 0.0, "detector": 0.0, "lines": 0.0, "geometry": 0.0}
         check_frame(rgb, depth, intrinsics)
-        frame = frame or ground_frame_from_gravity()
         h, w = depth.shape
         if roi is not None:
             roi = check_roi(tuple(int(v) for v in roi), w, h)
-        valid = valid_depth_mask(depth, self.config.depth.min_range_m,
-                                 self.config.depth.max_range_m)
-        if not valid.any():
+        if not self._any_valid_depth(depth):
             raise InputError("depth: no pixel has a valid depth in "
                              f"[{self.config.depth.min_range_m}, {self.config.depth.max_range_m}]"
                              " m (check --depth-scale and that depth is aligned to colour)")
-        t = time.perf_counter()
-        timings["pre"] = (t - t_start) * 1e3
+        work = FrameWork(rgb, depth, intrinsics, frame or ground_frame_from_gravity(), roi,
+                         roi is not None or self.detector is None)
+        work.timings["pre"] = (time.perf_counter() - t_start) * 1e3
+        return work
 
-        detection = None
-        if roi is None and self.detector is not None:
-            roi, detection = self._detect_roi(rgb)
-            timings["detector"] = (time.perf_counter() - t) * 1e3
-            if roi is None:
-                timings["total"] = (time.perf_counter() - t_start) * 1e3
-                return LocalizationResult(False, "the detector found no staircase", None,
-                                          self.lines.name, None, Segments.empty(),
-                                          np.zeros(0, int), np.zeros(0, bool), timings, detection)
-        t = time.perf_counter()
-        segments = merge_segments(detect_in_roi(self.lines, rgb, roi), self.config.lines)
-        timings["lines"] = (time.perf_counter() - t) * 1e3
+    def detect_stage(self, work: FrameWork) -> FrameWork:
+        """The detector's region of interest, unless one was given (or there is no detector)."""
+        if not work.roi_given:
+            t = time.perf_counter()
+            work.roi, work.detection = self._detect_roi(work.rgb)
+            work.timings["detector"] = (time.perf_counter() - t) * 1e3
+            work.net_ms["detector"] = getattr(self.detector, "last_net_ms", 0.0)
+        return work
 
+    def lines_stage(self, work: FrameWork) -> FrameWork:
+        """Line segments inside the region of interest (none if the detector found nothing)."""
+        if work.roi_given or work.roi is not None:
+            t = time.perf_counter()
+            work.segments = detect_in_roi(self.lines, work.rgb, work.roi)
+            work.timings["lines"] = (time.perf_counter() - t) * 1e3
+            work.net_ms["lines"] = getattr(self.lines, "last_net_ms", 0.0)
+        return work
+
+    def geometry_stage(self, work: FrameWork) -> LocalizationResult:
+        """Collinear pieces merged, the parallel majority, depth and the stair estimate; the
+        frame's result."""
+        timings = work.timings
+        if not work.roi_given and work.roi is None:
+            timings["total"] = _stage_sum(timings)
+            return LocalizationResult(False, "the detector found no staircase", None,
+                                      self.lines.name, None, Segments.empty(), np.zeros(0, int),
+                                      np.zeros(0, bool), timings, work.detection,
+                                      net_ms=work.net_ms)
         t = time.perf_counter()
-        estimate, reason, kept, parallel, counts = self._geometry(segments, depth, intrinsics,
-                                                                  frame, roi, valid)
+        work.segments = merge_segments(work.segments, self.config.lines)
+        estimate, reason, kept, parallel, counts = self._geometry(
+            work.segments, work.depth, work.intrinsics, work.frame, work.roi)
         timings["geometry"] = (time.perf_counter() - t) * 1e3
-        timings["total"] = (time.perf_counter() - t_start) * 1e3
-        return LocalizationResult(estimate is not None, reason, roi, self.lines.name, estimate,
-                                  segments, kept, parallel, timings, detection,
-                                  {"diagnostics": {"segments": len(segments), **counts}})
+        timings["total"] = _stage_sum(timings)
+        return LocalizationResult(estimate is not None, reason, work.roi, self.lines.name,
+                                  estimate, work.segments, kept, parallel, timings,
+                                  work.detection,
+                                  {"diagnostics": {"segments": len(work.segments), **counts}},
+                                  work.net_ms)
+
+    def _any_valid_depth(self, depth: np.ndarray) -> bool:
+        """Whether any depth (metres) is in the configured range: a sparse look first, the
+        whole array only when the sparse one finds nothing."""
+        lo, hi = self.config.depth.min_range_m, self.config.depth.max_range_m
+        return bool(valid_depth_mask(depth[::4, ::4], lo, hi).any()
+                    or valid_depth_mask(depth, lo, hi).any())
 
     def _geometry(self, segments: Segments, depth: np.ndarray, intr: Intrinsics,
-                  frame: GroundFrame, roi: tuple[int, int, int, int] | None, valid: np.ndarray
+                  frame: GroundFrame, roi: tuple[int, int, int, int] | None
                   ) -> tuple[StairEstimate | None, str | None, np.ndarray, np.ndarray,
                              dict[str, int]]:
         n = len(segments)
         parallel = np.zeros(n, dtype=bool)
         none = np.zeros(0, dtype=int)
-        if roi is not None and not valid[roi[1]:roi[3], roi[0]:roi[2]].any():
+        if roi is not None and not self._any_valid_depth(depth[roi[1]:roi[3], roi[0]:roi[2]]):
             return None, "no valid depth inside the region of interest", none, parallel, {}
         if n == 0:
             return None, "no line segments found", none, parallel, {}

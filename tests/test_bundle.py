@@ -170,12 +170,15 @@ def test_bench_latency_json(bundle, tmp_path, capsys):
     rec = json.loads(out.read_text())
     runs = rec["runs"]
     assert {(r["precision"], r["mode"]) for r in runs} == {
-        ("fp32", "sequential"), ("fp32", "overlapped"), ("int8", "sequential"),
-        ("int8", "overlapped")}          # fp16 only where a GPU provider exists
+        ("fp32", "sequential"), ("fp32", "stream"), ("int8", "sequential"),
+        ("int8", "stream")}          # fp16 only where a GPU provider exists
     for r in runs:
         assert r["threads"] == 1 and r["fps"] > 0 and r["latency_ms"] > 0
         assert set(r["ms"]) >= {"pre", "detector", "lines", "geometry", "total"}
         assert r["ms"]["total"] >= r["ms"]["lines"] + r["ms"]["geometry"]
+        # Both networks ran every frame (the full cascade), and their time is part of the stages.
+        assert 0 < r["ms"]["networks"] <= r["ms"]["detector"] + r["ms"]["lines"]
+        assert 0 <= r["pre_post_share"] < 1 and 0 < r["geometry_share"] < 1
     assert rec["machine"]["cores"] >= 1
     assert "| precision |" in capsys.readouterr().out
 
@@ -191,3 +194,19 @@ def test_commands_without_models_use_the_default_bundle(bundle, tmp_path, monkey
     # an explicit line backend or detector bypasses the default bundle
     monkeypatch.setattr(bundle_mod, "DEFAULT_BUNDLE", tmp_path / "none")
     assert bundle_mod.default_bundle() is None
+
+
+def test_make_models_renders_the_synthetic_frames_once(tmp_path, monkeypatch):
+    from stairloc.data.synth import render as render_mod
+    from stairloc.training.default_bundle import render_synthetic
+
+    first = render_synthetic(tmp_path, 1, seed=3)
+    assert [len(list(p.glob("*.png"))) for p in first] == [1, 1]
+
+    def no_render(*args, **kwargs):
+        raise AssertionError("rendered again")
+
+    monkeypatch.setattr(render_mod, "render_scene", no_render)
+    assert render_synthetic(tmp_path, 1, seed=3) == first  # a rerun reuses them
+    with pytest.raises(AssertionError, match="rendered again"):
+        render_synthetic(tmp_path, 2, seed=3)  # a different count renders anew
