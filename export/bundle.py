@@ -99,6 +99,10 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
                                  "max_abs_diff_boxes_px": det_report.max_abs_diff_boxes_px,
                                  "candidates_agree": True,
                                  "detections": det_report.detections}}}}
+    if det_report.float64_check is not None:
+        parity["detector"]["fp32"]["torch_vs_onnxruntime"]["against_float64"] = {
+            "torch_fp32": det_report.float64_check[0],
+            "onnxruntime": det_report.float64_check[1]}
     models: dict = {"detector": {"fp32": "detector.onnx"}, "lines": {"backend": "lsd"}}
     conf = load_config(config_path).detector.conf_threshold
     ref_det = _session_outputs(det_blob, "images", det_inputs) if det_inputs else []

@@ -35,6 +35,10 @@ class DetectorExportReport:
     max_abs_diff_scores: float
     max_abs_diff_boxes_px: float
     detections: int              # detections (conf 0.25, IoU 0.45) on the check images
+    #: Set when the float32 difference exceeded the tolerance and both runtimes were checked
+    #: against torch in float64: (torch fp32 vs fp64, onnxruntime vs fp64), the max abs
+    #: difference of the scores and of the boxes over the input size.
+    float64_check: tuple[float, float] | None = None
 
 
 def _check_images(img: int, n: int = 2) -> np.ndarray:
@@ -145,13 +149,42 @@ def build_detector_onnx(weights: str | Path, img: int | None = None, dynamic: bo
     agree, n_det = candidates_agree(ref, got), 0
     for r in ref:
         n_det += len(postprocess(r, 0.25, 0.45))
-    report = DetectorExportReport(Path(out), img, list(model.names), float(diff.max()),
-                                  score_diff, box_diff, n_det)
     log.info("onnxruntime vs torch: scores %.2e, boxes %.2e px; %d detections; same "
              "candidates: %s",
              score_diff, box_diff, n_det, agree)
-    if score_diff > TOLERANCE or box_diff > TOLERANCE * img or not agree:
+    within = score_diff <= TOLERANCE and box_diff <= TOLERANCE * img
+    exact = None
+    if not within and agree:
+        # A model with large activations (early in training, say) rounds differently in every
+        # float32 runtime. Then onnxruntime passes if it is as close to the exact (float64)
+        # result as torch's own float32 run is.
+        exact = _float64_check(model, x, ref, got, img)
+        within = exact[1] <= max(TOLERANCE, 2.0 * exact[0])
+        log.info("float64 reference: torch fp32 %.2e, onnxruntime %.2e", *exact)
+    report = DetectorExportReport(Path(out), img, list(model.names), float(diff.max()),
+                                  score_diff, box_diff, n_det, exact)
+    if not within or not agree:
+        extra = "" if exact is None else (f"; against float64: torch {exact[0]:.2e}, "
+                                          f"onnxruntime {exact[1]:.2e}")
         raise StairlocError(f"{out}: not written: onnxruntime differs from torch (scores "
                             f"{score_diff:.2e}, boxes {box_diff:.2e} px, detections agree: "
-                            f"{agree})")
+                            f"{agree}{extra})")
     return blob, report, model
+
+
+def _float64_check(model, x: np.ndarray, ref32: np.ndarray, got: np.ndarray, img: int
+                   ) -> tuple[float, float]:
+    """Distance from a float64 torch run, (torch fp32, onnxruntime): the max abs difference
+    of the scores and of the boxes divided by the input size."""
+    import copy
+
+    import torch
+
+    with torch.no_grad():
+        exact = copy.deepcopy(model).double()(torch.from_numpy(x).double()).numpy()
+
+    def dist(a: np.ndarray) -> float:
+        d = np.abs(a - exact)
+        return float(max(d[..., 4:].max(), d[..., :4].max() / img))
+
+    return dist(ref32), dist(got)

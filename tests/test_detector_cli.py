@@ -185,3 +185,25 @@ def test_a_batch_too_large_for_memory_is_a_clear_error(tmp_path, capsys, monkeyp
                                          str(tmp_path / "r")]))
     assert "--batch 2 does not fit in memory" in line
     assert not list((tmp_path / "r").glob("*.pt"))
+
+
+def test_export_falls_back_to_a_float64_reference_only_when_fp32_differs(rigged_ckpt, tmp_path,
+                                                                         monkeypatch):
+    """Beyond the float32 tolerance, onnxruntime passes only if it is as close to a float64 torch
+    run as torch's own float32 run is (a model with large activations rounds differently)."""
+    from stairloc.export import detector as det_mod
+    from stairloc.inference.errors import StairlocError
+
+    report = det_mod.export_detector(rigged_ckpt, tmp_path / "a.onnx")
+    assert report.float64_check is None  # the float32 check sufficed
+
+    monkeypatch.setattr(det_mod, "TOLERANCE", 0.0)  # every float32 difference now "too big"
+    report = det_mod.export_detector(rigged_ckpt, tmp_path / "b.onnx")
+    torch_err, ort_err = report.float64_check
+    assert 0 < torch_err < 1e-5 and ort_err <= 2 * torch_err
+    assert (tmp_path / "b.onnx").is_file()
+
+    monkeypatch.setattr(det_mod, "_float64_check", lambda *a: (1e-7, 1e-3))
+    with pytest.raises(StairlocError, match=r"against float64: torch 1\.00e-07, onnxruntime"):
+        det_mod.export_detector(rigged_ckpt, tmp_path / "c.onnx")
+    assert not (tmp_path / "c.onnx").exists()
