@@ -144,49 +144,80 @@ class BenchSpec:
     placements: tuple[str, ...] | None = None
 
 
-def run_benchmark(pipeline: Pipeline, spec: BenchSpec, scene_configs: dict[str, SynthConfig],
-                  models: dict[str, Any]) -> dict[str, Any]:
-    """Render and score every configuration; returns the JSON record."""
+@dataclass
+class Variant:
+    """One pipeline to score: a label for the tables and the models it ran."""
+
+    label: str
+    pipeline: Pipeline
+    models: dict[str, Any]
+
+
+def overall(scores: list[FrameScore]) -> dict[str, Any]:
+    """One line for all frames with a staircase: rates, and median / 90th-percentile errors
+    (first step: Euclidean, cm; yaw: absolute, degrees) over the detected ones."""
+    det = [s for s in scores if s.detected]
+    first = [float(np.linalg.norm(s.first_err)) * 100 for s in det]
+    yaw = [abs(s.yaw_err) for s in det if s.yaw_err is not None]
+
+    def pct(v: list[float], q: float) -> float | None:
+        return float(np.percentile(v, q)) if v else None
+
+    return {"frames": len(scores), "detected": len(det),
+            "detection_rate": len(det) / len(scores) if scores else 0.0,
+            "direction_accuracy": (sum(bool(s.direction_ok) for s in det) / len(det)
+                                   if det else None),
+            "first_step_err_median_cm": pct(first, 50), "first_step_err_p90_cm": pct(first, 90),
+            "yaw_abs_err_median_deg": pct(yaw, 50), "yaw_abs_err_p90_deg": pct(yaw, 90),
+            "ms_per_frame": float(np.mean([s.ms for s in scores])) if scores else None}
+
+
+def run_benchmark(variants: list[Variant], spec: BenchSpec,
+                  scene_configs: dict[str, SynthConfig]) -> list[dict[str, Any]]:
+    """Render every configuration's frames once and score each variant on the same frames;
+    one JSON record per variant."""
     names = spec.placements or (QUICK if spec.quick else tuple(PLACEMENTS))
     scenes = ("indoor",) if spec.quick else tuple(scene_configs)
     cameras = (("level", 0.0),) if spec.quick else (("level", 0.0), ("pitched", PITCHED_DEG))
     jobs = [(n, sc, d, c) for n in names for sc in scenes for d in ("up", "down")
             for c in cameras]
-    configs = []
+    configs: list[list[dict[str, Any]]] = [[] for _ in variants]
+    every: list[list[FrameScore]] = [[] for _ in variants]
     seed = spec.seed
     t0 = time.perf_counter()
     bar = tqdm(total=len(jobs) * spec.frames, desc="bench", unit="frame", disable=None)
     for name, scene_name, direction, (cam_name, pitch) in jobs:
         dist, lateral = PLACEMENTS[name]
         cfg = replace(scene_configs[scene_name], yaw_deg=(-10.0, 10.0), pitch_deg=(pitch, pitch))
-        scores = []
+        scores: list[list[FrameScore]] = [[] for _ in variants]
         for _ in range(spec.frames):
             scene = sample_scene(cfg, seed, direction=direction, distance_m=dist,
                                  lateral_m=lateral, pitch_deg=pitch, with_stairs=True)
-            scores.append(score_frame(pipeline, render_scene(scene), spec.gt_roi))
+            frame = render_scene(scene)
+            for k, v in enumerate(variants):
+                scores[k].append(score_frame(v.pipeline, frame, spec.gt_roi))
             seed += 1
             bar.update(1)
-        configs.append(summarize(name, scene_name, direction, cam_name, scores))
+        for k in range(len(variants)):
+            configs[k].append(summarize(name, scene_name, direction, cam_name, scores[k]))
+            every[k].extend(scores[k])
     bar.close()
     n_free = spec.no_stair_frames if spec.no_stair_frames is not None else (
         2 if spec.quick else 2 * spec.frames * len(scenes))
-    fp = 0
-    for k in range(n_free):
-        scene_name = scenes[k % len(scenes)]
-        scene = sample_scene(scene_configs[scene_name], seed, with_stairs=False)
+    fp = [0] * len(variants)
+    for i in range(n_free):
+        scene_name = scenes[i % len(scenes)]
+        frame = render_scene(sample_scene(scene_configs[scene_name], seed, with_stairs=False))
         seed += 1
-        fp += score_frame(pipeline, render_scene(scene), False).reported
-    return {
-        "configs": configs,
-        "no_stair_frames": n_free,
-        "false_positive_rate": fp / n_free if n_free else None,
-        "gt_roi": spec.gt_roi,
-        "models": models,
-        "wall_s": time.perf_counter() - t0,
-        "machine": {"python": platform.python_version(), "cpu": platform.processor()
-                    or platform.machine(), "cores": _cores()},
-        "version": __version__,
-    }
+        for k, v in enumerate(variants):
+            fp[k] += score_frame(v.pipeline, frame, False).reported
+    wall = time.perf_counter() - t0
+    machine = {"python": platform.python_version(),
+               "cpu": platform.processor() or platform.machine(), "cores": _cores()}
+    return [{"label": v.label, "configs": configs[k], "overall": overall(every[k]),
+             "no_stair_frames": n_free, "false_positive_rate": fp[k] / n_free if n_free else None,
+             "gt_roi": spec.gt_roi, "models": v.models, "wall_s": wall, "machine": machine,
+             "version": __version__} for k, v in enumerate(variants)]
 
 
 def _cores() -> int:
@@ -223,9 +254,46 @@ def markdown_table(record: dict[str, Any]) -> str:
             f"{c['ms_per_frame']:.0f} |")
     fpr = record["false_positive_rate"]
     lines.append("")
+    lines.append("Overall: " + _overall_text(record["overall"]) + ".")
     lines.append(f"False positives on {record['no_stair_frames']} stair-free frames: "
                  f"{'-' if fpr is None else f'{100 * fpr:.0f}%'}; line backend "
                  f"{record['models'].get('lines')}; gt-roi {record['gt_roi']}.")
+    return "\n".join(lines)
+
+
+def _overall_text(o: dict[str, Any]) -> str:
+    def f(v: float | None, unit: str) -> str:
+        return "-" if v is None else f"{v:.1f}{unit}"
+
+    acc = "-" if o["direction_accuracy"] is None else f"{100 * o['direction_accuracy']:.0f}%"
+    return (f"detected {o['detected']}/{o['frames']} ({100 * o['detection_rate']:.0f}%), "
+            f"direction right {acc}, first-step error median "
+            f"{f(o['first_step_err_median_cm'], ' cm')} "
+            f"(p90 {f(o['first_step_err_p90_cm'], ' cm')}),"
+            f" |yaw error| median {f(o['yaw_abs_err_median_deg'], ' deg')} "
+            f"(p90 {f(o['yaw_abs_err_p90_deg'], ' deg')})")
+
+
+def comparison_table(records: list[dict[str, Any]]) -> str:
+    """One row per variant, all scored on the same frames."""
+    lines = ["| variant | lines | detector | detected | direction ok | first step median / p90 "
+             "(cm) | abs yaw median / p90 (deg) | false positives | ms/frame |",
+             "|" + "---|" * 9]
+    for r in records:
+        o = r["overall"]
+
+        def f(v: float | None) -> str:
+            return "-" if v is None else f"{v:.1f}"
+
+        acc = "-" if o["direction_accuracy"] is None else f"{100 * o['direction_accuracy']:.0f}%"
+        fpr = r["false_positive_rate"]
+        det = "true box" if r["gt_roi"] else (Path(r["models"]["detector"]).name
+                                               if r["models"].get("detector") else "none")
+        lines.append(f"| {r['label']} | {r['models'].get('lines')} | {det} | "
+                     f"{100 * o['detection_rate']:.0f}% | {acc} | "
+                     f"{f(o['first_step_err_median_cm'])} / {f(o['first_step_err_p90_cm'])} | "
+                     f"{f(o['yaw_abs_err_median_deg'])} / {f(o['yaw_abs_err_p90_deg'])} | "
+                     f"{'-' if fpr is None else f'{100 * fpr:.0f}%'} | {f(o['ms_per_frame'])} |")
     return "\n".join(lines)
 
 
@@ -271,17 +339,30 @@ def plot_error_vs_distance(record: dict[str, Any], path: str | Path) -> Path:
     return write_bytes_atomic(path, encode_png(img))
 
 
-def bench_localization(pipeline: Pipeline, spec: BenchSpec, json_out: str | Path | None,
-                       models: dict[str, Any]) -> tuple[dict[str, Any], str]:
-    """Run, write the JSON (and the plot beside it), return (record, markdown table)."""
+def bench_localization(variants: list[Variant], spec: BenchSpec,
+                       json_out: str | Path | None) -> tuple[dict[str, Any], str]:
+    """Run, write the JSON (and the markdown and plot beside it), return (record, markdown).
+
+    One variant: the record is that variant's. Several: ``{"variants": [record, ...]}`` and
+    the markdown starts with a comparison table (same frames for all)."""
     scene_configs = {"indoor": load_synth_config("indoor"),
                      "outdoor": load_synth_config("outdoor")}
-    record = run_benchmark(pipeline, spec, scene_configs, models)
-    table = markdown_table(record)
+    records = run_benchmark(variants, spec, scene_configs)
+    tables = [markdown_table(r) for r in records]
+    if len(records) == 1:
+        record, text = records[0], tables[0]
+    else:
+        record = {"variants": records}
+        text = "\n\n".join([comparison_table(records)]
+                            + [f"### {r['label']}\n\n{t}" for r, t in zip(records, tables,
+                                                                         strict=True)])
     if json_out:
         json_out = Path(json_out)
-        plot = plot_error_vs_distance(record, json_out.with_suffix(".png"))
-        record["plot"] = str(plot)
-        write_bytes_atomic(json_out.with_suffix(".md"), (table + "\n").encode())
+        for r in records:
+            suffix = "" if len(records) == 1 else "_" + "".join(
+                c if c.isalnum() or c in "-_" else "-" for c in r["label"])
+            r["plot"] = str(plot_error_vs_distance(
+                r, json_out.with_name(json_out.stem + suffix + ".png")))
+        write_bytes_atomic(json_out.with_suffix(".md"), (text + "\n").encode())
         write_json_atomic(json_out, record)
-    return record, table
+    return record, text

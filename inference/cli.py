@@ -206,11 +206,12 @@ def _jsonable(obj):
 
 
 def cmd_bench_localization(args: argparse.Namespace) -> int:
-    from stairloc.benchmarks.localization import BenchSpec, bench_localization
+    import itertools
+
+    from stairloc.benchmarks.localization import BenchSpec, Variant, bench_localization
 
     if args.frames <= 0:
         raise InputError(f"--frames: expected a positive number, got {args.frames}")
-    pipeline = _make_pipeline(args)
     placements = tuple(args.configs.split(",")) if args.configs else None
     if placements:
         from stairloc.benchmarks.localization import PLACEMENTS
@@ -219,15 +220,35 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
         if unknown:
             raise InputError(f"--configs: unknown {', '.join(unknown)} (expected some of "
                              f"{', '.join(PLACEMENTS)})")
+    precisions = args.precision.split(",") if args.precision else [None]
+    bad = [p for p in precisions if p not in (None, "fp32", "int8", "fp16")]
+    if bad:
+        raise InputError(f"--precision {args.precision}: expected fp32, int8 or fp16 "
+                         "(comma-separated to compare)")
+    variants = []
+    for lines, precision in itertools.product(
+            args.lines.split(",") if args.lines else [None], precisions):
+        if lines == "bundle":
+            if not args.bundle:
+                raise InputError("--lines bundle: names the line model of --bundle; give one")
+            lines = None
+        one = argparse.Namespace(**{**vars(args), "lines": lines, "precision": precision})
+        pipeline = _make_pipeline(one)
+        models = {**_models_record(pipeline),
+                  "lines_file": lines if lines and lines != "lsd" else None}
+        label = pipeline.lines.name
+        if pipeline.detector is not None and not args.gt_roi:
+            label += f", detector {pipeline.bundle.precision if pipeline.bundle else 'fp32'}"
+        if label not in {v.label for v in variants}:  # e.g. LSD at two detector precisions
+            variants.append(Variant(label, pipeline, models))  # with --gt-roi: one run
     frames = 2 if args.quick and args.frames == 10 else args.frames
     spec = BenchSpec(frames=frames, quick=args.quick, gt_roi=args.gt_roi, seed=args.seed,
                      placements=placements)
-    models = {**_models_record(pipeline),
-              "lines_file": str(args.lines) if args.lines and args.lines != "lsd" else None}
-    record, table = bench_localization(pipeline, spec, args.json, models)
+    record, table = bench_localization(variants, spec, args.json)
     print(table)
     if args.json:
-        print(f"JSON: {args.json}; plot: {record['plot']}")
+        plots = [r["plot"] for r in record.get("variants", [record])]
+        print(f"JSON: {args.json}; plots: {', '.join(plots)}")
     return 0
 
 
@@ -466,8 +487,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only these placements (1m-front, 3m-left, ...)")
     q.add_argument("--gt-roi", action="store_true", help="use the true box instead of a detector")
     q.add_argument("--detector", default=None, metavar="DET.onnx")
-    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
-    _add_bundle_args(q)
+    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd[,...]",
+                   help="line backend ('bundle': the bundle's own); several, comma-separated, "
+                        "are compared on the same frames")
+    q.add_argument("--bundle", default=None, metavar="DIR",
+                   help="a bundle from 'stairloc export bundle' (models + config, verified)")
+    q.add_argument("--precision", default=None, metavar="fp32|int8|fp16[,...]",
+                   help="which of the bundle's models; several are compared on the same frames")
     q.add_argument("--config", default=None, help="pipeline YAML")
     q.add_argument("--threads", type=int, default=None)
     q.add_argument("--seed", type=int, default=1000)

@@ -155,13 +155,13 @@ def test_synth_cli_bad_config_writes_nothing(tmp_path):
 
 
 def test_quick_benchmark_json_has_every_field(tmp_path):
-    from stairloc.benchmarks.localization import BenchSpec, bench_localization
+    from stairloc.benchmarks.localization import BenchSpec, Variant, bench_localization
     from stairloc.inference.pipeline import Pipeline
 
     out = tmp_path / "bench.json"
     _record, table = bench_localization(
-        Pipeline(), BenchSpec(frames=1, quick=True, gt_roi=True, no_stair_frames=1), out,
-        {"lines": "lsd"})
+        [Variant("lsd", Pipeline(), {"lines": "lsd"})],
+        BenchSpec(frames=1, quick=True, gt_roi=True, no_stair_frames=1), out)
     data = json.loads(out.read_text())
     assert len(data["configs"]) == 4 and {c["name"] for c in data["configs"]} == {"3m-front",
                                                                                 "5m-left"}
@@ -173,6 +173,32 @@ def test_quick_benchmark_json_has_every_field(tmp_path):
         assert keys <= set(c)
         assert set(c["mean_point"]) == {"err_mean_m", "err_std_m"}
         assert 0.0 <= c["detection_rate"] <= 1.0 and c["frames"] == 1
-    assert {"false_positive_rate", "models", "version"} <= set(data)
+    assert {"false_positive_rate", "models", "version", "overall"} <= set(data)
+    o = data["overall"]
+    assert o["frames"] == 4 and o["detected"] == sum(c["detected"] for c in data["configs"])
     assert out.with_suffix(".png").is_file() and out.with_suffix(".md").is_file()
-    assert "| 3m-front |" in table
+    assert "| 3m-front |" in table and "Overall: detected" in table
+
+
+def test_benchmark_compares_variants_on_the_same_frames(tmp_path, monkeypatch):
+    """Two line backends in one run: each frame is rendered once and scored by both; the same
+    backend twice gives identical records."""
+    from stairloc.benchmarks import localization as loc
+    from stairloc.benchmarks.localization import BenchSpec, Variant, bench_localization
+    from stairloc.inference.pipeline import Pipeline
+
+    rendered = []
+    real = loc.render_scene
+    monkeypatch.setattr(loc, "render_scene", lambda scene: rendered.append(1) or real(scene))
+    out = tmp_path / "cmp.json"
+    record, table = bench_localization(
+        [Variant("a", Pipeline(), {"lines": "lsd"}), Variant("b", Pipeline(), {"lines": "lsd"})],
+        BenchSpec(frames=1, quick=True, gt_roi=True, no_stair_frames=1), out)
+    assert len(rendered) == 4 + 1
+    a, b = record["variants"]
+    assert a["overall"]["frames"] == 4
+    for key in ("detected", "first_step_err_median_cm", "yaw_abs_err_median_deg"):
+        assert a["overall"][key] == b["overall"][key]
+    assert table.startswith("| variant |") and "| a | lsd |" in table and "### b" in table
+    assert json.loads(out.read_text())["variants"][1]["label"] == "b"
+    assert (tmp_path / "cmp_a.png").is_file() and (tmp_path / "cmp_b.png").is_file()
