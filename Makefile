@@ -33,9 +33,11 @@ test: $(BIN)/.stamp-full
 STAIRS_RF ?= ../shared/datasets/stairs-rf
 EPOCHS    ?= 60
 SYNTH     ?= 300
+# 320: the photos are 416, but stairs are large objects; 1.7x faster training and detection.
+IMG       ?= 320
 models: $(BIN)/.stamp-full
 	$(BIN)/python -m stairloc.training.default_bundle --stairs-rf $(STAIRS_RF) \
-	    --work runs/models --out bundles/default --epochs $(EPOCHS) --synth $(SYNTH)
+	    --work runs/models --out bundles/default --epochs $(EPOCHS) --synth $(SYNTH) --img $(IMG)
 
 lint: $(BIN)/.stamp-full
 	$(BIN)/ruff check .

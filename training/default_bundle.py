@@ -10,13 +10,14 @@ Steps, each resumable (a rerun skips what is done and resumes training from ``la
    config) with a model card that records data, epochs, metrics and time.
 
     python -m stairloc.training.default_bundle --stairs-rf ../shared/datasets/stairs-rf \
-        --work runs/models --out bundles/default --epochs 30
+        --work runs/models --out bundles/default --epochs 60 --img 320
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import logging
 import time
 from pathlib import Path
@@ -46,7 +47,8 @@ def render_synthetic(work: Path, per_config: int, seed: int) -> list[Path]:
         out = work / f"synth_{name}"
         first_seed = seed + 100_000 * k
         index = out / "index.json"
-        done = index.is_file() and yaml.safe_load(index.read_text()).get("n") == per_config
+        done = (index.is_file() and len(json.loads(index.read_text()).get("frames", []))
+                == per_config)
         if not done:
             cfg = load_synth_config(name)
             writer = DatasetWriter(out, 0.0, pcd=False)
@@ -106,7 +108,7 @@ Note: stairs-rf boxes cover the nearest steps; the synthetic boxes cover the vis
 
 
 def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path,
-                        epochs: int = 30, synth_per_config: int = 300, img: int = 416,
+                        epochs: int = 60, synth_per_config: int = 300, img: int = 320,
                         batch: int = 16, seed: int = 0, workers: int = 1) -> dict:
     import platform
 
@@ -149,9 +151,9 @@ def main() -> None:
     p.add_argument("--stairs-rf", required=True, help="the stairs-rf YOLO export folder")
     p.add_argument("--work", default="runs/models")
     p.add_argument("--out", default="bundles/default")
-    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--epochs", type=int, default=60)
     p.add_argument("--synth", type=int, default=300, help="synthetic frames per config")
-    p.add_argument("--img", type=int, default=416)
+    p.add_argument("--img", type=int, default=320)
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
