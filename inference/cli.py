@@ -237,6 +237,8 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
         models = {**_models_record(pipeline),
                   "lines_file": lines if lines and lines != "lsd" else None}
         label = pipeline.lines.name
+        if lines and lines != "lsd":
+            label += f" ({Path(lines).name})"
         if pipeline.detector is not None and not args.gt_roi:
             label += f", detector {pipeline.bundle.precision if pipeline.bundle else 'fp32'}"
         if label not in {v.label for v in variants}:  # e.g. LSD at two detector precisions

@@ -210,3 +210,20 @@ def test_make_models_renders_the_synthetic_frames_once(tmp_path, monkeypatch):
     assert render_synthetic(tmp_path, 1, seed=3) == first  # a rerun reuses them
     with pytest.raises(AssertionError, match="rendered again"):
         render_synthetic(tmp_path, 2, seed=3)  # a different count renders anew
+
+
+def test_bench_localization_compares_precisions_of_a_bundle(bundle, tmp_path, capsys):
+    out = tmp_path / "cmp.json"
+    args = ["bench", "localization", "--quick", "--frames", "1", "--bundle", str(bundle),
+            "--lines", "bundle", "--precision", "fp32,int8", "--json", str(out)]
+    assert main(args) == 0
+    labels = [v["label"] for v in json.loads(out.read_text())["variants"]]
+    assert labels == ["lsd, detector fp32", "lsd, detector int8"]
+    assert "| lsd, detector int8 | lsd |" in capsys.readouterr().out
+    # With the true box the detector is not used: one run, not two identical ones.
+    assert main(args + ["--gt-roi"]) == 0
+    assert json.loads(out.read_text())["label"] == "lsd"
+    assert main(["bench", "localization", "--quick", "--lines", "bundle"]) == 2
+    assert "--lines bundle" in capsys.readouterr().err
+    assert main(args[:-2] + ["--precision", "int4"]) == 2
+    assert "--precision int4: expected fp32, int8 or fp16" in capsys.readouterr().err
