@@ -12,6 +12,7 @@ import os
 import platform
 import shutil
 import tempfile
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -70,22 +71,27 @@ def _compare_lines(ref: list[np.ndarray], got: list[np.ndarray], size: int) -> d
             "matched_within_2px": matched}
 
 
-def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None = None,
-                  img: int | None = None, int8: bool = False, calib: str | Path | None = None,
-                  half: bool = False, dynamic: bool = False, config: str | Path | None = None,
-                  extra_files: dict[str, Path] | None = None) -> dict:
-    """Build the bundle; returns its manifest."""
+@dataclass
+class _DetectorPart:
+    """The detector's share of a bundle: files, model entries, parity, manifest section."""
+
+    files: dict[str, bytes]
+    models: dict[str, str]
+    parity: dict
+    manifest: dict
+    img: int
+    dynamic: bool
+    card: Path | None = None   # the source bundle's model card, when copied from one
+
+
+def _detector_from_checkpoint(detector: str | Path, img: int | None, dynamic: bool, int8: bool,
+                              half: bool, images: list[np.ndarray], conf: float
+                              ) -> _DetectorPart:
+    """Export, simplify and quantise a checkpoint's detector, with its parity report."""
     from stairloc.export.detector import build_detector_onnx
-    from stairloc.export.mlsd import build_mlsd_onnx
     from stairloc.export.precision import quantize_int8, simplify, to_fp16
     from stairloc.training.checkpoint import load_detector
 
-    out = Path(out)
-    if int8 and not calib:
-        raise InputError("--int8 needs --calib IMAGES_DIR (static quantisation is calibrated)")
-    config_path = Path(config) if config else default_config_path()
-    load_config(config_path)  # a bad config fails before any export
-    images = read_calibration_images(calib) if calib else []
     _, info = load_detector(detector)
     det_img = int(img or info.get("img") or 640)
     det_inputs = [(letterbox(im, det_img)[0].transpose(2, 0, 1)[None] / 255.0)
@@ -94,17 +100,16 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
         detector, det_img, dynamic, np.concatenate(det_inputs) if det_inputs else None)
     det_blob = simplify(det_blob)
     files: dict[str, bytes] = {"detector.onnx": det_blob}
-    parity: dict = {"detector": {"fp32": {
+    parity: dict = {"fp32": {
         "torch_vs_onnxruntime": {"max_abs_diff_scores": det_report.max_abs_diff_scores,
                                  "max_abs_diff_boxes_px": det_report.max_abs_diff_boxes_px,
                                  "candidates_agree": True,
-                                 "detections": det_report.detections}}}}
+                                 "detections": det_report.detections}}}
     if det_report.float64_check is not None:
-        parity["detector"]["fp32"]["torch_vs_onnxruntime"]["against_float64"] = {
+        parity["fp32"]["torch_vs_onnxruntime"]["against_float64"] = {
             "torch_fp32": det_report.float64_check[0],
             "onnxruntime": det_report.float64_check[1]}
-    models: dict = {"detector": {"fp32": "detector.onnx"}, "lines": {"backend": "lsd"}}
-    conf = load_config(config_path).detector.conf_threshold
+    models = {"fp32": "detector.onnx"}
     ref_det = _session_outputs(det_blob, "images", det_inputs) if det_inputs else []
     if isinstance(ref_det, str):
         raise InputError(f"the simplified detector does not run: {ref_det}")
@@ -113,23 +118,82 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
 
         with torch.no_grad():
             t_out = [torch_det(torch.from_numpy(x)).numpy() for x in det_inputs]
-        parity["detector"]["fp32"]["simplified_vs_torch"] = _compare_detector(t_out, ref_det,
-                                                                              conf)
+        parity["fp32"]["simplified_vs_torch"] = _compare_detector(t_out, ref_det, conf)
     if int8:
         blob = quantize_int8(det_blob, "images", det_inputs, float_head_convs=3)
         files["detector.int8.onnx"] = blob
-        models["detector"]["int8"] = "detector.int8.onnx"
+        models["int8"] = "detector.int8.onnx"
         got = _session_outputs(blob, "images", det_inputs)
-        parity["detector"]["int8"] = (_compare_detector(ref_det, got, conf)
-                                      if not isinstance(got, str) else {"error": got})
+        parity["int8"] = (_compare_detector(ref_det, got, conf)
+                          if not isinstance(got, str) else {"error": got})
     if half:
         blob = to_fp16(det_blob)
         files["detector.fp16.onnx"] = blob
-        models["detector"]["fp16"] = "detector.fp16.onnx"
+        models["fp16"] = "detector.fp16.onnx"
         got = _session_outputs(blob, "images", det_inputs[:2]) if det_inputs else []
-        parity["detector"]["fp16"] = (
+        parity["fp16"] = (
             {"runs_on_cpu": False, "error": got} if isinstance(got, str) else
             {"runs_on_cpu": True, **(_compare_detector(ref_det[:2], got, conf) if got else {})})
+    section = {"names": list(torch_det.names), "imgsz": det_img, "dynamic": dynamic,
+               "stride": [int(v) for v in torch_det.detect.stride.tolist()],
+               "anchors_px": (torch_det.detect.anchors
+                              * torch_det.detect.stride.view(-1, 1, 1)).tolist(),
+               "normalisation": "RGB letterbox (114), /255",
+               "training_data": info.get("data"), "epochs": info.get("epochs"),
+               "pretrained": info.get("pretrained"), "metrics": info.get("metrics")}
+    return _DetectorPart(files, models, parity, section, det_img, dynamic)
+
+
+def _detector_from_bundle(root: Path, img: int | None, dynamic: bool, half: bool
+                          ) -> _DetectorPart:
+    """The detector files of an existing bundle, verified, as they are (every precision)."""
+    import json
+
+    from stairloc.inference.bundle import read_manifest, verify_files
+
+    given = [flag for flag, on in (("--img", img), ("--dynamic", dynamic), ("--half", half)) if on]
+    if given:
+        raise InputError(f"--detector {root}: a bundle's detector is copied as exported; "
+                         f"{', '.join(given)} need a checkpoint (.pt)")
+    manifest = read_manifest(root)
+    verify_files(root, manifest)
+    models = dict(manifest["models"].get("detector") or {})
+    if not models:
+        raise InputError(f"--detector {root}: the bundle has no detector")
+    files = {name: (root / name).read_bytes() for name in models.values()}
+    parity = json.loads((root / "parity.json").read_text()).get("detector", {}) \
+        if (root / "parity.json").is_file() else {}
+    section = {**manifest["detector"], "copied_from_bundle": manifest.get("name", root.name)}
+    card = root / "MODEL_CARD.md"
+    return _DetectorPart(files, models, parity, section, int(section["imgsz"]),
+                         bool(section.get("dynamic")), card if card.is_file() else None)
+
+
+def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None = None,
+                  img: int | None = None, int8: bool = False, calib: str | Path | None = None,
+                  half: bool = False, dynamic: bool = False, config: str | Path | None = None,
+                  extra_files: dict[str, Path] | None = None) -> dict:
+    """Build the bundle; returns its manifest.
+
+    ``detector``: a checkpoint (.pt), exported here, or an existing bundle's folder, whose
+    detector models (every precision) are copied as they are, e.g. to add M-LSD to the default
+    bundle. ``int8`` / ``half`` then apply to M-LSD only."""
+    from stairloc.export.mlsd import build_mlsd_onnx
+    from stairloc.export.precision import quantize_int8, simplify, to_fp16
+
+    out = Path(out)
+    if int8 and not calib:
+        raise InputError("--int8 needs --calib IMAGES_DIR (static quantisation is calibrated)")
+    config_path = Path(config) if config else default_config_path()
+    conf = load_config(config_path).detector.conf_threshold  # a bad config fails first
+    images = read_calibration_images(calib) if calib else []
+    if Path(detector).is_dir():
+        det = _detector_from_bundle(Path(detector), img, dynamic, half)
+    else:
+        det = _detector_from_checkpoint(detector, img, dynamic, int8, half, images, conf)
+    files = dict(det.files)
+    parity: dict = {"detector": det.parity}
+    models: dict = {"detector": det.models, "lines": {"backend": "lsd"}}
 
     mlsd_meta = None
     if mlsd:
@@ -160,9 +224,8 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
                                        if isinstance(got, str) else {"runs_on_cpu": True})
     # Every model must load in this onnxruntime before the bundle is written.
     for name, blob in files.items():
-        kind = "detector" if name.startswith("detector") else "lines"
-        if kind == "detector":
-            YoloOnnxDetector(blob, input_size=None if dynamic else det_img)
+        if name.startswith("detector"):
+            YoloOnnxDetector(blob, input_size=None if det.dynamic else det.img)
         else:
             MLSDOnnxLineDetector(blob)
 
@@ -170,19 +233,14 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
     import onnxruntime
     import torch
 
-    det_names = list(torch_det.names)
+    # The default precision: int8 where both models have it (LSD runs at any precision).
+    both = set(models["detector"]) & (set(models["lines"]) if mlsd else set(models["detector"]))
     manifest = {
         "format": FORMAT, "version": 1, "name": out.name,
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "default_precision": "int8" if int8 else "fp32",
+        "default_precision": "int8" if "int8" in both else "fp32",
         "models": models,
-        "detector": {"names": det_names, "imgsz": det_img, "dynamic": dynamic,
-                     "stride": [int(s) for s in torch_det.detect.stride.tolist()],
-                     "anchors_px": (torch_det.detect.anchors
-                                    * torch_det.detect.stride.view(-1, 1, 1)).tolist(),
-                     "normalisation": "RGB letterbox (114), /255",
-                     "training_data": info.get("data"), "epochs": info.get("epochs"),
-                     "pretrained": info.get("pretrained"), "metrics": info.get("metrics")},
+        "detector": det.manifest,
         "lines": mlsd_meta or {"backend": "lsd (OpenCV LineSegmentDetector, no weights)"},
         "pipeline_config_file": "pipeline.yaml",
         "pipeline_config": _yaml_dict(config_path),
@@ -191,7 +249,10 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
                      "python": platform.python_version()},
         "files": {},
     }
-    return _write_bundle(out, files, config_path, parity, manifest, extra_files or {})
+    extra = dict(extra_files or {})
+    if det.card is not None:
+        extra.setdefault("MODEL_CARD.md", det.card)
+    return _write_bundle(out, files, config_path, parity, manifest, extra)
 
 
 def _yaml_dict(path: Path) -> dict:

@@ -607,7 +607,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--dynamic", action="store_true", help="dynamic batch and image size")
     q.set_defaults(func=cmd_export_detector)
     q = ex.add_parser("bundle", help="detector + lines + config -> one verified bundle folder")
-    q.add_argument("--detector", required=True, metavar="CKPT.pt")
+    q.add_argument("--detector", required=True, metavar="CKPT.pt|BUNDLE/",
+                   help="a checkpoint to export, or a bundle whose detector is copied as it is "
+                        "(e.g. the default bundle, to add M-LSD to it)")
     q.add_argument("--mlsd", default=None, metavar="WEIGHTS.pth",
                    help="official M-LSD-tiny weights (default: the weight-free LSD backend)")
     q.add_argument("--out", required=True, metavar="BUNDLE/")

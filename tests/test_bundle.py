@@ -145,7 +145,7 @@ def test_bad_calibration_images_leave_nothing(tmp_path, capsys):
     assert code == 2 and "--int8 needs --calib" in capsys.readouterr().err
 
 
-def test_bundle_with_the_official_mlsd(tmp_path):
+def test_bundle_with_the_official_mlsd_added_to_an_existing_bundle(bundle, tmp_path):
     weights = shared_path("weights", "mlsd_tiny_512_fp32.pth")
     calib = tmp_path / "calib"
     calib.mkdir()
@@ -153,14 +153,30 @@ def test_bundle_with_the_official_mlsd(tmp_path):
     for k in range(2):
         cv2.imwrite(str(calib / f"{k}.png"), rng.integers(0, 255, (96, 128, 3), dtype=np.uint8))
     out = tmp_path / "b"
-    ckpt = rigged_checkpoint(tmp_path / "d.pt")
-    assert main(["export", "bundle", "--detector", str(ckpt), "--mlsd",
+    assert main(["export", "bundle", "--detector", str(bundle), "--mlsd",
                  str(weights), "--out", str(out), "--int8", "--calib", str(calib)]) == 0
     for precision in ("fp32", "int8"):
         pipe = Pipeline.from_bundle(out, precision)
         assert pipe.lines.name == f"mlsd-onnx-{precision}"
     parity = json.loads((out / "parity.json").read_text())
     assert parity["lines"]["fp32"]["torch_vs_onnxruntime"]["relative_diff"] < 1e-4
+    # The detector models are the source bundle's, byte for byte, with their parity.
+    src, new = load_bundle(bundle).manifest, load_bundle(out).manifest
+    for name in src["models"]["detector"].values():
+        assert new["files"][name]["sha256"] == src["files"][name]["sha256"]
+    assert new["detector"]["copied_from_bundle"] == bundle.name
+    assert parity["detector"] == json.loads((bundle / "parity.json").read_text())["detector"]
+    assert new["default_precision"] == "int8"
+
+
+def test_a_bundle_detector_is_copied_as_exported(bundle, tmp_path, capsys):
+    out = tmp_path / "copy"
+    assert main(["export", "bundle", "--detector", str(bundle), "--out", str(out)]) == 0
+    assert load_bundle(out).manifest["models"] == load_bundle(bundle).manifest["models"]
+    assert main(["export", "bundle", "--detector", str(bundle), "--out", str(tmp_path / "x"),
+                 "--img", "320", "--half"]) == 2
+    assert "--img, --half need a checkpoint" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
 
 
 def test_bench_latency_json(bundle, tmp_path, capsys):
