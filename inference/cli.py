@@ -367,6 +367,13 @@ def cmd_export_bundle(args: argparse.Namespace) -> int:
     _needs_torch()
     from stairloc.export.bundle import bundle_summary, export_bundle
 
+    if args.detector == "default":
+        from stairloc.inference.bundle import default_bundle
+
+        args.detector = default_bundle()
+        if args.detector is None:
+            raise InputError("--detector default: this install has no default bundle "
+                             "(make models builds one)")
     manifest = export_bundle(args.detector, args.out, args.mlsd, args.img, args.int8, args.calib,
                              args.half, args.dynamic, args.config)
     print(f"wrote bundle {args.out}: {bundle_summary(manifest)}; parity in "
@@ -609,7 +616,7 @@ def build_parser() -> argparse.ArgumentParser:
     q = ex.add_parser("bundle", help="detector + lines + config -> one verified bundle folder")
     q.add_argument("--detector", required=True, metavar="CKPT.pt|BUNDLE/",
                    help="a checkpoint to export, or a bundle whose detector is copied as it is "
-                        "(e.g. the default bundle, to add M-LSD to it)")
+                        "('default': the default bundle's, e.g. to add M-LSD to it)")
     q.add_argument("--mlsd", default=None, metavar="WEIGHTS.pth",
                    help="official M-LSD-tiny weights (default: the weight-free LSD backend)")
     q.add_argument("--out", required=True, metavar="BUNDLE/")

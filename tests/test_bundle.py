@@ -169,7 +169,7 @@ def test_bundle_with_the_official_mlsd_added_to_an_existing_bundle(bundle, tmp_p
     assert new["default_precision"] == "int8"
 
 
-def test_a_bundle_detector_is_copied_as_exported(bundle, tmp_path, capsys):
+def test_a_bundle_detector_is_copied_as_exported(bundle, tmp_path, capsys, monkeypatch):
     out = tmp_path / "copy"
     assert main(["export", "bundle", "--detector", str(bundle), "--out", str(out)]) == 0
     assert load_bundle(out).manifest["models"] == load_bundle(bundle).manifest["models"]
@@ -177,6 +177,15 @@ def test_a_bundle_detector_is_copied_as_exported(bundle, tmp_path, capsys):
                  "--img", "320", "--half"]) == 2
     assert "--img, --half need a checkpoint" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+    from stairloc.inference import bundle as bundle_mod
+
+    monkeypatch.setattr(bundle_mod, "default_bundle", lambda: bundle)
+    assert main(["export", "bundle", "--detector", "default", "--out", str(tmp_path / "d")]) == 0
+    copied = (tmp_path / "d" / "detector.onnx").read_bytes()
+    assert copied == (bundle / "detector.onnx").read_bytes()
+    monkeypatch.setattr(bundle_mod, "default_bundle", lambda: None)
+    assert main(["export", "bundle", "--detector", "default", "--out", str(tmp_path / "e")]) == 2
+    assert "this install has no default bundle" in capsys.readouterr().err
 
 
 def test_bench_latency_json(bundle, tmp_path, capsys):
