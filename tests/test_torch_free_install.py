@@ -60,6 +60,14 @@ def test_base_install_has_no_torch_and_runs_the_robot_commands(tmp_path):
     _run([str(stairloc), "localize", "--rgb", str(rgb), "--depth", str(depth), "--intrinsics",
           str(intr), "--bundle", str(bundle), "--json", str(out)], env=env, cwd=tmp_path)
     assert json.loads(out.read_text())["models"]["bundle"] == str(bundle)
+    if (REPO / "bundles" / "default" / "manifest.json").is_file():
+        # The shipped default bundle is installed with the package and used without --bundle.
+        _run([str(stairloc), "localize", "--rgb", str(rgb), "--depth", str(depth),
+              "--intrinsics", str(intr), "--json", str(out)], env=env, cwd=tmp_path)
+        rec = json.loads(out.read_text())
+        assert "site-packages" in rec["models"]["bundle"]
+        assert rec["models"]["bundle"].endswith(os.path.join("bundles", "default"))
+        assert rec["line_backend"] == "lsd" and rec["models"]["detector"] is not None
     demo = _run([str(stairloc), "demo", "--out", str(tmp_path / "demo")], env=env, cwd=tmp_path)
     assert "first step" in demo.stdout.lower() or "|" in demo.stdout
     p = subprocess.run([str(stairloc), "export", "detector", "--weights", "x.pt", "--out",

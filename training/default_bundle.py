@@ -84,10 +84,11 @@ def model_card(info: dict) -> str:
 
 - **Detector**: YOLOv5n (v6 P5, 1.77 M parameters), {info['img']}x{info['img']} input, classes
   {', '.join(NAMES)}; trained **from scratch** by stairloc's own trainer (no pretrained weights)
-  for {info['epochs']} epochs, seed {info['seed']}, in {info['train_minutes']:.0f} min on
-  {info['machine']}.
+  for {info['epochs']} epochs, seed {info['seed']}, in {info['train_minutes']:.0f} min of training
+  on {info['machine']}.
 - **Lines**: OpenCV's LSD (no weights). The official M-LSD-tiny (Apache-2.0) is not shipped; add
-  it with `stairloc export bundle --mlsd mlsd_tiny_512_fp32.pth`.
+  it with `stairloc export bundle --detector default --mlsd mlsd_tiny_512_fp32.pth --out DIR
+  --int8 --calib FRAMES/`.
 - **Training data**: {info['synthetic_frames']} synthetic frames rendered by `stairloc synth`
   (configs indoor and outdoor) and {STAIRS_RF_CREDIT}.
 - **Licence**: the weights are the project's (Apache-2.0); the stairs-rf photos they were
@@ -104,6 +105,15 @@ recall {m['recall']:.3f} at confidence {m['best_conf']:.2f}.
 {rows}
 
 Note: stairs-rf boxes cover the nearest steps; the synthetic boxes cover the visible flight.
+
+## Intended use and limits
+
+The region of interest for the line model, so that lines elsewhere in the image are not taken
+for nosings. A detector trained from scratch on some 1,400 images is far weaker than one
+fine-tuned from pretrained weights: expect missed staircases in scenes unlike stairs-rf and the
+synthetic frames. For a robot, retrain on your own frames (`stairloc train`, docs/training.md)
+and export your own bundle; the localization itself (lines, depth geometry) does not depend on
+this detector beyond the region it gives.
 """
 
 
