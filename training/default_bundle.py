@@ -111,7 +111,10 @@ Note: stairs-rf boxes cover the nearest steps; the synthetic boxes cover the vis
 The region of interest for the line model, so that lines elsewhere in the image are not taken
 for nosings. A detector trained from scratch on some 1,400 images is far weaker than one
 fine-tuned from pretrained weights: expect missed staircases in scenes unlike stairs-rf and the
-synthetic frames. For a robot, retrain on your own frames (`stairloc train`, docs/training.md)
+synthetic frames. Measured: it finds no descending flight in stairloc's synthetic benchmark
+(0 of 112 frames; ascending 35-47 of 112) and scores its own synthetic downstairs training
+frames mostly below the 0.25 threshold, although it detects stairs-rf's stair_down photos (AP50
+above). For a robot, retrain on your own frames (`stairloc train`, docs/training.md)
 and export your own bundle; the localization itself (lines, depth geometry) does not depend on
 this detector beyond the region it gives.
 """
