@@ -220,11 +220,7 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
         if unknown:
             raise InputError(f"--configs: unknown {', '.join(unknown)} (expected some of "
                              f"{', '.join(PLACEMENTS)})")
-    precisions = args.precision.split(",") if args.precision else [None]
-    bad = [p for p in precisions if p not in (None, "fp32", "int8", "fp16")]
-    if bad:
-        raise InputError(f"--precision {args.precision}: expected fp32, int8 or fp16 "
-                         "(comma-separated to compare)")
+    precisions = _precision_list(args.precision) if args.precision else [None]
     variants = []
     for lines, precision in itertools.product(
             args.lines.split(",") if args.lines else [None], precisions):
@@ -277,7 +273,7 @@ def cmd_bench_latency(args: argparse.Namespace) -> int:
                 if p in read_manifest(args.bundle)["models"]["detector"]]
         if "fp16" in have and not _gpu_provider():
             have.remove("fp16")  # fp16 is for GPU execution providers
-        precisions = args.precision.split(",") if args.precision else have
+        precisions = _precision_list(args.precision) if args.precision else have
 
         def make(precision, n):
             return Pipeline.from_bundle(args.bundle, precision, n, args.config, args.lines)
@@ -407,11 +403,28 @@ def cmd_convert(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_bundle_args(p: argparse.ArgumentParser) -> None:
+def _add_bundle_args(p: argparse.ArgumentParser, several: bool = False) -> None:
+    """--bundle and --precision; ``several``: --precision takes a comma-separated list
+    (checked by :func:`_precision_list`)."""
     p.add_argument("--bundle", default=None, metavar="DIR",
                    help="a bundle from 'stairloc export bundle' (models + config, verified)")
-    p.add_argument("--precision", default=None, choices=["fp32", "int8", "fp16"],
-                   help="which of the bundle's models (default: the bundle's own)")
+    if several:
+        p.add_argument("--precision", default=None, metavar="fp32|int8|fp16[,...]",
+                       help="which of the bundle's models; several are compared")
+    else:
+        p.add_argument("--precision", default=None, choices=["fp32", "int8", "fp16"],
+                       help="which of the bundle's models (default: the bundle's own)")
+
+
+def _precision_list(arg: str) -> list[str]:
+    """A comma-separated --precision value, each one checked."""
+    from stairloc.inference.bundle import PRECISIONS
+
+    out = arg.split(",")
+    if any(p not in PRECISIONS for p in out):
+        raise InputError(f"--precision {arg}: expected {', '.join(PRECISIONS[:-1])} or "
+                         f"{PRECISIONS[-1]} (comma-separated to compare)")
+    return out
 
 
 def _add_frame_args(p: argparse.ArgumentParser) -> None:
@@ -499,10 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd[,...]",
                    help="line backend ('bundle': the bundle's own); several, comma-separated, "
                         "are compared on the same frames")
-    q.add_argument("--bundle", default=None, metavar="DIR",
-                   help="a bundle from 'stairloc export bundle' (models + config, verified)")
-    q.add_argument("--precision", default=None, metavar="fp32|int8|fp16[,...]",
-                   help="which of the bundle's models; several are compared on the same frames")
+    _add_bundle_args(q, several=True)
     q.add_argument("--config", default=None, help="pipeline YAML")
     q.add_argument("--threads", type=int, default=None)
     q.add_argument("--seed", type=int, default=1000)
