@@ -19,6 +19,7 @@ loss:
   obj: 1.0
   cls: 0.5
   anchor_t: 4.0         # a target matches anchors whose w and h ratios are within this
+  assign_unmatched: false  # true: a target no anchor matches gets its closest one anyway
   label_smoothing: 0.0
 augment:
   # geometric, per image on the CPU (boxes follow)

@@ -142,8 +142,11 @@ def test_polygon_mask_of_a_square_has_its_area():
     ("augment:\n  shadow: {strength_min: 0.9, strength_max: 0.2}\n", "strength_min: larger"),
     ("augment:\n  sparkle: {p: 1}\n", r"augment.sparkle: unknown field"),
     ("lr0: fast\n", r"lr0: expected a number"),
+    ("loss:\n  assign_unmatched: 1\n", r"loss.assign_unmatched: expected true or false"),
 ])
 def test_bad_training_config_names_the_field(tmp_path, text, message):
+    (tmp_path / "ok.yaml").write_text("loss:\n  assign_unmatched: true\n")
+    assert load_train_config(tmp_path / "ok.yaml").loss.assign_unmatched is True
     (tmp_path / "t.yaml").write_text(text)
     with pytest.raises(ConfigError, match=message):
         load_train_config(tmp_path / "t.yaml")

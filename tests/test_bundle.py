@@ -275,7 +275,11 @@ def test_make_models_finetune_data_repeats_synthetic_descending_flights(tmp_path
     assert len(split_images(spec, "val")) == 1 + 4
     assert len(split_images(load_data_yaml(synth_only), "val")) == 4
     hyp = yaml.safe_load((tmp_path / "hyp_finetune.yaml").read_text())
-    assert {k: hyp[k] for k in FINETUNE_HYP} == FINETUNE_HYP and hyp["loss"]["box"] == 0.05
+    assert hyp["lr0"] == FINETUNE_HYP["lr0"] and hyp["warmup_epochs"] == 1.0
+    assert hyp["loss"]["assign_unmatched"] is True and hyp["loss"]["box"] == 0.05
+    from stairloc.training.train_config import load_train_config
+
+    assert load_train_config(tmp_path / "hyp_finetune.yaml").loss.assign_unmatched is True
     # A rerun finds the copies in place and lists the same images.
     assert split_images(load_data_yaml(write_finetune_data(tmp_path, synth, held_out, rf)[0]),
                         "train") == train

@@ -141,3 +141,31 @@ def test_target_assignment_follows_the_anchor_ratio_and_neighbour_rule():
     assert len(loss._assign(p[0], big, 0)[0]) == 0
     total, parts = loss(p, t, 64)
     assert torch.isfinite(total) and parts.shape == (3,)
+
+
+def test_unmatched_elongated_targets_get_their_closest_anchor_only_when_asked():
+    model = YoloV5(load_arch("yolov5n", 1))
+    p = [torch.zeros(1, 3, 40, 40, 6), torch.zeros(1, 3, 20, 20, 6), torch.zeros(1, 3, 10, 10, 6)]
+    # A brink strip 144 x 6 px at 320 px: every anchor is off by more than 4x in w or h.
+    strip = torch.tensor([[0, 0, 0.5, 0.5, 144 / 320, 6 / 320]])
+    square = torch.tensor([[0, 0, 0.3, 0.3, 40 / 320, 40 / 320]])
+    both = torch.cat([strip, square])
+    plain = YoloLoss(model, LossConfig())
+    assert sum(len(plain._assign(x, strip, i)[0]) for i, x in enumerate(p)) == 0
+    fallback = YoloLoss(model, LossConfig(assign_unmatched=True))
+    forced = fallback._closest_anchors(p, both)
+    # The strip's closest anchor: the smallest worst ratio over the 9 anchors.
+    anchors_px = [(a * s).tolist() for a, s in zip(model.detect.anchors, (8, 16, 32),
+                                                    strict=True)]
+    worst = [[max(144 / w, w / 144, 6 / h, h / 6) for w, h in lvl] for lvl in anchors_px]
+    level, anchor = divmod(min(range(9), key=lambda k: worst[k // 3][k % 3]), 3)
+    assert [int(f[0]) for f in forced] == [anchor if i == level else -1 for i in range(3)]
+    assert all(int(f[1]) == -1 for f in forced)  # the square matches normally: nothing forced
+    a = fallback._assign(p[level], strip, level, forced[level][:1])[1]
+    assert len(a) >= 1 and set(a.tolist()) == {anchor}
+    # Targets that match within anchor_t are assigned exactly as without the option.
+    for i, x in enumerate(p):
+        got, ref = fallback._assign(x, square, i, forced[i][1:]), plain._assign(x, square, i)
+        assert all(torch.equal(g, r) for g, r in zip(got, ref, strict=True))
+    total, _ = fallback(p, both, 320)
+    assert torch.isfinite(total)

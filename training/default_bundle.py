@@ -47,8 +47,9 @@ STAIRS_RF_CREDIT = ("stairs-rf: \"stair\" dataset v1 by Roboflow Universe user y
 
 #: Stage 2 lists every synthetic stair_down training frame this many times.
 DOWN_REPEAT = 4
-#: Stage 2's learning rate and warm-up (the rest of configs/train.yaml is kept).
-FINETUNE_HYP = {"lr0": 0.002, "warmup_epochs": 1.0}
+#: Stage 2's changes to configs/train.yaml: a low learning rate, a short warm-up, and the brink
+#: strips (no anchor matches a box some 24 times wider than high) given their closest anchor.
+FINETUNE_HYP = {"lr0": 0.002, "warmup_epochs": 1.0, "loss": {"assign_unmatched": True}}
 #: Seed offset of the held-out synthetic frames (training frames use seed + i, i < per_config).
 VAL_SEED_OFFSET = 50_000
 
@@ -144,7 +145,8 @@ def write_finetune_data(work: Path, synth: list[Path], synth_val: list[Path],
         {"val": [str(p.resolve()) for p in synth_val], "names": NAMES},
         sort_keys=False).encode())
     hyp = yaml.safe_load(DEFAULT_TRAIN_CONFIG.read_text())
-    hyp.update(FINETUNE_HYP)
+    for key, value in FINETUNE_HYP.items():
+        hyp[key] = {**hyp.get(key, {}), **value} if isinstance(value, dict) else value
     write_bytes_atomic(work / "hyp_finetune.yaml", yaml.safe_dump(hyp, sort_keys=False).encode())
     return data, synth_only, {"synthetic_down_frames": n_down, "repeat": DOWN_REPEAT}
 

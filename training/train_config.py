@@ -123,6 +123,10 @@ class LossConfig:
     cls: float = 0.5
     anchor_t: float = 4.0
     label_smoothing: float = 0.0
+    #: A target that no anchor of any level matches within ``anchor_t`` (a very elongated box,
+    #: such as the strip around a descending flight's brink) is given its closest anchor anyway,
+    #: so that it is learned instead of only being scored as background.
+    assign_unmatched: bool = False
 
 
 @dataclass(frozen=True)
@@ -167,6 +171,11 @@ def _build(cls: type, data: Any, where: str):
         key = f"{where}.{name}"
         if dataclasses.is_dataclass(default):
             kwargs[name] = _build(type(default), value, key)
+            continue
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{key}: expected true or false, got {value!r}")
+            kwargs[name] = value
             continue
         if isinstance(default, str):
             if value not in _CHOICES.get(name, (value,)):

@@ -2,9 +2,10 @@
 
 Assignment (per output level): a target matches each anchor whose width and height ratios to it
 are within ``anchor_t``; it is assigned to its own cell and the two neighbouring cells nearest to
-its centre. Box loss ``1 - CIoU`` over matched predictions, objectness BCE against the (detached)
-IoU, class BCE, balanced over levels (4, 1, 0.4) and scaled as YOLOv5 does for image size, class
-count and level count.
+its centre. With ``assign_unmatched``, a target no anchor of any level matches gets the one
+closest anchor (smallest worst ratio) instead of none. Box loss ``1 - CIoU`` over matched
+predictions, objectness BCE against the (detached) IoU, class BCE, balanced over levels
+(4, 1, 0.4) and scaled as YOLOv5 does for image size, class count and level count.
 
 Normalisers (matched predictions per level, batch size) are sums over every process of a
 distributed run, so that the gradients DDP averages equal those of one process on the whole
@@ -83,8 +84,10 @@ class YoloLoss:
         lcls = torch.zeros((), device=device)
         batch = preds[0].shape[0]
         global_batch = _global_sum(float(batch), device)
+        forced = self._closest_anchors(preds, targets) if cfg.assign_unmatched else None
         for i, p in enumerate(preds):
-            b, a, gj, gi, tbox, tcls, anchors = self._assign(p, targets, i)
+            b, a, gj, gi, tbox, tcls, anchors = self._assign(
+                p, targets, i, None if forced is None else forced[i])
             tobj = torch.zeros(p.shape[:4], device=device, dtype=p.dtype)
             n = len(b)
             n_global = _global_sum(float(n), device)
@@ -109,9 +112,34 @@ class YoloLoss:
         total = (lbox + lobj + lcls) * global_batch
         return total, torch.stack((lbox, lobj, lcls)).detach()
 
-    def _assign(self, p: torch.Tensor, targets: torch.Tensor, level: int):
+    def _closest_anchors(self, preds: list[torch.Tensor], targets: torch.Tensor
+                         ) -> list[torch.Tensor]:
+        """Per level, for each target the anchor it is given there although no anchor matches
+        it within ``anchor_t`` (its closest over all levels), else -1."""
+        device = preds[0].device
+        nt = len(targets)
+        out = [torch.full((nt,), -1, dtype=torch.long, device=device) for _ in preds]
+        if nt == 0:
+            return out
+        worst = []
+        for level, p in enumerate(preds):
+            ny, nx = p.shape[2:4]
+            wh = targets[:, 4:6].to(device) * torch.tensor([nx, ny], device=device,
+                                                           dtype=targets.dtype)
+            r = wh.unsqueeze(0) / self.anchors[level].to(device).view(-1, 1, 2)   # (na, nt, 2)
+            worst.append(torch.max(r, 1 / r).max(-1).values)
+        best, idx = torch.stack(worst).flatten(0, 1).min(0)                     # over nl * na
+        unmatched = best >= self.cfg.anchor_t
+        for level in range(len(preds)):
+            here = unmatched & (idx // self.na == level)
+            out[level][here] = idx[here] % self.na
+        return out
+
+    def _assign(self, p: torch.Tensor, targets: torch.Tensor, level: int,
+                forced: torch.Tensor | None = None):
         """Matched (image, anchor, row, column), target boxes relative to their cell, classes,
-        and the matched anchors (grid units), for one output level."""
+        and the matched anchors (grid units), for one output level. ``forced``: (nt,) an anchor
+        each target also matches (-1: none)."""
         device = p.device
         _, na, ny, nx, _ = p.shape
         anchors = self.anchors[level].to(device)
@@ -126,6 +154,8 @@ class YoloLoss:
         ai = torch.arange(na, device=device).view(na, 1).expand(na, nt)
         r = t[..., 4:6] / anchors.view(na, 1, 2)
         ok = torch.max(r, 1 / r).max(-1).values < self.cfg.anchor_t
+        if forced is not None:
+            ok = ok | (ai == forced.view(1, nt))
         t, ai = t[ok], ai[ok]                                            # (m, 6), (m,)
         gxy = t[:, 2:4]
         gxi = torch.tensor([nx, ny], device=device, dtype=t.dtype) - gxy
