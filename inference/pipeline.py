@@ -27,7 +27,7 @@ from stairloc.inference.geometry.depth import valid_depth_mask
 from stairloc.inference.geometry.gravity import GroundFrame, ground_frame_from_gravity
 from stairloc.inference.geometry.parallel import merge_collinear, select_parallel
 from stairloc.inference.geometry.stair import StairEstimate, estimate_stair
-from stairloc.inference.lines.base import LineDetector, Segments, detect_in_roi
+from stairloc.inference.lines.base import LineDetector, Segments, crop_roi, detect_in_roi
 from stairloc.inference.lines.lsd import LSDLineDetector
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector
 
@@ -87,6 +87,10 @@ class LocalizationResult:
     extra: dict[str, Any] = field(default_factory=dict)
     #: Of the detector and lines times, how much was inside onnxruntime (ms).
     net_ms: dict[str, float] = field(default_factory=dict)
+    #: A line backend that runs in parts: its input, the input's size (W, H) and offset
+    #: (x0, y0) in image pixels, then its network output (until geometry_stage decodes it).
+    lines_input: tuple[np.ndarray | None, tuple[int, int], tuple[int, int]] | None = None
+    lines_raw: np.ndarray | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The documented JSON record (``stairloc localize --json``); finite numbers or null."""
@@ -156,6 +160,10 @@ class FrameWork:
     timings: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
     #: Of the detector and lines times, how much was inside onnxruntime (ms).
     net_ms: dict[str, float] = field(default_factory=dict)
+    #: A line backend that runs in parts: its input, the input's size (W, H) and offset
+    #: (x0, y0) in image pixels, then its network output (until geometry_stage decodes it).
+    lines_input: tuple[np.ndarray | None, tuple[int, int], tuple[int, int]] | None = None
+    lines_raw: np.ndarray | None = None
 
 
 #: The stages of :attr:`LocalizationResult.timings_ms` (ms); "total" is their sum.
@@ -274,18 +282,58 @@ class Pipeline:
             work.net_ms["detector"] = getattr(self.detector, "last_net_ms", 0.0)
         return work
 
-    def lines_stage(self, work: FrameWork) -> FrameWork:
-        """Line segments inside the region of interest (none if the detector found nothing)."""
-        if work.roi_given or work.roi is not None:
+    def _split_lines(self) -> bool:
+        """Whether the line backend runs in parts (input, network, decoding: M-LSD)."""
+        return all(hasattr(self.lines, k) for k in ("prepare", "raw", "decode"))
+
+    def lines_input(self, work: FrameWork) -> FrameWork:
+        """The line model's input (crop, resize, normalise) for a backend that runs in parts;
+        done by :meth:`lines_stage` if not before. A stream does it in the detector's thread,
+        so that the line model's thread, the slowest, runs the network only."""
+        if ((work.roi_given or work.roi is not None) and work.lines_input is None
+                and self._split_lines()):
             t = time.perf_counter()
-            work.segments = detect_in_roi(self.lines, work.rgb, work.roi)
-            work.timings["lines"] = (time.perf_counter() - t) * 1e3
-            work.net_ms["lines"] = getattr(self.lines, "last_net_ms", 0.0)
+            crop, offset = crop_roi(work.rgb, work.roi)
+            x, size = self.lines.prepare(crop)
+            work.lines_input = (x, size, offset)
+            work.timings["lines"] += (time.perf_counter() - t) * 1e3
         return work
+
+    def lines_stage(self, work: FrameWork) -> FrameWork:
+        """Line segments inside the region of interest (none if the detector found nothing);
+        for a backend that runs in parts, its network output (decoded by
+        :meth:`geometry_stage`)."""
+        if not (work.roi_given or work.roi is not None):
+            return work
+        if self._split_lines():
+            x = self.lines_input(work).lines_input[0]
+            t = time.perf_counter()
+            work.lines_raw = None if x is None else self.lines.raw(x)
+            net = (time.perf_counter() - t) * 1e3
+            work.timings["lines"] += net
+            work.net_ms["lines"] = net
+            return work
+        t = time.perf_counter()
+        work.segments = detect_in_roi(self.lines, work.rgb, work.roi)
+        work.timings["lines"] = (time.perf_counter() - t) * 1e3
+        work.net_ms["lines"] = getattr(self.lines, "last_net_ms", 0.0)
+        return work
+
+    def _lines_output(self, work: FrameWork) -> None:
+        """Decode a split backend's network output into segments in image pixels."""
+        if work.lines_input is None:
+            return
+        t = time.perf_counter()
+        _, size, (x0, y0) = work.lines_input
+        raw, work.lines_input, work.lines_raw = work.lines_raw, None, None
+        work.segments = (Segments.empty() if raw is None
+                         else self.lines.decode(raw, size).shifted(x0, y0))
+        work.timings["lines"] += (time.perf_counter() - t) * 1e3
 
     def geometry_stage(self, work: FrameWork) -> LocalizationResult:
         """Collinear pieces merged, the parallel majority, depth and the stair estimate; the
         frame's result."""
+        self._lines_output(work)
         timings = work.timings
         if not work.roi_given and work.roi is None:
             timings["total"] = _stage_sum(timings)

@@ -3,8 +3,9 @@
 On a robot the frames come one after another, and the two networks and the geometry of one
 frame depend on each other only in order. So while the geometry of frame t runs (numpy, on the
 calling thread), the line model works on frame t+1 and the detector on frame t+2, each in its
-own thread (the input checks run with the detector): onnxruntime and most numpy kernels
-release the GIL, so the stages share the cores.
+own thread (the input checks and the line model's input run with the detector, its decoding
+with the geometry: the line model is the slowest stage, so its thread runs the network only):
+onnxruntime and most numpy kernels release the GIL, so the stages share the cores.
 Results come back in input order; at most ``in_flight`` frames are inside at once, which bounds
 the added latency.
 
@@ -52,7 +53,7 @@ def localize_stream(pipeline: Pipeline, frames: Iterable[tuple[Any, ...]],
             return result
 
         def detect(item: tuple[Any, ...]) -> FrameWork:
-            return pipeline.detect_stage(pipeline.prepare(*item))
+            return pipeline.lines_input(pipeline.detect_stage(pipeline.prepare(*item)))
 
         for item in frames:
             t_in = time.perf_counter()

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from stairloc.data.synth.render import render_scene
 from stairloc.data.synth.scene import load_synth_config, sample_scene
 from stairloc.inference.errors import InputError
+from stairloc.inference.lines.base import Segments
 from stairloc.inference.pipeline import Pipeline
 from stairloc.inference.stream import localize_stream
 
@@ -50,3 +52,55 @@ def test_stream_raises_a_bad_frame_in_its_turn(frames):
 def test_stream_rejects_a_bad_in_flight(frames):
     with pytest.raises(ValueError, match="in_flight"):
         list(localize_stream(Pipeline(), frames, in_flight=0))
+
+
+class _SplitLines:
+    """A line backend in parts (as M-LSD runs): LSD on a 2x-downscaled crop as the "network",
+    recording which thread runs each part."""
+
+    name = "split-lsd"
+
+    def __init__(self) -> None:
+        from stairloc.inference.lines.lsd import LSDLineDetector
+
+        self.lsd, self.threads = LSDLineDetector(), {"prepare": set(), "raw": set(),
+                                                      "decode": set()}
+
+    def _seen(self, part: str) -> None:
+        import threading
+
+        self.threads[part].add(threading.current_thread().name.split("_")[0])
+
+    def prepare(self, rgb):
+        self._seen("prepare")
+        h, w = rgb.shape[:2]
+        return cv2.resize(rgb, (w // 2, h // 2)), (w, h)
+
+    def raw(self, x):
+        self._seen("raw")
+        return self.lsd.detect(x)
+
+    def decode(self, raw, size):
+        self._seen("decode")
+        return Segments(raw.xyxy * 2.0, raw.scores)
+
+    def detect(self, rgb):  # the same, in one call
+        x, size = self.prepare(rgb)
+        return self.decode(self.raw(x), size)
+
+
+def test_a_line_backend_in_parts_runs_only_its_network_in_the_line_thread(frames):
+    lines = _SplitLines()
+    pipeline = Pipeline(lines=lines)
+    whole = Pipeline()
+    whole.lines = type("Whole", (), {"name": "whole", "detect": lines.detect})()
+    expected = [whole.localize(*f) for f in frames]
+    lines.threads = {k: set() for k in lines.threads}
+    got = list(localize_stream(pipeline, frames))
+    assert sum(r.detected for r in got) >= 1
+    for e, g in zip(expected, got, strict=True):
+        assert g.detected == e.detected and len(g.segments) == len(e.segments) > 0
+        np.testing.assert_array_equal(g.segments.xyxy, e.segments.xyxy)
+        assert g.timings_ms["lines"] > 0 and g.net_ms["lines"] <= g.timings_ms["lines"]
+    assert lines.threads == {"prepare": {"stairloc-detector"}, "raw": {"stairloc-lines"},
+                             "decode": {"MainThread"}}

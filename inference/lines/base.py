@@ -48,11 +48,18 @@ class LineDetector(Protocol):
         ...
 
 
+def crop_roi(rgb: np.ndarray, roi: tuple[int, int, int, int] | None
+             ) -> tuple[np.ndarray, tuple[int, int]]:
+    """``rgb[y0:y1, x0:x1]`` (contiguous) and its offset (x0, y0) in image pixels."""
+    if roi is None:
+        return rgb, (0, 0)
+    x0, y0, x1, y1 = roi
+    return np.ascontiguousarray(rgb[y0:y1, x0:x1]), (x0, y0)
+
+
 def detect_in_roi(detector: LineDetector, rgb: np.ndarray,
                   roi: tuple[int, int, int, int] | None) -> Segments:
     """Run ``detector`` on ``rgb[y0:y1, x0:x1]`` and return segments in full-image pixels."""
-    if roi is None:
-        return detector.detect(rgb)
-    x0, y0, x1, y1 = roi
-    crop = np.ascontiguousarray(rgb[y0:y1, x0:x1])
-    return detector.detect(crop).shifted(x0, y0)
+    crop, (x0, y0) = crop_roi(rgb, roi)
+    segments = detector.detect(crop)
+    return segments if roi is None else segments.shifted(x0, y0)

@@ -95,12 +95,23 @@ class MLSDOnnxLineDetector:
         """The network's output for a pre-processed input (B, 4, S, S)."""
         return self.session.run(None, {self.input_name: x})[0]
 
-    def detect(self, rgb: np.ndarray) -> Segments:
+    # detect() in three parts, so that a stream can run the network alone in its thread
+    # (Pipeline.lines_input / lines_stage / lines_output).
+    def prepare(self, rgb: np.ndarray) -> tuple[np.ndarray | None, tuple[int, int]]:
+        """The network input for ``rgb`` (None for an image under 2 x 2 px) and its size
+        (width, height) in pixels, which :meth:`decode` needs."""
         h, w = rgb.shape[:2]
-        if h < 2 or w < 2:
+        return (None if h < 2 or w < 2 else mlsd_preprocess(rgb, self.input_size)), (w, h)
+
+    def decode(self, raw: np.ndarray, size: tuple[int, int]) -> Segments:
+        """Segments in the pixels of the image of ``size`` from the output of :meth:`raw`."""
+        return mlsd_decode(raw[0], size, self.input_size, self.cfg)
+
+    def detect(self, rgb: np.ndarray) -> Segments:
+        x, size = self.prepare(rgb)
+        if x is None:
             return Segments.empty()
-        x = mlsd_preprocess(rgb, self.input_size)
         t = time.perf_counter()
-        tp = self.raw(x)[0]
+        raw = self.raw(x)
         self.last_net_ms = (time.perf_counter() - t) * 1e3
-        return mlsd_decode(tp, (w, h), self.input_size, self.cfg)
+        return self.decode(raw, size)
