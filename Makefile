@@ -28,19 +28,17 @@ demo: $(BIN)/.stamp-base
 test: $(BIN)/.stamp-full
 	$(BIN)/python -m pytest -q
 
-# The default bundle: synthetic frames + stairs-rf photos, YOLOv5n from scratch, then a short
-# fine-tune with the synthetic descending flights repeated (FINETUNE epochs; 0 skips it), int8
-# export. Resumable (rerun after an interruption). STAIRS_RF: the stairs-rf YOLO export.
+# The default bundle: synthetic frames + stairs-rf photos, YOLOv5n from scratch, validated on
+# stairs-rf and held-out synthetic frames, int8 export.
+# Resumable (rerun after an interruption). STAIRS_RF: the stairs-rf YOLO export.
 STAIRS_RF ?= ../shared/datasets/stairs-rf
 EPOCHS    ?= 60
-FINETUNE  ?= 12
 SYNTH     ?= 300
 # 320: the photos are 416, but stairs are large objects; 1.7x faster training and detection.
 IMG       ?= 320
 models: $(BIN)/.stamp-full
 	$(BIN)/python -m stairloc.training.default_bundle --stairs-rf $(STAIRS_RF) \
-	    --work runs/models --out bundles/default --epochs $(EPOCHS) --finetune-epochs $(FINETUNE) --synth $(SYNTH) \
-	    --img $(IMG)
+	    --work runs/models --out bundles/default --epochs $(EPOCHS) --synth $(SYNTH) --img $(IMG)
 
 lint: $(BIN)/.stamp-full
 	$(BIN)/ruff check .

@@ -237,55 +237,21 @@ def test_make_models_renders_the_synthetic_frames_once(tmp_path, monkeypatch):
         render_synthetic(tmp_path, 2, seed=3)  # a different count renders anew
 
 
-def test_make_models_finetune_data_repeats_synthetic_descending_flights(tmp_path):
-    import yaml
+def test_make_models_validates_on_held_out_synthetic_frames(tmp_path):
+    from stairloc.data.yolo_dataset import load_data_yaml, split_images
+    from stairloc.training.default_bundle import render_synthetic, write_synth_val_yaml
 
-    from stairloc.data.yolo_dataset import label_path, load_data_yaml, split_images
-    from stairloc.training.default_bundle import (
-        DOWN_REPEAT,
-        FINETUNE_HYP,
-        render_synthetic,
-        write_finetune_data,
-    )
-
-    synth = render_synthetic(tmp_path, 4, seed=0)
+    render_synthetic(tmp_path, 3, seed=0)
     held_out = render_synthetic(tmp_path, 2, seed=0, held_out=True)
-    seeds = {json.loads(f.read_text())["seed"] for f in tmp_path.glob("synth_*/gt/*.json")}
-    assert len(seeds) == 12  # held-out frames come from seeds the training frames do not use
-    rf = tmp_path / "rf"
-    for split in ("train", "valid"):
-        (rf / split / "images").mkdir(parents=True)
-        cv2.imwrite(str(rf / split / "images" / "a.jpg"), np.zeros((32, 32, 3), np.uint8))
-    data, synth_only, counts = write_finetune_data(tmp_path, synth, held_out, rf)
-
-    downs = [img for folder in synth for img in sorted(folder.glob("*.png"))
-             if label_path(img).read_text().startswith("0 ")]
-    assert counts == {"synthetic_down_frames": len(downs), "repeat": DOWN_REPEAT}
-    spec = load_data_yaml(data)
-    train = split_images(spec, "train")
-    assert len(train) == 8 + 1 + (DOWN_REPEAT - 1) * len(downs)
-    assert len(set(train)) == len(train)  # copies under their own names
-    originals = {f"{d.parents[3].name}_{d.stem}": d for d in downs}
-    copies = [p for p in train if p.parent.parent.parent.name == "synth_down_repeats"]
-    assert len(copies) == (DOWN_REPEAT - 1) * len(downs)
-    for c in copies:
-        original = originals[c.stem.rsplit("_r", 1)[0]]
-        assert c.read_bytes() == original.read_bytes()
-        assert label_path(c).read_text() == label_path(original).read_text()
-    assert len(split_images(spec, "val")) == 1 + 4
-    assert len(split_images(load_data_yaml(synth_only), "val")) == 4
-    hyp = yaml.safe_load((tmp_path / "hyp_finetune.yaml").read_text())
-    assert hyp["lr0"] == FINETUNE_HYP["lr0"] and hyp["warmup_epochs"] == 1.0
-    assert hyp["loss"]["assign_unmatched"] is True and hyp["loss"]["box"] == 0.05
-    from stairloc.training.train_config import load_train_config
-
-    assert load_train_config(tmp_path / "hyp_finetune.yaml").loss.assign_unmatched is True
-    # A rerun finds the copies in place and lists the same images.
-    assert split_images(load_data_yaml(write_finetune_data(tmp_path, synth, held_out, rf)[0]),
-                        "train") == train
+    seeds = [json.loads(f.read_text())["seed"] for f in tmp_path.glob("synth_*/gt/*.json")]
+    assert len(seeds) == len(set(seeds)) == 10  # seeds the training frames do not use
+    spec = load_data_yaml(write_synth_val_yaml(tmp_path, held_out))
+    assert spec.names == ["stair_down", "stair_up"]
+    assert sorted(p.parent.parent.parent.parent.name for p in split_images(spec, "val")) == \
+        ["synth_indoor_val"] * 2 + ["synth_outdoor_val"] * 2
 
 
-def test_model_card_records_both_training_stages():
+def test_model_card_reports_both_validation_sets():
     from stairloc.training.default_bundle import model_card
 
     def metrics(down, up):
@@ -296,23 +262,17 @@ def test_model_card_records_both_training_stages():
                     {"name": "stair_up", "instances": 32, "precision": 0.5, "recall": 0.4,
                      "ap50": up, "ap50_95": 0.1}]}
 
-    info = {"img": 320, "epochs": 60, "finetune_epochs": 12, "seed": 0,
-            "metrics": metrics(0.5, 0.4), "synthetic_val_metrics": metrics(0.3, 0.8),
-            "stage1": {"stairs_rf": metrics(0.55, 0.39), "synthetic": metrics(0.01, 0.7)},
-            "finetune_list": {"synthetic_down_frames": 314, "repeat": 4},
-            "train_minutes": 109.0, "finetune_minutes": 31.0, "machine": "x86_64, 2 cores",
-            "synthetic_frames": 600, "synthetic_val_frames": 120}
+    info = {"img": 320, "epochs": 60, "seed": 0, "metrics": metrics(0.555, 0.398),
+            "synthetic_val_metrics": metrics(0.007, 0.769), "train_minutes": 109.0,
+            "machine": "x86_64, 2 cores", "synthetic_frames": 600, "synthetic_val_frames": 120}
     card = model_card(info)
-    assert "for 60 epochs (109 min), then fine-tuned for 12 epochs (31 min)" in card
-    assert "314 synthetic stair_down frames listed 4 times" in card
-    assert "| stage 1 (from scratch) | synthetic | 0.355 | 0.010 | 0.700 |" in card
-    assert "| final (fine-tuned) | synthetic | 0.550 | 0.300 | 0.800 |" in card
-    assert "## Held-out synthetic frames (120 frames" in card
-    # Without stage 2 the card has no comparison.
-    one = model_card({**info, "finetune_epochs": 0, "synthetic_val_metrics": None,
-                      "stage1": None})
-    assert "then fine-tuned" not in one and "Held-out" not in one
-    assert "for 60 epochs in 109 min" in one
+    assert "for 60 epochs, seed 0, in 109 min of training" in card
+    stairs_rf, held_out = card.split("## Held-out synthetic frames (120 frames")
+    assert "| stair_down | 28 | 0.500 | 0.400 | 0.555 | 0.100 |" in stairs_rf
+    assert "| stair_down | 28 | 0.500 | 0.400 | 0.007 | 0.100 |" in held_out
+    assert "mAP@0.5 **0.388**" in held_out
+    assert "(held-out synthetic AP50: stair_down 0.007, stair_up 0.769)" in card
+    assert "Held-out" not in model_card({**info, "synthetic_val_metrics": None})
 
 
 def test_bench_localization_compares_precisions_of_a_bundle(bundle, tmp_path, capsys):
