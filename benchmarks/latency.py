@@ -10,6 +10,8 @@ collinear pieces to the estimate);
 shares are those of each frame's processing time (the sum of its stages). The
 stage times are medians of compute time per frame; ``latency_ms`` is the median time from a
 frame entering to its result (in a stream: including the wait behind the frames before it).
+``--repeat N`` runs each N times (modes interleaved) and reports the run of median frames/s
+and the range over the N.
 """
 
 from __future__ import annotations
@@ -95,8 +97,11 @@ def _summary(results: list, fps: float) -> dict[str, Any]:
 
 def bench_latency(make_pipeline, precisions: list[str], threads: list[int], frames: int,
                   seed: int, modes: tuple[str, ...] = ("sequential", "stream"),
-                  json_out: str | Path | None = None) -> tuple[dict[str, Any], str]:
-    """``make_pipeline(precision, threads)`` builds one pipeline per run."""
+                  json_out: str | Path | None = None, repeat: int = 1
+                  ) -> tuple[dict[str, Any], str]:
+    """``make_pipeline(precision, threads)`` builds one pipeline per run. ``repeat``: each run
+    that many times, the modes interleaved; reported is the run of median frames/s, with the
+    frames/s of every repetition (``fps_runs``): on a shared machine they spread."""
     scenes = _frames(min(frames, 6), seed)
     runs = []
     for precision in precisions:
@@ -104,13 +109,19 @@ def bench_latency(make_pipeline, precisions: list[str], threads: list[int], fram
             pipeline = _full_cascade(make_pipeline(precision, n_threads))
             for k in range(2):  # warm-up: sessions, caches
                 pipeline.localize(*scenes[k % len(scenes)])
+            tries: dict[str, list[dict[str, Any]]] = {m: [] for m in modes}
+            for _ in range(repeat):
+                for mode in modes:
+                    fn = run_sequential if mode == "sequential" else run_stream
+                    tries[mode].append(fn(pipeline, scenes, frames))
             for mode in modes:
-                fn = run_sequential if mode == "sequential" else run_stream
-                r = fn(pipeline, scenes, frames)
+                ranked = sorted(tries[mode], key=lambda r: r["fps"])
+                r = ranked[(len(ranked) - 1) // 2]
                 runs.append({"precision": precision, "threads": n_threads, "mode": mode,
                              "lines": pipeline.lines.name,
-                             "detector": pipeline.detector is not None, **r})
-    record = {"runs": runs, "frames": frames, "size": [640, 480],
+                             "detector": pipeline.detector is not None, **r,
+                             "fps_runs": [t["fps"] for t in tries[mode]]})
+    record = {"runs": runs, "frames": frames, "repeat": repeat, "size": [640, 480],
               "machine": {"cpu": platform.processor() or platform.machine(),
                           "cores": os.cpu_count(), "python": platform.python_version(),
                           "onnxruntime": _ort_version(), "stairloc": __version__}}
@@ -127,13 +138,14 @@ def _ort_version() -> str:
 
 
 def format_table(runs: list[dict]) -> str:
-    head = ("| precision | threads | mode | lines | fps | latency ms | pre | detector | lines "
-            "| geometry | networks | pre+post share | geometry share |")
-    lines = [head, "|" + "---|" * 13]
+    head = ("| precision | threads | mode | lines | fps | fps range | latency ms | pre | detector "
+            "| lines | geometry | networks | pre+post share | geometry share |")
+    lines = [head, "|" + "---|" * 14]
     for r in runs:
-        m = r["ms"]
+        m, fps = r["ms"], r.get("fps_runs") or [r["fps"]]
         lines.append(f"| {r['precision']} | {r['threads']} | {r['mode']} | {r['lines']} | "
-                     f"{r['fps']:.1f} | {r['latency_ms']:.1f} | {m['pre']:.1f} | "
+                     f"{r['fps']:.1f} | {min(fps):.1f}-{max(fps):.1f} | "
+                     f"{r['latency_ms']:.1f} | {m['pre']:.1f} | "
                      f"{m['detector']:.1f} | {m['lines']:.1f} | {m['geometry']:.1f} | "
                      f"{m['networks']:.1f} | {100 * r['pre_post_share']:.0f}% | "
                      f"{100 * r['geometry_share']:.0f}% |")

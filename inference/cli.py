@@ -212,6 +212,8 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
 
     if args.frames <= 0:
         raise InputError(f"--frames: expected a positive number, got {args.frames}")
+    if args.repeat <= 0:
+        raise InputError(f"--repeat: expected a positive number, got {args.repeat}")
     placements = tuple(args.configs.split(",")) if args.configs else None
     if placements:
         from stairloc.benchmarks.localization import PLACEMENTS
@@ -258,6 +260,8 @@ def cmd_bench_latency(args: argparse.Namespace) -> int:
 
     if args.frames <= 0:
         raise InputError(f"--frames: expected a positive number, got {args.frames}")
+    if args.repeat <= 0:
+        raise InputError(f"--repeat: expected a positive number, got {args.repeat}")
     try:
         threads = [int(t) for t in args.threads.split(",")]
     except ValueError:
@@ -283,7 +287,7 @@ def cmd_bench_latency(args: argparse.Namespace) -> int:
         def make(precision, n):
             return Pipeline.from_files(args.config, args.lines, args.detector, n)
     _, table = bench_latency(make, precisions, threads, args.frames, args.seed,
-                             json_out=args.json)
+                             json_out=args.json, repeat=args.repeat)
     print(table)
     return 0
 
@@ -300,6 +304,8 @@ def cmd_bench_synth(args: argparse.Namespace) -> int:
 
     if args.frames <= 0:
         raise InputError(f"--frames: expected a positive number, got {args.frames}")
+    if args.repeat <= 0:
+        raise InputError(f"--repeat: expected a positive number, got {args.repeat}")
     _, table = bench_render(tuple(args.configs.split(",")), args.frames, args.seed, args.json)
     print(table)
     return 0
@@ -531,6 +537,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--no-spin", action="store_true",
                    help="idle onnxruntime threads sleep instead of spinning")
     q.add_argument("--frames", type=int, default=50)
+    q.add_argument("--repeat", type=int, default=1,
+                   help="run each N times; report the median frames/s and the range")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_latency)

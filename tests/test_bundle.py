@@ -208,6 +208,22 @@ def test_bench_latency_json(bundle, tmp_path, capsys):
     assert "| precision |" in capsys.readouterr().out
 
 
+def test_bench_latency_repeats_and_reports_the_median_run(bundle, tmp_path, capsys):
+    out = tmp_path / "lat.json"
+    assert main(["bench", "latency", "--bundle", str(bundle), "--frames", "2", "--threads", "1",
+                 "--precision", "int8", "--repeat", "3", "--json", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    assert rec["repeat"] == 3 and len(rec["runs"]) == 2
+    for r in rec["runs"]:
+        assert len(r["fps_runs"]) == 3
+        assert r["fps"] == sorted(r["fps_runs"])[1]  # the run of median frames/s
+    table = capsys.readouterr().out
+    lo, hi = min(rec["runs"][0]["fps_runs"]), max(rec["runs"][0]["fps_runs"])
+    assert f"| {lo:.1f}-{hi:.1f} |" in table
+    assert main(["bench", "latency", "--bundle", str(bundle), "--repeat", "0"]) == 2
+    assert "--repeat: expected a positive number" in capsys.readouterr().err
+
+
 def test_commands_without_models_use_the_default_bundle(bundle, tmp_path, monkeypatch, capsys):
     from stairloc.inference import bundle as bundle_mod
 
