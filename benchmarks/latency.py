@@ -6,7 +6,8 @@ detector of frame t+2, the line model of t+1 and the geometry of t in three thre
 onnxruntime releases the GIL, so the stages share the cores). Stages: ``pre`` (input checks),
 ``detector`` and ``lines`` (each with its own pre/post-processing), ``geometry`` (from merging
 collinear pieces to the estimate);
-``networks`` is the time inside onnxruntime, ``pre_post`` everything else but geometry, and the
+``networks`` is the time inside the two models (onnxruntime; OpenCV's LSD for that backend),
+``pre_post`` everything else but geometry, and the
 shares are those of each frame's processing time (the sum of its stages). The
 stage times are medians of compute time per frame; ``latency_ms`` is the median time from a
 frame entering to its result (in a stream: including the wait behind the frames before it).

@@ -15,7 +15,9 @@ def _bars():
 
 
 def test_lsd_finds_the_edges_of_drawn_bars():
-    seg = LSDLineDetector(min_length_px=50).detect(_bars())
+    det = LSDLineDetector(min_length_px=50)
+    seg = det.detect(_bars())
+    assert det.last_net_ms > 0  # its own time, reported like a network's (bench latency)
     horizontal = seg.xyxy[np.abs(seg.xyxy[:, 3] - seg.xyxy[:, 1]) < 2]
     rows = np.sort(np.round(horizontal[:, 1]))
     # Six long horizontal edges (top and bottom of three bars), each ~240 px long.

@@ -6,6 +6,8 @@ those that ship with OpenCV, and lets the pipeline run where no M-LSD model is i
 
 from __future__ import annotations
 
+import time
+
 import cv2
 import numpy as np
 
@@ -26,7 +28,10 @@ class LSDLineDetector:
         if rgb.shape[0] < 2 or rgb.shape[1] < 2:
             return Segments.empty()
         gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        t = time.perf_counter()
         lines = self._lsd.detect(gray)[0]
+        # The line model's own time, as an onnxruntime backend reports its network's.
+        self.last_net_ms = (time.perf_counter() - t) * 1e3
         if lines is None:
             return Segments.empty()
         xyxy = lines.reshape(-1, 4).astype(np.float32)
