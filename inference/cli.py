@@ -212,8 +212,6 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
 
     if args.frames <= 0:
         raise InputError(f"--frames: expected a positive number, got {args.frames}")
-    if args.repeat <= 0:
-        raise InputError(f"--repeat: expected a positive number, got {args.repeat}")
     placements = tuple(args.configs.split(",")) if args.configs else None
     if placements:
         from stairloc.benchmarks.localization import PLACEMENTS
@@ -304,8 +302,6 @@ def cmd_bench_synth(args: argparse.Namespace) -> int:
 
     if args.frames <= 0:
         raise InputError(f"--frames: expected a positive number, got {args.frames}")
-    if args.repeat <= 0:
-        raise InputError(f"--repeat: expected a positive number, got {args.repeat}")
     _, table = bench_render(tuple(args.configs.split(",")), args.frames, args.seed, args.json)
     print(table)
     return 0
