@@ -87,10 +87,6 @@ class LocalizationResult:
     extra: dict[str, Any] = field(default_factory=dict)
     #: Of the detector and lines times, how much was inside onnxruntime (ms).
     net_ms: dict[str, float] = field(default_factory=dict)
-    #: A line backend that runs in parts: its input, the input's size (W, H) and offset
-    #: (x0, y0) in image pixels, then its network output (until geometry_stage decodes it).
-    lines_input: tuple[np.ndarray | None, tuple[int, int], tuple[int, int]] | None = None
-    lines_raw: np.ndarray | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The documented JSON record (``stairloc localize --json``); finite numbers or null."""

@@ -96,7 +96,7 @@ class MLSDOnnxLineDetector:
         return self.session.run(None, {self.input_name: x})[0]
 
     # detect() in three parts, so that a stream can run the network alone in its thread
-    # (Pipeline.lines_input / lines_stage / lines_output).
+    # (Pipeline.lines_input, lines_stage, and the decoding in geometry_stage).
     def prepare(self, rgb: np.ndarray) -> tuple[np.ndarray | None, tuple[int, int]]:
         """The network input for ``rgb`` (None for an image under 2 x 2 px) and its size
         (width, height) in pixels, which :meth:`decode` needs."""
