@@ -47,6 +47,13 @@ def bbox_ciou(b1: torch.Tensor, b2: torch.Tensor, eps: float = 1e-7) -> torch.Te
     return iou - (rho2 / c2 + v * alpha)
 
 
+def _worst_ratio(wh: torch.Tensor, anchors: torch.Tensor) -> torch.Tensor:
+    """(na, nt): for each anchor (na, 2) and target size (nt, 2), the larger of the w and h
+    ratios either way (1 = the same size); a match needs it below ``anchor_t``."""
+    r = wh.unsqueeze(0) / anchors.view(-1, 1, 2)
+    return torch.max(r, 1 / r).max(-1).values
+
+
 def _global_sum(x: float, device) -> float:
     if dist.is_available() and dist.is_initialized():
         t = torch.tensor([x], dtype=torch.float64, device=device)
@@ -126,8 +133,7 @@ class YoloLoss:
             ny, nx = p.shape[2:4]
             wh = targets[:, 4:6].to(device) * torch.tensor([nx, ny], device=device,
                                                            dtype=targets.dtype)
-            r = wh.unsqueeze(0) / self.anchors[level].to(device).view(-1, 1, 2)   # (na, nt, 2)
-            worst.append(torch.max(r, 1 / r).max(-1).values)
+            worst.append(_worst_ratio(wh, self.anchors[level].to(device)))
         best, idx = torch.stack(worst).flatten(0, 1).min(0)                     # over nl * na
         unmatched = best >= self.cfg.anchor_t
         for level in range(len(preds)):
@@ -152,8 +158,7 @@ class YoloLoss:
         t = targets.to(device) * gain                                   # (nt, 6) grid units
         t = t.unsqueeze(0).expand(na, nt, 6)                             # per anchor
         ai = torch.arange(na, device=device).view(na, 1).expand(na, nt)
-        r = t[..., 4:6] / anchors.view(na, 1, 2)
-        ok = torch.max(r, 1 / r).max(-1).values < self.cfg.anchor_t
+        ok = _worst_ratio(t[0, :, 4:6], anchors) < self.cfg.anchor_t
         if forced is not None:
             ok = ok | (ai == forced.view(1, nt))
         t, ai = t[ok], ai[ok]                                            # (m, 6), (m,)
