@@ -60,3 +60,15 @@ detector:
   conf_threshold: 0.25
   iou_threshold: 0.45
   roi_margin: 0.05          # fraction of the box added on each side
+
+brink:                      # where the detector finds nothing: a floor edge with a drop beyond
+  enabled: true             # it, from depth (a descending flight's brink), becomes the region
+  step_px: 4                # depth sampled every step_px-th row and column
+  floor_tolerance_m: 0.04   # a sample within this of the floor is floor
+  drop_min_m: 0.10          # beyond the floor's end: this far below it (or no depth, downwards)
+  max_distance_m: 6.0       # farther floor edges are not proposed
+  min_columns: 0.08         # fraction of the sampled columns whose floor ends on the line
+  line_tolerance_px: 12.0   # the columns' floor ends lie this close to one image line
+  margin_px: 20             # region: the line plus this above, below and at its ends
+  max_hole: 2               # samples without depth a floor run may cross
+  confirm_angle_deg: 10.0   # an estimate counts only on the line and running along it

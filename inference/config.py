@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from stairloc.inference.errors import ConfigError
+from stairloc.inference.geometry.brink import BrinkProposalConfig
 from stairloc.inference.geometry.depth import DepthSamplingConfig
 from stairloc.inference.geometry.stair import StairGeometryConfig
 from stairloc.inference.lines.mlsd import MLSDDecodeConfig
@@ -65,6 +66,7 @@ class PipelineConfig:
     parallel: ParallelConfig = field(default_factory=ParallelConfig)
     geometry: StairGeometryConfig = field(default_factory=StairGeometryConfig)
     detector: DetectorConfig = field(default_factory=DetectorConfig)
+    brink: BrinkProposalConfig = field(default_factory=BrinkProposalConfig)
 
     def validate(self) -> PipelineConfig:
         _check_positive(self, "")
@@ -80,6 +82,9 @@ class PipelineConfig:
         if not 0 <= self.detector.conf_threshold <= 1 or not 0 <= self.detector.iou_threshold <= 1:
             raise ConfigError("detector.conf_threshold and detector.iou_threshold must be in "
                               "[0, 1]")
+        if not 0 < self.brink.min_columns <= 1:
+            raise ConfigError(f"brink.min_columns: expected a fraction in (0, 1], got "
+                              f"{self.brink.min_columns}")
         return self
 
 

@@ -22,6 +22,7 @@ from stairloc.inference.config import LinesConfig, PipelineConfig, load_config
 from stairloc.inference.detector import YoloOnnxDetector
 from stairloc.inference.errors import InputError, ModelFormatError
 from stairloc.inference.frames import check_frame, check_roi
+from stairloc.inference.geometry.brink import BrinkProposal, confirms, propose_brink_roi
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.depth import valid_depth_mask
 from stairloc.inference.geometry.gravity import GroundFrame, ground_frame_from_gravity
@@ -160,6 +161,8 @@ class FrameWork:
     #: (x0, y0) in image pixels, then its network output (until geometry_stage decodes it).
     lines_input: tuple[np.ndarray | None, tuple[int, int], tuple[int, int]] | None = None
     lines_raw: np.ndarray | None = None
+    #: The depth brink proposal that gave the region, where the detector found nothing.
+    brink: BrinkProposal | None = None
 
 
 #: The stages of :attr:`LocalizationResult.timings_ms` (ms); "total" is their sum.
@@ -274,6 +277,13 @@ class Pipeline:
         if not work.roi_given:
             t = time.perf_counter()
             work.roi, work.detection = self._detect_roi(work.rgb)
+            cfg = self.config.brink
+            if work.roi is None and cfg.enabled:
+                work.brink = propose_brink_roi(work.depth, work.intrinsics, work.frame, cfg,
+                                               self.config.depth.min_range_m,
+                                               self.config.depth.max_range_m)
+                if work.brink is not None:
+                    work.roi, work.detection = work.brink.roi, work.brink.as_dict()
             work.timings["detector"] = (time.perf_counter() - t) * 1e3
             work.net_ms["detector"] = getattr(self.detector, "last_net_ms", 0.0)
         return work
@@ -341,6 +351,13 @@ class Pipeline:
         work.segments = merge_segments(work.segments, self.config.lines)
         estimate, reason, kept, parallel, counts = self._geometry(
             work.segments, work.depth, work.intrinsics, work.frame, work.roi)
+        if work.brink is not None and estimate is not None and not (
+                estimate.direction == "down" and confirms(
+                    work.brink, estimate.first_step_m, estimate.yaw_deg, work.frame,
+                    work.intrinsics, self.config.brink)):
+            estimate = None
+            reason = ("the detector found no staircase, and the floor edge that depth shows "
+                      "was not confirmed as a descending flight's brink")
         timings["geometry"] = (time.perf_counter() - t) * 1e3
         timings["total"] = _stage_sum(timings)
         return LocalizationResult(estimate is not None, reason, work.roi, self.lines.name,

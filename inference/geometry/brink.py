@@ -1,0 +1,211 @@
+"""Where the floor ends in a drop: a region of interest for a descending flight, from depth alone.
+
+A descending flight seen from robot height shows little more than its brink, which an RGB
+detector misses easily (the default one does: docs/training.md). Depth shows it plainly: going
+up an image column from the robot's feet, the floor's pixels end, and the next pixels see
+something well below the floor (the lower steps), or nothing (beyond the sensor's range, on a
+ray that points down). Where enough neighbouring columns end the floor that way along one image
+line, that line is a brink candidate; the geometry stage then verifies it (a nosing with a
+measured drop behind it) like any other region.
+
+Pixels (u, v); points in the camera frame (OpenCV optical), metres; heights along gravity.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stairloc.inference.geometry.camera import Intrinsics, normalized_rays, project
+from stairloc.inference.geometry.depth import valid_depth_mask
+from stairloc.inference.geometry.gravity import GroundFrame
+
+
+@dataclass(frozen=True)
+class BrinkProposalConfig:
+    """Depth brink proposals, used where the detector finds nothing (pipeline ``brink``)."""
+
+    enabled: bool = True
+    step_px: int = 4               # sample every step_px-th row and column
+    floor_tolerance_m: float = 0.04
+    drop_min_m: float = 0.10       # what lies beyond must be this far below the floor
+    max_distance_m: float = 6.0    # a brink further than this is not proposed
+    min_columns: float = 0.08      # fraction of the sampled columns that must end in a drop
+    line_tolerance_px: float = 12.0
+    margin_px: int = 20            # added above and below the brink line, and at its ends
+    max_hole: int = 2              # samples without depth a floor run may cross
+    confirm_angle_deg: float = 10.0  # the estimated nosing must run along the proposed line
+
+
+@dataclass(frozen=True)
+class BrinkProposal:
+    """A floor edge with a drop beyond it: the image line v = slope * u + offset (pixels) over
+    columns [u0, u1], the region of interest around it, and the floor height (metres, up,
+    relative to the camera)."""
+
+    roi: tuple[int, int, int, int]
+    slope: float
+    offset: float
+    u0: float
+    u1: float
+    columns: int
+    floor_height_m: float
+
+    def as_dict(self) -> dict:
+        return {"source": "depth-brink", "box_xyxy": [float(v) for v in self.roi],
+                "line_px": [self.u0, self.slope * self.u0 + self.offset,
+                            self.u1, self.slope * self.u1 + self.offset],
+                "columns": self.columns, "floor_height_m": self.floor_height_m}
+
+
+def _floor_height(height: np.ndarray, lower_half: np.ndarray, tol: float) -> float | None:
+    """The commonest height (metres, up, relative to the camera) among lower-half points."""
+    h = height[lower_half & np.isfinite(height)]
+    h = h[h < -0.15]                                  # below the camera
+    if len(h) < 50:
+        return None
+    bins = np.arange(h.min(), h.max() + 2 * tol, tol)
+    counts, edges = np.histogram(h, bins)
+    k = int(np.argmax(counts))
+    near = h[(h >= edges[k] - tol) & (h <= edges[k + 1] + tol)]
+    return float(np.median(near))
+
+
+def _best_line(u: np.ndarray, v: np.ndarray, tol: float) -> tuple[float, float, np.ndarray]:
+    """The image line most candidate points (u, v) lie within ``tol`` pixels of, refitted by
+    least squares: (slope, offset, inliers). Lines through pairs of candidates are tried (all
+    pairs of up to 40 points, evenly spread beyond: deterministic)."""
+    n = len(u)
+    idx = np.arange(n) if n <= 40 else np.linspace(0, n - 1, 40).round().astype(int)
+    i, j = np.triu_indices(len(idx), k=1)
+    i, j = idx[i], idx[j]
+    ok = u[j] - u[i] > 0
+    i, j = i[ok], j[ok]
+    if len(i) == 0:
+        return 0.0, float(np.median(v)), np.abs(v - np.median(v)) <= tol
+    slope = (v[j] - v[i]) / (u[j] - u[i])
+    offset = v[i] - slope * u[i]
+    inliers = (np.abs(v[None, :] - (slope[:, None] * u[None, :] + offset[:, None]))
+               <= tol * np.hypot(1.0, slope)[:, None])
+    keep = inliers[int(np.argmax(inliers.sum(axis=1)))]
+    a, b = slope[0], offset[0]
+    for _ in range(2):
+        if keep.sum() < 2:
+            break
+        a, b = np.polyfit(u[keep], v[keep], 1)
+        keep = np.abs(v - (a * u + b)) <= tol * np.hypot(1.0, a)
+    return float(a), float(b), keep
+
+
+def _nearest_line(u: np.ndarray, v: np.ndarray, need: float, tol: float, max_lines: int = 4
+                  ) -> tuple[float, float, np.ndarray] | None:
+    """Of the lines the candidate points form (each found as the best line of the points the
+    earlier ones left, with at least ``need`` points), the one lowest in the image (mean row
+    of its points): for a camera looking ahead, the nearest floor edge. A stairwell's far edge
+    and sides are drops too; the near edge is where the flight starts."""
+    left = np.ones(len(u), dtype=bool)
+    found = []
+    for _ in range(max_lines):
+        if left.sum() < need:
+            break
+        a, b, keep_left = _best_line(u[left], v[left], tol)
+        keep = np.zeros(len(u), dtype=bool)
+        keep[np.nonzero(left)[0][keep_left]] = True
+        if keep.sum() < need:
+            break
+        found.append((float(v[keep].mean()), a, b, keep))
+        left &= ~keep
+    if not found:
+        return None
+    _, a, b, keep = max(found, key=lambda f: f[0])
+    return a, b, keep
+
+
+def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
+                      cfg: BrinkProposalConfig = BrinkProposalConfig(),
+                      min_range_m: float = 0.1, max_range_m: float = 10.0
+                      ) -> BrinkProposal | None:
+    """The floor edge with a drop beyond it that most image columns agree on, or None.
+
+    ``depth``: (H, W) z-depth in metres aligned with the image; holes 0 or NaN. ``frame``:
+    gravity (and the camera height, which fixes the floor; without it the commonest height
+    of the lower half of the image is taken for the floor).
+    """
+    h_img, w_img = depth.shape
+    s = max(1, int(cfg.step_px))
+    rows, cols = np.arange(s // 2, h_img, s), np.arange(s // 2, w_img, s)
+    z = depth[np.ix_(rows, cols)].astype(np.float64)
+    valid = valid_depth_mask(z, min_range_m, max_range_m)
+    uu, vv = np.meshgrid(cols.astype(np.float64), rows.astype(np.float64))
+    rays = normalized_rays(np.column_stack((uu.ravel(), vv.ravel())), intr)
+    rays = np.column_stack((rays, np.ones(len(rays))))
+    down = (rays @ frame.gravity).reshape(z.shape)          # > 0: the ray points downwards
+    pts = rays * np.where(valid, z, np.nan).reshape(-1, 1)
+    height = -(pts @ frame.gravity).reshape(z.shape)        # up, relative to the camera
+    floor = (-frame.camera_height_m if frame.camera_height_m is not None
+             else _floor_height(height, vv >= h_img / 2, cfg.floor_tolerance_m))
+    if floor is None:
+        return None
+    on_floor = np.abs(height - floor) <= cfg.floor_tolerance_m
+    below = height < floor - cfg.drop_min_m
+    unseen_down = ~valid & (down > 0.02)
+    ray_len = np.linalg.norm(rays, axis=1).reshape(z.shape)
+    near = np.where(valid, z * ray_len, np.inf) <= cfg.max_distance_m
+
+    brink_rows = np.full(len(cols), -1)
+    for j in range(len(cols)):
+        col = on_floor[:, j]
+        if not col[-1] and not col[-2:].any():
+            continue
+        i = len(rows) - 1
+        while i > 0 and not col[i]:          # the floor may start a little above the bottom
+            i -= 1
+        while i > 0:                         # walk the floor run upwards, over small holes
+            nxt = next((k for k in range(i - 1, max(-1, i - 2 - cfg.max_hole), -1)
+                        if col[k] or valid[k, j]), None)
+            if nxt is None or not col[nxt]:
+                break
+            i = nxt
+        if i == 0 or not near[i, j]:
+            continue
+        above = slice(max(0, i - 2), i)      # the next samples beyond the floor's end
+        if (below[above, j] | unseen_down[above, j]).all():
+            brink_rows[j] = i
+    found = np.nonzero(brink_rows >= 0)[0]
+    if len(found) < max(3, cfg.min_columns * len(cols)):
+        return None
+    u = cols[found].astype(np.float64)
+    v = rows[brink_rows[found]].astype(np.float64)
+    need = max(3, cfg.min_columns * len(cols))
+    line = _nearest_line(u, v, need, cfg.line_tolerance_px)
+    if line is None:
+        return None
+    a, b, keep = line
+    u, v = u[keep], v[keep]
+    m = cfg.margin_px
+    roi = (int(max(0, u.min() - m)), int(max(0, v.min() - m)),
+           int(min(w_img, u.max() + m + 1)), int(min(h_img, v.max() + m + 1)))
+    return BrinkProposal(roi, a, b, float(u.min()), float(u.max()), int(keep.sum()),
+                         float(floor))
+
+
+def confirms(proposal: BrinkProposal, first_step_cam: np.ndarray, yaw_deg: float,
+             frame: GroundFrame, intr: Intrinsics, cfg: BrinkProposalConfig) -> bool:
+    """Whether an estimate found in a proposal's region is that brink: its first step
+    (camera frame, metres) projects onto the proposed line, within its columns, and its
+    nosing direction (``yaw_deg`` on the ground) runs along the line in the image. Lines that
+    cross the region (a flight's side, a wall) give estimates that fail this."""
+    p = np.asarray(first_step_cam, dtype=np.float64).reshape(3)
+    yaw = np.radians(yaw_deg)
+    d = frame.to_camera(np.array([[np.cos(yaw), 0.0, np.sin(yaw)]]))[0]
+    px = project(np.stack([p, p + 0.2 * d]), intr)
+    if not np.all(np.isfinite(px)):
+        return False
+    (u, v), along = px[0], px[1] - px[0]
+    tol = 2 * cfg.line_tolerance_px
+    on_line = abs(v - (proposal.slope * u + proposal.offset)) <= tol * np.hypot(1, proposal.slope)
+    within = proposal.u0 - tol <= u <= proposal.u1 + tol
+    line_dir = np.array([1.0, proposal.slope]) / np.hypot(1.0, proposal.slope)
+    cos = abs(float(along @ line_dir)) / max(float(np.linalg.norm(along)), 1e-12)
+    return bool(on_line and within and cos >= np.cos(np.radians(cfg.confirm_angle_deg)))

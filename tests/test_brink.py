@@ -1,0 +1,152 @@
+"""Depth brink proposals: where the floor ends in a drop, for descending flights the detector
+misses. Analytic depth images of a floor that ends at a known distance (camera frame: OpenCV
+optical, metres)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from stairloc.inference.config import PipelineConfig
+from stairloc.inference.geometry.brink import BrinkProposalConfig, confirms, propose_brink_roi
+from stairloc.inference.geometry.camera import Intrinsics, project
+from stairloc.inference.geometry.gravity import ground_frame_from_gravity
+
+INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
+
+
+def _frame(pitch_deg: float, height_m: float):
+    """Camera pitched down by ``pitch_deg``, ``height_m`` above the floor."""
+    t = math.radians(pitch_deg)
+    return ground_frame_from_gravity(np.array([0.0, math.cos(t), math.sin(t)]), height_m)
+
+
+def _depth(frame, edge_m: float, beyond: str, drop_m: float = 0.5, yaw_deg: float = 0.0,
+           max_range_m: float = 10.0) -> np.ndarray:
+    """z-depth of a floor (the camera ``frame.camera_height_m`` above it) whose edge is the
+    ground line at ``edge_m`` ahead, turned by ``yaw_deg``. Beyond the edge: a floor
+    ``drop_m`` lower ("drop"), nothing ("void"), or a wall ("wall")."""
+    h = frame.camera_height_m
+    v, u = np.mgrid[0:INTR.height, 0:INTR.width].astype(np.float64)
+    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], -1)
+    g = frame.to_ground(rays.reshape(-1, 3)).reshape(rays.shape)      # x right, y down, z fwd
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    ahead = lambda t: (g[..., 2] * c - g[..., 0] * s) * t            # noqa: E731
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_floor = np.where(g[..., 1] > 0, h / g[..., 1], np.inf)
+        z = np.where(ahead(t_floor) <= edge_m, t_floor, np.nan)
+        if beyond == "drop":
+            t_low = np.where(g[..., 1] > 0, (h + drop_m) / g[..., 1], np.inf)
+            z = np.where(np.isnan(z), t_low, z)
+        elif beyond == "wall":
+            t_wall = edge_m / (g[..., 2] * c - g[..., 0] * s)
+            z = np.where(np.isnan(z) & (t_wall > 0), t_wall, z)
+    z = np.where(np.isfinite(z) & (z <= max_range_m), z, 0.0)
+    return z.astype(np.float32)
+
+
+def _edge_row(frame, edge_m: float, u: float) -> float:
+    """Image row of the floor edge's point seen in column ``u`` (no yaw)."""
+    h = frame.camera_height_m
+    for x in np.linspace(-3, 3, 601):
+        p = frame.to_camera(np.array([[x, h, edge_m]]))
+        if abs(project(p, INTR)[0, 0] - u) < 1.0:
+            return float(project(p, INTR)[0, 1])
+    raise AssertionError("column not on the edge")
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.floats(0.4, 1.2), st.floats(0.0, 20.0), st.floats(1.8, 5.0), st.floats(0.15, 1.5),
+       st.sampled_from(["drop", "void"]))
+def test_the_floor_edge_before_a_drop_is_proposed_on_its_image_row(height, pitch, edge, drop,
+                                                                   beyond):
+    frame = _frame(pitch, height)
+    row = _edge_row(frame, edge, INTR.cx)
+    if not 0.15 * INTR.height < row < 0.9 * INTR.height:
+        return  # the edge is out of view or too near the image bottom for a floor run
+    prop = propose_brink_roi(_depth(frame, edge, beyond, drop), INTR, frame)
+    assert prop is not None
+    cfg = BrinkProposalConfig()
+    # Sampled every step_px rows: the floor's last sample is within a step of the edge.
+    assert abs(prop.slope * INTR.cx + prop.offset - row) <= cfg.step_px + 1.5
+    assert abs(prop.slope) < 0.02                      # a level edge across the image
+    x0, y0, x1, y1 = prop.roi
+    assert y0 < row < y1 and x1 - x0 > 0.8 * INTR.width
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.floats(0.4, 1.2), st.floats(0.0, 20.0), st.floats(1.8, 5.0))
+def test_a_floor_that_meets_a_wall_proposes_nothing(height, pitch, edge):
+    frame = _frame(pitch, height)
+    assert propose_brink_roi(_depth(frame, edge, "wall"), INTR, frame) is None
+
+
+def test_the_nearest_of_several_floor_edges_is_proposed_and_a_turned_one_follows_its_line():
+    frame = _frame(10.0, 0.7)
+    near = _depth(frame, 2.0, "drop")
+    far = _depth(frame, 3.5, "void")
+    both = near.copy()
+    both[:, :200] = far[:, :200]  # the left part of the floor goes on to a farther edge
+    prop = propose_brink_roi(both, INTR, frame)
+    assert prop is not None
+    assert abs(prop.slope * INTR.cx + prop.offset - _edge_row(frame, 2.0, INTR.cx)) < 6
+    turned = propose_brink_roi(_depth(frame, 2.5, "drop", yaw_deg=20.0), INTR, frame)
+    c, s = math.cos(math.radians(20.0)), math.sin(math.radians(20.0))
+    ends = project(frame.to_camera(np.array([[x, 0.7, (2.5 + x * s) / c] for x in (-1.0, 1.0)])),
+                   INTR)
+    slope = (ends[1, 1] - ends[0, 1]) / (ends[1, 0] - ends[0, 0])
+    assert turned is not None and abs(turned.slope - slope) < 0.01  # the edge's own line
+    assert abs(turned.slope * ends[0, 0] + turned.offset - ends[0, 1]) < 6
+
+
+def test_confirmation_needs_the_estimate_on_the_line_and_along_it():
+    frame = _frame(0.0, 0.7)
+    prop = propose_brink_roi(_depth(frame, 2.5, "drop"), INTR, frame)
+    cfg = BrinkProposalConfig()
+    on_edge = np.array([0.0, 0.7, 2.5])
+    assert confirms(prop, on_edge, 0.0, frame, INTR, cfg)
+    assert not confirms(prop, on_edge, 60.0, frame, INTR, cfg)        # runs across the line
+    assert not confirms(prop, np.array([0.0, 0.7, 4.0]), 0.0, frame, INTR, cfg)  # elsewhere
+    assert not confirms(prop, np.array([6.0, 0.7, 2.5]), 0.0, frame, INTR, cfg)  # beyond its ends
+
+
+def test_a_descending_flight_the_detector_misses_is_found_from_depth():
+    pytest.importorskip("onnxruntime")
+    from dataclasses import replace
+
+    from stairloc.data.synth.demo import DEMO_SCENES
+    from stairloc.data.synth.render import render
+    from stairloc.inference.pipeline import Pipeline
+
+    k, scene = next((k, s) for k, s in enumerate(DEMO_SCENES) if s.name == "down-2m-front")
+    f = render(scene.stair, scene.camera, seed=k)
+    g = ground_frame_from_gravity(f.gravity_camera, scene.camera.height_m)
+    from stairloc.inference.bundle import DEFAULT_BUNDLE
+
+    pipeline = Pipeline.from_bundle(DEFAULT_BUNDLE)
+    res = pipeline.localize(f.rgb, f.depth, f.intrinsics, frame=g)
+    assert res.detected and res.detection["source"] == "depth-brink"
+    assert res.estimate.direction == "down"
+    truth = f.truth["stair"]["first_step_m"]
+    assert np.linalg.norm(np.subtract(res.estimate.first_step_m, truth)) < 0.05
+    pipeline.config = replace(pipeline.config, brink=replace(pipeline.config.brink,
+                                                             enabled=False))
+    off = pipeline.localize(f.rgb, f.depth, f.intrinsics, frame=g)
+    assert not off.detected and off.reason == "the detector found no staircase"
+
+
+def test_brink_config_is_checked(tmp_path):
+    from stairloc.inference.config import load_config
+    from stairloc.inference.errors import ConfigError
+
+    assert PipelineConfig().brink.enabled
+    (tmp_path / "p.yaml").write_text("brink:\n  min_columns: 1.5\n")
+    with pytest.raises(ConfigError, match=r"brink\.min_columns"):
+        load_config(tmp_path / "p.yaml")
+    (tmp_path / "q.yaml").write_text("brink:\n  enabled: maybe\n")
+    with pytest.raises(ConfigError, match=r"brink\.enabled"):
+        load_config(tmp_path / "q.yaml")
