@@ -150,3 +150,13 @@ def test_brink_config_is_checked(tmp_path):
     (tmp_path / "q.yaml").write_text("brink:\n  enabled: maybe\n")
     with pytest.raises(ConfigError, match=r"brink\.enabled"):
         load_config(tmp_path / "q.yaml")
+
+
+def test_without_a_camera_height_the_floor_is_the_commonest_low_height():
+    with_h = _frame(10.0, 0.7)
+    depth = _depth(with_h, 3.0, "drop")
+    no_h = ground_frame_from_gravity(with_h.gravity, None)
+    a, b = propose_brink_roi(depth, INTR, with_h), propose_brink_roi(depth, INTR, no_h)
+    assert a is not None and b is not None
+    assert b.floor_height_m == pytest.approx(-0.7, abs=0.02)
+    assert b.roi == a.roi and b.slope == pytest.approx(a.slope)
