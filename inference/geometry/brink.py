@@ -126,7 +126,8 @@ def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
                       cfg: BrinkProposalConfig = BrinkProposalConfig(),
                       min_range_m: float = 0.1, max_range_m: float = 10.0
                       ) -> BrinkProposal | None:
-    """The floor edge with a drop beyond it that most image columns agree on, or None.
+    """The nearest floor edge with a drop beyond it along which enough image columns end their
+    floor (``cfg.min_columns``), or None.
 
     ``depth``: (H, W) z-depth in metres aligned with the image; holes 0 or NaN. ``frame``:
     gravity (and the camera height, which fixes the floor; without it the commonest height
@@ -156,7 +157,7 @@ def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     brink_rows = np.full(len(cols), -1)
     for j in range(len(cols)):
         col = on_floor[:, j]
-        if not col[-1] and not col[-2:].any():
+        if not col[-2:].any():               # no floor at the robot's feet in this column
             continue
         i = len(rows) - 1
         while i > 0 and not col[i]:          # the floor may start a little above the bottom
