@@ -88,8 +88,8 @@ def _best_line(u: np.ndarray, v: np.ndarray, tol: float) -> tuple[float, float, 
     offset = v[i] - slope * u[i]
     inliers = (np.abs(v[None, :] - (slope[:, None] * u[None, :] + offset[:, None]))
                <= tol * np.hypot(1.0, slope)[:, None])
-    keep = inliers[int(np.argmax(inliers.sum(axis=1)))]
-    a, b = slope[0], offset[0]
+    best = int(np.argmax(inliers.sum(axis=1)))
+    keep, a, b = inliers[best], slope[best], offset[best]
     for _ in range(2):
         if keep.sum() < 2:
             break
@@ -141,9 +141,8 @@ def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     uu, vv = np.meshgrid(cols.astype(np.float64), rows.astype(np.float64))
     rays = normalized_rays(np.column_stack((uu.ravel(), vv.ravel())), intr)
     rays = np.column_stack((rays, np.ones(len(rays))))
-    down = (rays @ frame.gravity).reshape(z.shape)          # > 0: the ray points downwards
-    pts = rays * np.where(valid, z, np.nan).reshape(-1, 1)
-    height = -(pts @ frame.gravity).reshape(z.shape)        # up, relative to the camera
+    down = frame.to_ground(rays)[:, 1].reshape(z.shape)     # > 0: the ray points downwards
+    height = -down * np.where(valid, z, np.nan)             # up, relative to the camera
     floor = (-frame.camera_height_m if frame.camera_height_m is not None
              else _floor_height(height, vv >= h_img / 2, cfg.floor_tolerance_m))
     if floor is None:
