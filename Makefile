@@ -37,7 +37,7 @@ SYNTH     ?= 300
 # 320: the photos are 416, but stairs are large objects; 1.7x faster training and detection.
 IMG       ?= 320
 models: $(BIN)/.stamp-full
-	$(BIN)/python -m stairloc.training.default_bundle --stairs-rf $(STAIRS_RF) \
+	$(BIN)/stairloc models --stairs-rf $(STAIRS_RF) \
 	    --work runs/models --out bundles/default --epochs $(EPOCHS) --synth $(SYNTH) --img $(IMG)
 
 lint: $(BIN)/.stamp-full

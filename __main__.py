@@ -2,6 +2,6 @@
 
 import sys
 
-from stairloc.inference.cli import main
+from stairloc.cli import main
 
 sys.exit(main())

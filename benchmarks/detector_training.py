@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from stairloc.inference.atomic import write_json_atomic
+from stairloc.inference.common.atomic import write_json_atomic
 
 
 def run(data: str, weights: str, img: int, epochs: int, batch: int, out: Path, workers: int,

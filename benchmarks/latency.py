@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from stairloc import __version__
-from stairloc.inference.atomic import write_json_atomic
+from stairloc.inference.common.atomic import write_json_atomic
 
 
 def _frames(n: int, seed: int):
@@ -96,13 +96,48 @@ def _summary(results: list, fps: float) -> dict[str, Any]:
             "geometry_share": float(np.median([r["geometry"] / r["total"] for r in rows]))}
 
 
+def bundle_precisions(bundle: str | Path) -> list[str]:
+    """The precisions a bundle's detector has, less fp16 where no GPU provider runs it."""
+    import onnxruntime
+
+    from stairloc.inference.bundle import PRECISIONS, read_manifest
+
+    have = [p for p in PRECISIONS if p in read_manifest(bundle)["models"]["detector"]]
+    gpu = any(p in onnxruntime.get_available_providers()
+              for p in ("CUDAExecutionProvider", "TensorrtExecutionProvider"))
+    return [p for p in have if p != "fp16" or gpu]
+
+
+def pipeline_factory(bundle: str | Path | None = None, detector: str | Path | None = None,
+                     lines: str | None = None, config: str | Path | None = None,
+                     precisions: list[str] | None = None):
+    """``(make_pipeline(precision, threads), precisions)`` for :func:`bench_latency`: the
+    pipelines :meth:`Pipeline.open` gives (the default bundle where no model is named), and
+    the precisions to time (default: every one the bundle has; fp32 without a bundle)."""
+    from stairloc.inference.pipeline import Pipeline, chosen_bundle
+
+    bundle = chosen_bundle(bundle, detector, lines)
+    if precisions is None:
+        precisions = bundle_precisions(bundle) if bundle else ["fp32"]
+
+    def make(precision: str, threads: int):
+        return Pipeline.open(bundle=bundle, detector=detector, lines=lines, config=config,
+                             precision=precision if bundle else None, threads=threads)
+
+    return make, precisions
+
+
 def bench_latency(make_pipeline, precisions: list[str], threads: list[int], frames: int,
                   seed: int, modes: tuple[str, ...] = ("sequential", "stream"),
-                  json_out: str | Path | None = None, repeat: int = 1
+                  json_out: str | Path | None = None, repeat: int = 1, spin: bool = True
                   ) -> tuple[dict[str, Any], str]:
     """``make_pipeline(precision, threads)`` builds one pipeline per run. ``repeat``: each run
     that many times, the modes interleaved; reported is the run of median frames/s, with the
-    frames/s of every repetition (``fps_runs``): on a shared machine they spread."""
+    frames/s of every repetition (``fps_runs``): on a shared machine they spread.
+    ``spin=False``: idle onnxruntime threads sleep instead of spinning (``STAIRLOC_ORT_SPIN``,
+    read when a session opens)."""
+    if not spin:
+        os.environ["STAIRLOC_ORT_SPIN"] = "0"
     scenes = _frames(min(frames, 6), seed)
     runs = []
     for precision in precisions:

@@ -27,7 +27,8 @@ from tqdm import tqdm
 from stairloc import __version__
 from stairloc.data.synth.render import Frame, render_scene
 from stairloc.data.synth.scene import SynthConfig, load_synth_config, sample_scene
-from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 from stairloc.inference.pipeline import Pipeline, box_to_roi
 from stairloc.inference.visualize import encode_png
@@ -151,6 +152,44 @@ class Variant:
     label: str
     pipeline: Pipeline
     models: dict[str, Any]
+
+
+def check_placements(names: tuple[str, ...]) -> tuple[str, ...]:
+    """``names`` if each is a placement of :data:`PLACEMENTS`, else an InputError naming the
+    unknown ones."""
+    unknown = [p for p in names if p not in PLACEMENTS]
+    if unknown:
+        raise InputError(f"--configs: unknown {', '.join(unknown)} (expected some of "
+                         f"{', '.join(PLACEMENTS)})")
+    return names
+
+
+def build_variants(lines: list[str | None], precisions: list[str | None], *,
+                   bundle: str | Path | None = None, detector: str | Path | None = None,
+                   config: str | Path | None = None, threads: int | None = None,
+                   gt_roi: bool = False) -> list[Variant]:
+    """One variant per line backend x precision, as :meth:`Pipeline.open` builds them (so the
+    default bundle runs where no model is named). A line backend ``"bundle"`` is the bundle's
+    own. Variants that would run the same (e.g. LSD at two detector precisions with the true
+    box) are kept once."""
+    variants: list[Variant] = []
+    for line, precision in itertools.product(lines, precisions):
+        if line == "bundle":
+            if not bundle:
+                raise InputError("--lines bundle: names the line model of --bundle; give one")
+            line = None
+        pipeline = Pipeline.open(bundle=bundle, detector=detector, lines=line, config=config,
+                                 precision=precision, threads=threads)
+        models = {**pipeline.models_record(),
+                  "lines_file": line if line and line != "lsd" else None}
+        label = pipeline.lines.name
+        if line and line != "lsd":
+            label += f" ({Path(line).name})"
+        if pipeline.detector is not None and not gt_roi:
+            label += f", detector {pipeline.bundle.precision if pipeline.bundle else 'fp32'}"
+        if label not in {v.label for v in variants}:
+            variants.append(Variant(label, pipeline, models))
+    return variants
 
 
 def overall(scores: list[FrameScore]) -> dict[str, Any]:

@@ -13,7 +13,7 @@ import numpy as np
 from stairloc import __version__
 from stairloc.data.synth.render import render_scene
 from stairloc.data.synth.scene import load_synth_config, sample_scene
-from stairloc.inference.atomic import write_json_atomic
+from stairloc.inference.common.atomic import write_json_atomic
 
 
 def bench_render(configs: tuple[str, ...], frames: int, seed: int = 0,

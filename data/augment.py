@@ -13,7 +13,7 @@ import math
 import kornia
 import torch
 
-from stairloc.training.train_config import AugmentConfig
+from stairloc.data.augment_config import AugmentConfig
 
 
 def _uniform(n: int, lo: float, hi: float, g: torch.Generator, device) -> torch.Tensor:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from stairloc.training.train_config import Affine, Crop
+from stairloc.data.augment_config import Affine, Crop
 
 FILL = 114
 #: A box survives a transform when at least this share of its (scaled) area is left and both

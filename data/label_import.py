@@ -17,8 +17,8 @@ from pathlib import Path
 import yaml
 
 from stairloc.data.yolo_dataset import LabelReport
-from stairloc.inference.atomic import write_bytes_atomic
-from stairloc.inference.errors import InputError
+from stairloc.inference.common.atomic import write_bytes_atomic
+from stairloc.inference.common.errors import InputError
 
 log = logging.getLogger(__name__)
 

@@ -17,10 +17,10 @@ import numpy as np
 import torch
 
 from stairloc.data import geometric as geo
+from stairloc.data.augment_config import AugmentConfig
 from stairloc.data.yolo_dataset import LabeledImage
+from stairloc.inference.common.errors import InputError
 from stairloc.inference.detector import letterbox
-from stairloc.inference.errors import InputError
-from stairloc.training.train_config import AugmentConfig
 
 
 def read_image_rgb(path: Path) -> np.ndarray:

@@ -26,10 +26,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stairloc.inference.atomic import write_json_atomic
-from stairloc.inference.errors import ConfigError, InputError
+from stairloc.inference.common.atomic import write_json_atomic
+from stairloc.inference.common.errors import ConfigError, InputError
+from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.frames import IMAGE_SUFFIXES
-from stairloc.inference.yamlfile import read_yaml_mapping
 
 log = logging.getLogger(__name__)
 

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from stairloc.export.onnx_file import export_onnx, write_model
+from stairloc.inference.common.errors import InputError, StairlocError
 from stairloc.inference.detector import YoloOnnxDetector, postprocess
-from stairloc.inference.errors import InputError, StairlocError
 
 log = logging.getLogger(__name__)
 

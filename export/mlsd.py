@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from stairloc.export.onnx_file import export_onnx, write_model
-from stairloc.inference.errors import InputError, StairlocError
+from stairloc.inference.common.errors import InputError, StairlocError
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector, mlsd_decode, mlsd_preprocess
 
 log = logging.getLogger(__name__)

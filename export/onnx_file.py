@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from stairloc.inference.atomic import write_bytes_atomic
-from stairloc.inference.errors import StairlocError
+from stairloc.inference.common.atomic import write_bytes_atomic
+from stairloc.inference.common.errors import StairlocError
 
 log = logging.getLogger(__name__)
 

@@ -19,7 +19,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from stairloc.inference.errors import ModelFormatError
+from stairloc.inference.common.errors import ModelFormatError
 
 MANIFEST = "manifest.json"
 FORMAT = "stairloc-bundle"

@@ -13,12 +13,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from stairloc.inference.errors import ConfigError
+from stairloc.inference.common.errors import ConfigError
+from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.geometry.brink import BrinkProposalConfig
 from stairloc.inference.geometry.depth import DepthSamplingConfig
 from stairloc.inference.geometry.stair import StairGeometryConfig
 from stairloc.inference.lines.mlsd import MLSDDecodeConfig
-from stairloc.inference.yamlfile import read_yaml_mapping
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stairloc.inference.errors import ModelFormatError
+from stairloc.inference.common.errors import ModelFormatError
 from stairloc.inference.onnx_session import metadata, open_session, static_dim
 from stairloc.inference.tensor import nchw_from_uint8
 

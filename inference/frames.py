@@ -23,10 +23,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from stairloc.inference.errors import InputError
+from stairloc.inference.common.errors import InputError
+from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import quaternion_to_matrix
-from stairloc.inference.yamlfile import read_yaml_mapping
 
 #: Image files the commands read from folders.
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import onnxruntime as ort
 
-from stairloc.inference.errors import ModelFormatError
+from stairloc.inference.common.errors import ModelFormatError
 
 
 def open_session(source: str | Path | bytes, what: str, threads: int | None = None,

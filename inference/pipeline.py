@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 
 from stairloc import __version__
+from stairloc.inference.common.errors import InputError, ModelFormatError
 from stairloc.inference.config import LinesConfig, PipelineConfig, load_config
 from stairloc.inference.detector import YoloOnnxDetector
-from stairloc.inference.errors import InputError, ModelFormatError
 from stairloc.inference.frames import check_frame, check_roi
 from stairloc.inference.geometry.brink import BrinkProposal, confirms, propose_brink_roi
 from stairloc.inference.geometry.camera import Intrinsics
@@ -58,6 +58,18 @@ def box_to_roi(xyxy, margin: float, width: int, height: int
     roi = (max(0, math.floor(x0 - mx)), max(0, math.floor(y0 - my)),
            min(width, math.ceil(x1 + mx)), min(height, math.ceil(y1 + my)))
     return roi if roi[2] > roi[0] and roi[3] > roi[1] else None
+
+
+def chosen_bundle(bundle: str | Path | None, detector: str | Path | None = None,
+                  lines: str | None = None) -> str | Path | None:
+    """The bundle an inference command runs: ``bundle`` if given; the packaged default bundle
+    when no model at all is named (None in a checkout without one: ``make models``); else
+    none (the named model files run)."""
+    from stairloc.inference.bundle import default_bundle
+
+    if bundle or detector or lines:
+        return bundle
+    return default_bundle()
 
 
 def merge_segments(segments: Segments, cfg: LinesConfig) -> Segments:
@@ -219,6 +231,30 @@ class Pipeline:
         pipeline = cls(cfg, line_det, det)
         pipeline.bundle = bundle
         return pipeline
+
+    @classmethod
+    def open(cls, bundle: str | Path | None = None, detector: str | Path | None = None,
+             lines: str | None = None, config: str | Path | None = None,
+             precision: str | None = None, threads: int | None = None) -> Pipeline:
+        """The pipeline an inference command runs: ``bundle`` if given; else the given
+        ``detector`` / ``lines`` / ``config`` files; and when no model at all is named, the
+        packaged default bundle (:func:`stairloc.inference.bundle.default_bundle`), so every
+        command agrees on what runs by default."""
+        if bundle and detector:
+            raise InputError("a bundle and a detector model both give the detector: give one")
+        bundle = chosen_bundle(bundle, detector, lines)
+        if bundle:
+            return cls.from_bundle(bundle, precision, threads, config, lines)
+        return cls.from_files(config, lines, detector, threads)
+
+    def models_record(self) -> dict[str, Any]:
+        """Which models ran, for a result's ``models`` field: the line backend's name, the
+        detector file, and the bundle folder and precision where one was used."""
+        out: dict[str, Any] = {"lines": self.lines.name,
+                               "detector": str(self.detector.path) if self.detector else None}
+        if self.bundle is not None:
+            out.update(bundle=str(self.bundle.root), precision=self.bundle.precision)
+        return out
 
     def _detect_roi(self, rgb: np.ndarray) -> tuple[tuple[int, int, int, int] | None,
                                                    dict[str, Any] | None]:

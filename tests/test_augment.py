@@ -13,13 +13,9 @@ pytest.importorskip("kornia")
 
 from stairloc.data import geometric as geo  # noqa: E402
 from stairloc.data.augment import DeviceAugment, fliplr, polygon_masks  # noqa: E402
-from stairloc.inference.errors import ConfigError  # noqa: E402
-from stairloc.training.train_config import (  # noqa: E402
-    Affine,
-    AugmentConfig,
-    Crop,
-    load_train_config,
-)
+from stairloc.data.augment_config import Affine, AugmentConfig, Crop  # noqa: E402
+from stairloc.inference.common.errors import ConfigError  # noqa: E402
+from stairloc.training.train_config import load_train_config  # noqa: E402
 
 S = 96
 

@@ -118,7 +118,7 @@ def test_a_descending_flight_the_detector_misses_is_found_from_depth():
     pytest.importorskip("onnxruntime")
     from dataclasses import replace
 
-    from stairloc.data.synth.demo import DEMO_SCENES
+    from stairloc.cli.demo_scenes import DEMO_SCENES
     from stairloc.data.synth.render import render
     from stairloc.inference.pipeline import Pipeline
 
@@ -140,8 +140,8 @@ def test_a_descending_flight_the_detector_misses_is_found_from_depth():
 
 
 def test_brink_config_is_checked(tmp_path):
+    from stairloc.inference.common.errors import ConfigError
     from stairloc.inference.config import load_config
-    from stairloc.inference.errors import ConfigError
 
     assert PipelineConfig().brink.enabled
     (tmp_path / "p.yaml").write_text("brink:\n  min_columns: 1.5\n")

@@ -13,9 +13,9 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("onnx")
 
+from stairloc.cli import main  # noqa: E402
 from stairloc.inference.bundle import load_bundle, sha256_file  # noqa: E402
-from stairloc.inference.cli import main  # noqa: E402
-from stairloc.inference.errors import ModelFormatError  # noqa: E402
+from stairloc.inference.common.errors import ModelFormatError  # noqa: E402
 from stairloc.inference.pipeline import Pipeline  # noqa: E402
 
 from conftest import shared_path  # noqa: E402
@@ -232,14 +232,20 @@ def test_commands_without_models_use_the_default_bundle(bundle, tmp_path, monkey
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out)]) == 0
     assert "line backend: lsd" in capsys.readouterr().out
+    # bench latency too: the default bundle's detector runs, at each of its precisions
+    lat = tmp_path / "lat.json"
+    assert main(["bench", "latency", "--frames", "1", "--threads", "1", "--json", str(lat)]) == 0
+    runs = json.loads(lat.read_text())["runs"]
+    assert {r["precision"] for r in runs} == {"fp32", "int8"}
+    assert all(r["detector"] and r["ms"]["detector"] > 0 for r in runs)
     # an explicit line backend or detector bypasses the default bundle
     monkeypatch.setattr(bundle_mod, "DEFAULT_BUNDLE", tmp_path / "none")
     assert bundle_mod.default_bundle() is None
 
 
 def test_make_models_renders_the_synthetic_frames_once(tmp_path, monkeypatch):
+    from stairloc.cli.models import render_synthetic
     from stairloc.data.synth import render as render_mod
-    from stairloc.training.default_bundle import render_synthetic
 
     first = render_synthetic(tmp_path, 1, seed=3)
     assert [len(list(p.glob("*.png"))) for p in first] == [1, 1]
@@ -254,8 +260,8 @@ def test_make_models_renders_the_synthetic_frames_once(tmp_path, monkeypatch):
 
 
 def test_make_models_validates_on_held_out_synthetic_frames(tmp_path):
+    from stairloc.cli.models import render_synthetic, write_synth_val_yaml
     from stairloc.data.yolo_dataset import load_data_yaml, split_images
-    from stairloc.training.default_bundle import render_synthetic, write_synth_val_yaml
 
     render_synthetic(tmp_path, 3, seed=0)
     held_out = render_synthetic(tmp_path, 2, seed=0, held_out=True)
@@ -268,7 +274,7 @@ def test_make_models_validates_on_held_out_synthetic_frames(tmp_path):
 
 
 def test_model_card_reports_both_validation_sets():
-    from stairloc.training.default_bundle import model_card
+    from stairloc.cli.models import model_card
 
     def metrics(down, up):
         return {"map50": (down + up) / 2, "map50_95": 0.1, "precision": 0.5, "recall": 0.4,

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
+from stairloc.cli import main
 from stairloc.data.synth.render import CameraSpec, render
 from stairloc.data.synth.staircase import StairSpec
-from stairloc.inference.cli import main
 
 FIELDS = {"detected", "reason", "roi", "line_backend", "position_m", "first_step_m", "yaw_deg",
           "quaternion_xyzw", "direction", "height_m", "rise_m", "run_m", "width_m", "n_steps",

@@ -2,8 +2,8 @@
 
 import pytest
 
+from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.config import PipelineConfig, load_config
-from stairloc.inference.errors import ConfigError
 
 
 def test_packaged_default_equals_the_code_defaults():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stairloc.data.synth.demo import _COLOURS, top_view
+from stairloc.cli.demo_scenes import _COLOURS, top_view
 
 
 def test_top_view_draws_points_at_their_ground_position():

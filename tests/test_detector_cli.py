@@ -12,7 +12,7 @@ import pytest
 torch = pytest.importorskip("torch")
 onnx = pytest.importorskip("onnx")
 
-from stairloc.inference.cli import main  # noqa: E402
+from stairloc.cli import main  # noqa: E402
 
 from yolo_helpers import STAIR_NAMES as NAMES  # noqa: E402
 from yolo_helpers import make_dataset, rigged_checkpoint  # noqa: E402
@@ -192,7 +192,7 @@ def test_export_falls_back_to_a_float64_reference_only_when_fp32_differs(rigged_
     """Beyond the float32 tolerance, onnxruntime passes only if it is as close to a float64 torch
     run as torch's own float32 run is (a model with large activations rounds differently)."""
     from stairloc.export import detector as det_mod
-    from stairloc.inference.errors import StairlocError
+    from stairloc.inference.common.errors import StairlocError
 
     report = det_mod.export_detector(rigged_ckpt, tmp_path / "a.onnx")
     assert report.float64_check is None  # the float32 check sufficed

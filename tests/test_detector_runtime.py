@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from stairloc.inference.common.errors import ModelFormatError
 from stairloc.inference.detector import YoloOnnxDetector, letterbox, nms, postprocess
-from stairloc.inference.errors import ModelFormatError
 
 from conftest import shared_path
 from onnx_models import constant_output_model, names_metadata, yolo_rows

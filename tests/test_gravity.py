@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stairloc.inference.errors import InputError
+from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.gravity import (
     ground_frame_from_extrinsics,
     ground_frame_from_gravity,

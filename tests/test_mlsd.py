@@ -6,7 +6,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from stairloc.inference.errors import ModelFormatError  # noqa: E402
+from stairloc.inference.common.errors import ModelFormatError  # noqa: E402
 from stairloc.inference.lines.mlsd import (  # noqa: E402
     MLSDOnnxLineDetector,
     mlsd_decode,

@@ -1,4 +1,4 @@
-"""The inference package and the synthetic scenes work where torch cannot be imported."""
+"""The inference package, the synthetic scenes and the CLI work where torch cannot be imported."""
 
 import subprocess
 import sys
@@ -15,9 +15,9 @@ SCRIPT = textwrap.dedent("""
             return None
 
     sys.meta_path.insert(0, NoTorch())
-    import stairloc.inference, stairloc.data.synth
+    import stairloc.cli, stairloc.inference, stairloc.data.synth
     names = []
-    for pkg in (stairloc.inference, stairloc.data.synth):
+    for pkg in (stairloc.inference, stairloc.data.synth, stairloc.cli):
         for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
             importlib.import_module(m.name)
             names.append(m.name)
@@ -31,7 +31,7 @@ SCRIPT = textwrap.dedent("""
     r = Pipeline.from_files().localize(f.rgb, f.depth, f.intrinsics,
                                        frame=ground_frame_from_gravity(f.gravity_camera, 0.7))
     assert r.detected and r.estimate.direction == "up", r.reason
-    from stairloc.inference.cli import main
+    from stairloc.cli import main
     code = main(["export", "mlsd", "--weights", "x.pth", "--out", "y.onnx"])
     assert code == 2
     print(len(names), "modules")
@@ -42,5 +42,5 @@ def test_inference_imports_and_runs_without_torch():
     p = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
                        timeout=300)
     assert p.returncode == 0, p.stderr
-    assert int(p.stdout.split()[0]) >= 15
+    assert int(p.stdout.split()[0]) >= 40  # every module of the three packages
     assert "this command needs torch" in p.stderr

@@ -8,7 +8,7 @@ import pytest
 
 from stairloc.data.synth.render import render_scene
 from stairloc.data.synth.scene import load_synth_config, sample_scene
-from stairloc.inference.errors import InputError
+from stairloc.inference.common.errors import InputError
 from stairloc.inference.lines.base import Segments
 from stairloc.inference.pipeline import Pipeline
 from stairloc.inference.stream import localize_stream

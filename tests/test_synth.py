@@ -16,7 +16,7 @@ from stairloc.data.synth.scene import (
     sample_scene,
 )
 from stairloc.data.synth.writers import read_pcd
-from stairloc.inference.errors import ConfigError
+from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.frames import read_depth, read_intrinsics
 
 

@@ -12,7 +12,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from stairloc.inference.errors import ModelFormatError  # noqa: E402
+from stairloc.inference.common.errors import ModelFormatError  # noqa: E402
 from stairloc.training.checkpoint import (  # noqa: E402
     load_detector,
     read_checkpoint,

@@ -13,7 +13,7 @@ import pytest
 
 from stairloc.data.label_import import import_coco, import_voc
 from stairloc.data.yolo_dataset import check_split, label_path, load_data_yaml, split_images
-from stairloc.inference.errors import ConfigError, InputError
+from stairloc.inference.common.errors import ConfigError, InputError
 
 from conftest import shared_path
 from yolo_helpers import make_dataset

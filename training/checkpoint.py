@@ -22,8 +22,8 @@ from typing import Any
 
 import torch
 
-from stairloc.inference.atomic import write_bytes_atomic
-from stairloc.inference.errors import ConfigError, InputError, ModelFormatError
+from stairloc.inference.common.atomic import write_bytes_atomic
+from stairloc.inference.common.errors import ConfigError, InputError, ModelFormatError
 from stairloc.training.yolo_model import YoloV5, check_arch
 
 FORMAT = "stairloc-yolov5"

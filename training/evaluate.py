@@ -64,7 +64,7 @@ def plot_results(metrics: dict, names: list[str], out_dir: str | Path) -> list[P
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from stairloc.inference.atomic import write_bytes_atomic
+    from stairloc.inference.common.atomic import write_bytes_atomic
 
     out_dir = Path(out_dir)
     written = []

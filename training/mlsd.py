@@ -22,7 +22,7 @@ from torch import nn
 from torchvision.models.mobilenetv2 import InvertedResidual
 from torchvision.ops.misc import Conv2dNormActivation
 
-from stairloc.inference.errors import ModelFormatError
+from stairloc.inference.common.errors import ModelFormatError
 
 #: Layers of MobileNetV2 kept by M-LSD-tiny: (expansion t, channels c, repeats n, first stride s).
 _MOBILENET_SETTINGS = ((1, 16, 1, 1), (6, 24, 2, 2), (6, 32, 3, 2), (6, 64, 4, 2))

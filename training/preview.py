@@ -12,8 +12,8 @@ import torch
 from stairloc.data.augment import DeviceAugment
 from stairloc.data.loader import TrainDataset, collate_train
 from stairloc.data.yolo_dataset import check_split, load_data_yaml
-from stairloc.inference.atomic import write_bytes_atomic
-from stairloc.inference.errors import InputError
+from stairloc.inference.common.atomic import write_bytes_atomic
+from stairloc.inference.common.errors import InputError
 from stairloc.inference.visualize import draw_boxes, encode_png
 from stairloc.training.train_config import load_train_config
 

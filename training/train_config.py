@@ -1,8 +1,5 @@
-"""Training configuration (``configs/train.yaml``): optimiser, schedule, loss gains, augmentation.
-
-Every augmentation has a probability ``p`` and its strengths; the geometric ones (mosaic,
-scale/translate, crop) run per image on the CPU in the data loader, the photometric ones and the
-flip run batched on the training device (:mod:`stairloc.data.augment`).
+"""Training configuration (``configs/train.yaml``): optimiser, schedule, loss gains, and the
+augmentation section (its dataclasses are the data package's, :mod:`stairloc.data.augment_config`).
 """
 
 from __future__ import annotations
@@ -12,105 +9,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stairloc.inference.errors import ConfigError
-from stairloc.inference.yamlfile import read_yaml_mapping
+from stairloc.data.augment_config import AugmentConfig
+from stairloc.inference.common.errors import ConfigError
+from stairloc.inference.common.yamlfile import read_yaml_mapping
 
 DEFAULT_TRAIN_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "train.yaml"
-
-
-@dataclass(frozen=True)
-class Mosaic:
-    p: float = 1.0
-
-
-@dataclass(frozen=True)
-class Affine:
-    """Random scale in [1 - scale, 1 + scale] and shift up to ``translate`` of the image side."""
-
-    p: float = 1.0
-    scale: float = 0.5
-    translate: float = 0.1
-
-
-@dataclass(frozen=True)
-class Crop:
-    """Random crop keeping ``min_side``..1 of each side, resized back; boxes clipped."""
-
-    p: float = 0.3
-    min_side: float = 0.6
-
-
-@dataclass(frozen=True)
-class Flip:
-    p: float = 0.5
-
-
-@dataclass(frozen=True)
-class HSV:
-    """Hue shift (fraction of the circle), saturation and value gains (+-fraction)."""
-
-    p: float = 1.0
-    h: float = 0.015
-    s: float = 0.7
-    v: float = 0.4
-
-
-@dataclass(frozen=True)
-class Exposure:
-    """Gamma in [gamma_min, gamma_max] (>1 darkens: under-exposure), brightness shift and
-    contrast gain (+-fraction); bright shifts with low gamma give over-exposure."""
-
-    p: float = 0.5
-    gamma_min: float = 0.5
-    gamma_max: float = 2.0
-    brightness: float = 0.15
-    contrast: float = 0.3
-
-
-@dataclass(frozen=True)
-class Shadow:
-    """One random polygon per image, darkened by a factor in [strength_min, strength_max] and
-    blurred by ``softness`` of the image side."""
-
-    p: float = 0.3
-    strength_min: float = 0.3
-    strength_max: float = 0.7
-    vertices_min: int = 3
-    vertices_max: int = 7
-    softness: float = 0.03
-
-
-@dataclass(frozen=True)
-class Blur:
-    """Motion blur (kernel ``motion_min``..``motion_max`` px, any angle) or defocus (a disk of
-    radius ``defocus_min``..``defocus_max`` px), half the time each."""
-
-    p: float = 0.2
-    motion_min: int = 3
-    motion_max: int = 11
-    defocus_min: int = 1
-    defocus_max: int = 4
-
-
-@dataclass(frozen=True)
-class Noise:
-    """Gaussian pixel noise with a standard deviation up to ``std`` (images in [0, 1])."""
-
-    p: float = 0.2
-    std: float = 0.04
-
-
-@dataclass(frozen=True)
-class AugmentConfig:
-    mosaic: Mosaic = field(default_factory=Mosaic)
-    affine: Affine = field(default_factory=Affine)
-    crop: Crop = field(default_factory=Crop)
-    fliplr: Flip = field(default_factory=Flip)
-    hsv: HSV = field(default_factory=HSV)
-    exposure: Exposure = field(default_factory=Exposure)
-    shadow: Shadow = field(default_factory=Shadow)
-    blur: Blur = field(default_factory=Blur)
-    noise: Noise = field(default_factory=Noise)
 
 
 @dataclass(frozen=True)

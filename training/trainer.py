@@ -34,8 +34,8 @@ from stairloc import __version__
 from stairloc.data.augment import DeviceAugment
 from stairloc.data.loader import TrainDataset, collate_train
 from stairloc.data.yolo_dataset import check_split, load_data_yaml
-from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
-from stairloc.inference.errors import InputError, StairlocError
+from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.common.errors import InputError, StairlocError
 from stairloc.training.checkpoint import (
     load_detector,
     read_checkpoint,

@@ -8,8 +8,8 @@ from pathlib import Path
 import torch
 
 from stairloc.data.yolo_dataset import check_split, load_data_yaml
-from stairloc.inference.atomic import write_json_atomic
-from stairloc.inference.errors import InputError
+from stairloc.inference.common.atomic import write_json_atomic
+from stairloc.inference.common.errors import InputError
 from stairloc.training.checkpoint import load_detector
 from stairloc.training.evaluate import evaluate, plot_results, public_metrics
 

@@ -16,8 +16,8 @@ from typing import Any
 import torch
 from torch import nn
 
-from stairloc.inference.errors import ConfigError
-from stairloc.inference.yamlfile import read_yaml_mapping
+from stairloc.inference.common.errors import ConfigError
+from stairloc.inference.common.yamlfile import read_yaml_mapping
 
 MODELS_DIR = Path(__file__).resolve().parents[1] / "configs" / "models"
 #: BatchNorm settings of the official models (eps 1e-3, momentum 0.03).

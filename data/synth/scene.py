@@ -20,9 +20,9 @@ import numpy as np
 from stairloc.data.synth.raycast import Box, BoxGroup, all_boxes, box_corners
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.textures import MATERIALS
-from stairloc.inference.errors import ConfigError
+from stairloc.inference.common.errors import ConfigError
+from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.geometry.camera import Intrinsics
-from stairloc.inference.yamlfile import read_yaml_mapping
 
 Range = tuple[float, float]
 

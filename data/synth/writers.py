@@ -25,7 +25,7 @@ import yaml
 
 from stairloc.data.synth.render import Frame
 from stairloc.data.synth.truth import CLASS_NAMES
-from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.geometry.camera import unproject
 from stairloc.inference.visualize import encode_png
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stairloc.inference.errors import InputError
+from stairloc.inference.common.errors import InputError
 
 
 def _unit(v: np.ndarray, what: str, size: int = 3) -> np.ndarray:

@@ -16,7 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stairloc.inference.errors import ModelFormatError
+from stairloc.inference.common.errors import ModelFormatError
 from stairloc.inference.lines.base import Segments
 from stairloc.inference.onnx_session import metadata, open_session, static_dim
 from stairloc.inference.tensor import nchw_from_uint8

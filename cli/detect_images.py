@@ -1,21 +1,23 @@
-"""``stairloc detect``: stair boxes in images from an ONNX model or a torch checkpoint.
+"""Image-folder detection (``stairloc detect``): stair boxes in images from an ONNX model or a
+torch checkpoint.
 
-ONNX models run in onnxruntime (this module stays torch-free); ``.pt`` checkpoints (official
+ONNX models run in onnxruntime (torch is never imported for them); ``.pt`` checkpoints (official
 YOLOv5 or the project's) need the [train] extra and run through the same letterbox and NMS.
 Boxes are [x0, y0, x1, y1] in each image's own pixels.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 from tqdm import tqdm
 
-from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.common.errors import InputError, StairlocError
 from stairloc.inference.detector import YoloOnnxDetector
-from stairloc.inference.errors import InputError, StairlocError
 from stairloc.inference.frames import read_rgb
 from stairloc.inference.visualize import draw_boxes
 
@@ -48,8 +50,6 @@ def detect_images(weights: str | Path, files: list[Path], img: int | None, conf:
     """Run the detector on every file; write the JSON (and overlays). (images, boxes)."""
     detector = open_detector(weights, img, conf, iou, device)
     records, total = [], 0
-    import sys
-
     for path in tqdm(files, desc="detect", unit="img", disable=not sys.stderr.isatty()):
         rgb = read_rgb(path)
         det = detector.detect(rgb)

@@ -1,4 +1,5 @@
-"""``stairloc demo``: render a few synthetic RGB-D staircases, localize them, compare with truth.
+"""The demo's scenes and report (``stairloc demo``, ``make demo``): render a few synthetic RGB-D
+staircases, localize them, and compare each estimate with the scene's truth.
 
 Runs on the base install (numpy, OpenCV, onnxruntime): the renderer is numpy ray casting and the
 default line backend needs no weights. Writes each frame (RGB PNG, 16-bit depth PNG in mm,
@@ -18,7 +19,7 @@ import yaml
 from stairloc.data.synth.render import CameraSpec, Frame, render
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.writers import depth_to_png_mm
-from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 from stairloc.inference.pipeline import Pipeline
 from stairloc.inference.visualize import draw_overlay, encode_png

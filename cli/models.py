@@ -10,8 +10,8 @@ Steps, each resumable (a rerun skips what is done and resumes training from ``la
 4. export the bundle (fp32 and int8 detector, the weight-free LSD line backend, the pipeline
    config) with a model card that records data, epochs, metrics and time.
 
-    python -m stairloc.training.default_bundle --stairs-rf ../shared/datasets/stairs-rf \
-        --work runs/models --out bundles/default --epochs 60 --img 320
+    stairloc models --stairs-rf ../shared/datasets/stairs-rf --work runs/models \
+        --out bundles/default --epochs 60 --img 320
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ from pathlib import Path
 import yaml
 
 from stairloc import __version__
-from stairloc.inference.atomic import write_bytes_atomic, write_json_atomic
-from stairloc.inference.errors import InputError, StairlocError
+from stairloc.cli.args import needs_torch
+from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.common.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -197,11 +198,12 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
     return manifest
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description="Reproduce the default bundle (make models).")
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("models", help="reproduce the default bundle: render, train, validate, "
+                                      "export (make models; needs [train])")
     p.add_argument("--stairs-rf", required=True, help="the stairs-rf YOLO export folder")
-    p.add_argument("--work", default="runs/models")
-    p.add_argument("--out", default="bundles/default")
+    p.add_argument("--work", default="runs/models", help="work folder (resumable)")
+    p.add_argument("--out", default="bundles/default", help="bundle folder to write")
     p.add_argument("--epochs", type=int, default=60)
     p.add_argument("--synth", type=int, default=300, help="synthetic frames per config")
     p.add_argument("--synth-val", type=int, default=60,
@@ -210,17 +212,15 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
-    a = p.parse_args()
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    try:
-        from stairloc.export.bundle import bundle_summary
-
-        manifest = make_default_bundle(a.stairs_rf, a.work, a.out, a.epochs, a.synth, a.img,
-                                       a.batch, a.seed, a.workers, a.synth_val)
-    except StairlocError as exc:
-        raise SystemExit(f"stairloc: error: {exc}") from None
-    print(f"default bundle -> {a.out}: {bundle_summary(manifest)}")
+    p.set_defaults(func=cmd_models)
 
 
-if __name__ == "__main__":
-    main()
+def cmd_models(args: argparse.Namespace) -> int:
+    needs_torch()
+    from stairloc.export.bundle import bundle_summary
+
+    logging.getLogger("stairloc").setLevel(logging.INFO)  # a long run: say what it is doing
+    manifest = make_default_bundle(args.stairs_rf, args.work, args.out, args.epochs, args.synth,
+                                   args.img, args.batch, args.seed, args.workers, args.synth_val)
+    print(f"default bundle -> {args.out}: {bundle_summary(manifest)}")
+    return 0

@@ -7,7 +7,7 @@ from typing import Any
 
 import yaml
 
-from stairloc.inference.errors import StairlocError
+from stairloc.inference.common.errors import StairlocError
 
 
 def read_yaml_mapping(path: str | Path, what: str,

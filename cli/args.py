@@ -1,0 +1,106 @@
+"""Arguments several commands share, and turning them into library objects.
+
+Each command module registers its own subparser and calls these; what a flag means is decided
+here once (the pipeline to run, the gravity and camera height, the bundle precision).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+
+from stairloc.inference.common.errors import InputError, StairlocError
+
+
+def add_bundle_args(p: argparse.ArgumentParser, several: bool = False) -> None:
+    """--bundle and --precision; ``several``: --precision takes a comma-separated list
+    (checked by :func:`precision_list`)."""
+    p.add_argument("--bundle", default=None, metavar="DIR",
+                   help="a bundle from 'stairloc export bundle' (models + config, verified)")
+    if several:
+        p.add_argument("--precision", default=None, metavar="fp32|int8|fp16[,...]",
+                       help="which of the bundle's models; several are compared")
+    else:
+        p.add_argument("--precision", default=None, choices=["fp32", "int8", "fp16"],
+                       help="which of the bundle's models (default: the bundle's own)")
+
+
+def precision_list(arg: str) -> list[str]:
+    """A comma-separated --precision value, each one checked."""
+    from stairloc.inference.bundle import PRECISIONS
+
+    out = arg.split(",")
+    if any(p not in PRECISIONS for p in out):
+        raise InputError(f"--precision {arg}: expected {', '.join(PRECISIONS[:-1])} or "
+                         f"{PRECISIONS[-1]} (comma-separated to compare)")
+    return out
+
+
+def positive(value: int, flag: str) -> int:
+    """``value`` if it is a positive count, else a one-line error naming ``flag``."""
+    if value <= 0:
+        raise InputError(f"{flag}: expected a positive number, got {value}")
+    return value
+
+
+def add_frame_args(p: argparse.ArgumentParser) -> None:
+    """Camera height and the three ways of giving gravity (one at most)."""
+    p.add_argument("--camera-height", type=float, default=None, metavar="H",
+                   help="camera height above the floor under it, metres (enables height_m)")
+    p.add_argument("--gravity", default=None, metavar="GX,GY,GZ",
+                   help="gravity (down) in the camera frame; default 0,1,0 (camera +y); write "
+                        "--gravity=-0.1,0.99,0 when the first value is negative")
+    p.add_argument("--extrinsics", default=None, metavar="BASE_FROM_CAMERA.yaml",
+                   help="camera pose in the robot base frame (z up): gives gravity and height")
+    p.add_argument("--imu", default=None, metavar="QX,QY,QZ,QW",
+                   help="camera orientation world_R_camera (world z up) from an IMU or SLAM; "
+                        "write --imu=-0.1,... when the first value is negative")
+
+
+def frame_from_args(args: argparse.Namespace):
+    """The ground frame (gravity in the camera frame, camera height) the frame flags give."""
+    from stairloc.inference.frames import parse_vector, read_extrinsics
+    from stairloc.inference.geometry.gravity import (
+        ground_frame_from_extrinsics,
+        ground_frame_from_gravity,
+        ground_frame_from_imu,
+    )
+
+    given = [n for n, v in (("--gravity", args.gravity), ("--extrinsics", args.extrinsics),
+                            ("--imu", args.imu)) if v]
+    if len(given) > 1:
+        raise InputError(f"{' and '.join(given)} all set the gravity: give one")
+    if args.imu:
+        return ground_frame_from_imu(parse_vector(args.imu, 4, "--imu"), args.camera_height)
+    if args.extrinsics:
+        T, base_height = read_extrinsics(args.extrinsics)
+        frame = ground_frame_from_extrinsics(T, base_height)
+        if args.camera_height is not None:
+            frame = ground_frame_from_gravity(frame.gravity, args.camera_height)
+        return frame
+    gravity = parse_vector(args.gravity, 3, "--gravity") if args.gravity else (0.0, 1.0, 0.0)
+    return ground_frame_from_gravity(gravity, args.camera_height)
+
+
+def pipeline_from_args(args: argparse.Namespace, detector: bool = True):
+    """The pipeline of an inference command (:meth:`Pipeline.open`): --bundle, else
+    --detector / --lines / --config, else the default bundle. ``detector=False``: the command
+    has no --detector."""
+    from stairloc.inference.pipeline import Pipeline
+
+    bundle, det = getattr(args, "bundle", None), getattr(args, "detector", None)
+    if bundle and det and detector:
+        raise InputError("--bundle and --detector both give a detector: give one")
+    return Pipeline.open(bundle=bundle, detector=det if detector else None, lines=args.lines,
+                         config=args.config, precision=args.precision, threads=args.threads)
+
+
+def needs_torch() -> None:
+    """Commands that train or export need the [train] extra; say so instead of a traceback.
+    (Only looked up, never imported here: the CLI starts without torch.)"""
+    try:
+        found = importlib.util.find_spec("torch") is not None
+    except (ImportError, ValueError):
+        found = False
+    if not found:
+        raise StairlocError("this command needs torch: pip install 'stairloc[train]'")

@@ -1,0 +1,112 @@
+"""``stairloc bench localization | latency | synth``: each prints a table and writes JSON; the
+measuring is in :mod:`stairloc.benchmarks`, this module only reads the flags."""
+
+from __future__ import annotations
+
+import argparse
+
+from stairloc.cli.args import add_bundle_args, positive, precision_list
+from stairloc.inference.common.errors import InputError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")
+    bench = p.add_subparsers(dest="bench", required=True, metavar="WHAT")
+    q = bench.add_parser("localization", help="the paper's Table I on synthetic frames")
+    q.add_argument("--frames", type=int, default=10, help="frames per configuration (10)")
+    q.add_argument("--quick", action="store_true",
+                   help="two placements, indoor, level camera, 2 frames each")
+    q.add_argument("--configs", default=None, metavar="NAME,...",
+                   help="only these placements (1m-front, 3m-left, ...)")
+    q.add_argument("--gt-roi", action="store_true", help="use the true box instead of a detector")
+    q.add_argument("--detector", default=None, metavar="DET.onnx")
+    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd[,...]",
+                   help="line backend ('bundle': the bundle's own); several, comma-separated, "
+                        "are compared on the same frames")
+    add_bundle_args(q, several=True)
+    q.add_argument("--config", default=None, help="pipeline YAML")
+    q.add_argument("--threads", type=int, default=None)
+    q.add_argument("--seed", type=int, default=1000)
+    q.add_argument("--json", default=None, metavar="OUT.json",
+                   help="write the record here (and OUT.md, OUT.png beside it)")
+    q.set_defaults(func=cmd_bench_localization)
+
+    q = bench.add_parser("latency", help="per-stage and end-to-end time on 640x480 frames")
+    q.add_argument("--bundle", default=None, metavar="DIR",
+                   help="default: the default bundle, unless --detector or --lines is given")
+    q.add_argument("--precision", default=None, metavar="fp32,int8,...",
+                   help="default: every precision the bundle has (fp16 only with a GPU)")
+    q.add_argument("--detector", default=None, metavar="DET.onnx")
+    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    q.add_argument("--config", default=None)
+    q.add_argument("--threads", default="1,2", metavar="N,...",
+                   help="onnxruntime intra-op threads to try (default 1,2)")
+    q.add_argument("--no-spin", action="store_true",
+                   help="idle onnxruntime threads sleep instead of spinning")
+    q.add_argument("--frames", type=int, default=50)
+    q.add_argument("--repeat", type=int, default=1,
+                   help="run each N times; report the median frames/s and the range")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--json", default=None, metavar="OUT.json")
+    q.set_defaults(func=cmd_bench_latency)
+
+    q = bench.add_parser("synth", help="renderer speed (frames/s at the configs' size)")
+    q.add_argument("--configs", default="indoor,outdoor", metavar="NAME,...")
+    q.add_argument("--frames", type=int, default=20)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--json", default=None, metavar="OUT.json")
+    q.set_defaults(func=cmd_bench_synth)
+
+
+def cmd_bench_localization(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.localization import (
+        BenchSpec,
+        bench_localization,
+        build_variants,
+        check_placements,
+    )
+
+    positive(args.frames, "--frames")
+    placements = check_placements(tuple(args.configs.split(","))) if args.configs else None
+    variants = build_variants(args.lines.split(",") if args.lines else [None],
+                              precision_list(args.precision) if args.precision else [None],
+                              bundle=args.bundle, detector=args.detector, config=args.config,
+                              threads=args.threads, gt_roi=args.gt_roi)
+    frames = 2 if args.quick and args.frames == 10 else args.frames
+    spec = BenchSpec(frames=frames, quick=args.quick, gt_roi=args.gt_roi, seed=args.seed,
+                     placements=placements)
+    record, table = bench_localization(variants, spec, args.json)
+    print(table)
+    if args.json:
+        plots = [r["plot"] for r in record.get("variants", [record])]
+        print(f"JSON: {args.json}; plots: {', '.join(plots)}")
+    return 0
+
+
+def cmd_bench_latency(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.latency import bench_latency, pipeline_factory
+
+    positive(args.frames, "--frames")
+    positive(args.repeat, "--repeat")
+    try:
+        threads = [int(t) for t in args.threads.split(",")]
+    except ValueError:
+        raise InputError(f"--threads {args.threads}: expected numbers like 1,2") from None
+    if any(t <= 0 for t in threads):
+        raise InputError(f"--threads {args.threads}: expected positive thread counts")
+    make, precisions = pipeline_factory(
+        args.bundle, args.detector, args.lines, args.config,
+        precision_list(args.precision) if args.precision else None)
+    _, table = bench_latency(make, precisions, threads, args.frames, args.seed,
+                             json_out=args.json, repeat=args.repeat, spin=not args.no_spin)
+    print(table)
+    return 0
+
+
+def cmd_bench_synth(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.render import bench_render
+
+    positive(args.frames, "--frames")
+    _, table = bench_render(tuple(args.configs.split(",")), args.frames, args.seed, args.json)
+    print(table)
+    return 0

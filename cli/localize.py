@@ -1,0 +1,111 @@
+"""``stairloc localize`` (one RGB-D frame) and ``stairloc lines`` (a line model's raw segments)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from stairloc import __version__
+from stairloc.cli.args import (
+    add_bundle_args,
+    add_frame_args,
+    frame_from_args,
+    pipeline_from_args,
+)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("localize", help="localize a staircase in one RGB-D frame")
+    p.add_argument("--rgb", required=True, help="colour image")
+    p.add_argument("--depth", required=True,
+                   help="aligned depth: 16-bit PNG (units of --depth-scale) or .npy (metres)")
+    p.add_argument("--intrinsics", required=True, metavar="CAM.yaml",
+                   help="fx fy cx cy width height, or a ROS camera_info YAML")
+    p.add_argument("--depth-scale", type=float, default=0.001,
+                   help="metres per depth unit of a PNG (default 0.001: millimetres)")
+    p.add_argument("--roi", default=None, metavar="X0,Y0,X1,Y1",
+                   help="region of interest in pixels (x1, y1 exclusive); overrides --detector")
+    p.add_argument("--detector", default=None, metavar="DET.onnx",
+                   help="YOLOv5-format stair detector ONNX giving the ROI")
+    p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd",
+                   help="line backend (default: the config's, 'lsd')")
+    add_bundle_args(p)
+    add_frame_args(p)
+    p.add_argument("--config", default=None, help="pipeline YAML (default: configs/pipeline.yaml)")
+    p.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
+    p.add_argument("--json", default=None, metavar="OUT.json", help="write the result here")
+    p.add_argument("--vis", default=None, metavar="OUT.png", help="write an overlay image here")
+    p.set_defaults(func=cmd_localize)
+
+    p = sub.add_parser("lines", help="line segments of images, for debugging a line model")
+    p.add_argument("--source", required=True, metavar="IMG|DIR")
+    p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    add_bundle_args(p)
+    p.add_argument("--roi", default=None, metavar="X0,Y0,X1,Y1")
+    p.add_argument("--config", default=None)
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--json", required=True, metavar="OUT.json")
+    p.set_defaults(func=cmd_lines)
+
+
+def cmd_localize(args: argparse.Namespace) -> int:
+    from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
+    from stairloc.inference.frames import parse_roi, read_depth, read_intrinsics, read_rgb
+    from stairloc.inference.visualize import draw_overlay, encode_png
+
+    rgb = read_rgb(args.rgb)
+    depth = read_depth(args.depth, args.depth_scale)
+    intr = read_intrinsics(args.intrinsics)
+    roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi else None
+    frame = frame_from_args(args)
+    pipeline = pipeline_from_args(args)
+    result = pipeline.localize(rgb, depth, intr, frame=frame, roi=roi)
+    record = result.to_json()
+    record["models"] = pipeline.models_record()
+    record["inputs"] = {"rgb": str(args.rgb), "depth": str(args.depth),
+                        "intrinsics": str(args.intrinsics)}
+    if args.json:
+        write_json_atomic(args.json, record)
+    if args.vis:
+        write_bytes_atomic(args.vis, encode_png(draw_overlay(rgb, result, intr)))
+    if not args.json:
+        print(json.dumps(record, indent=2))
+    elif result.detected:
+        e = result.estimate
+        print(f"stair {e.direction}: first step {[round(v, 3) for v in e.first_step_m]} m, "
+              f"yaw {e.yaw_deg:.1f} deg, {e.n_steps} step(s) [{result.line_backend}]")
+    else:
+        print(f"no stair: {result.reason} [{result.line_backend}]")
+    return 0
+
+
+def cmd_lines(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from stairloc.inference.common.atomic import write_json_atomic
+    from stairloc.inference.config import load_config
+    from stairloc.inference.frames import image_files, parse_roi, read_rgb
+    from stairloc.inference.lines.base import detect_in_roi
+    from stairloc.inference.pipeline import make_line_detector
+
+    if args.bundle:
+        detector = pipeline_from_args(args, detector=False).lines
+    else:
+        cfg = load_config(args.config)
+        detector = make_line_detector(args.lines or cfg.lines.backend, cfg, args.threads)
+    images = []
+    for path in tqdm(image_files(args.source), desc="lines", unit="img",
+                     disable=not sys.stderr.isatty()):
+        rgb = read_rgb(path)
+        roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi else None
+        seg = detect_in_roi(detector, rgb, roi)
+        images.append({"file": path.name, "width": rgb.shape[1], "height": rgb.shape[0],
+                       "roi": list(roi) if roi else None,
+                       "segments_xyxy": [[round(float(v), 3) for v in s] for s in seg.xyxy],
+                       "scores": [round(float(v), 5) for v in seg.scores]})
+    write_json_atomic(args.json, {"line_backend": detector.name, "images": images,
+                                  "stairloc_version": __version__})
+    total = sum(len(i["scores"]) for i in images)
+    print(f"{total} segments in {len(images)} image(s) [{detector.name}] -> {args.json}")
+    return 0

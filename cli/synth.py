@@ -1,0 +1,57 @@
+"""``stairloc synth``: render synthetic RGB-D staircases with exact truth into a dataset folder."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from stairloc.cli.args import positive
+from stairloc.inference.common.errors import InputError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("synth", help="render synthetic RGB-D staircases with exact truth")
+    p.add_argument("--config", required=True, metavar="configs/synth/NAME.yaml",
+                   help="synth config: a YAML path, or a packaged name (indoor, outdoor)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--n", type=int, default=10, help="frames to render (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first frame (then +1 each)")
+    p.add_argument("--val-fraction", type=float, default=0.1,
+                   help="share of frames in the YOLO dataset's val split (default 0.1)")
+    p.add_argument("--no-pcd", action="store_true", help="do not write point clouds")
+    p.set_defaults(func=cmd_synth)
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from tqdm import tqdm
+
+    from stairloc.data.synth.render import render_scene
+    from stairloc.data.synth.scene import find_synth_config, load_synth_config, sample_scene
+    from stairloc.data.synth.writers import DatasetWriter
+
+    positive(args.n, "--n")
+    if not 0 <= args.val_fraction < 1:
+        raise InputError(f"--val-fraction: expected a fraction in [0, 1), got {args.val_fraction}")
+    cfg = load_synth_config(args.config)
+    # Draw (and so validate) the first scene before anything is written.
+    first = sample_scene(cfg, args.seed)
+    writer = DatasetWriter(args.out, args.val_fraction, pcd=not args.no_pcd)
+    for k in tqdm(range(args.n), desc="synth", unit="frame", disable=not sys.stderr.isatty()):
+        scene = first if k == 0 else sample_scene(cfg, args.seed + k)
+        writer.write(k, render_scene(scene), args.seed + k)
+    writer.close({"config_file": str(find_synth_config(args.config)), "seed": args.seed,
+                  "n": args.n, "synth": _jsonable(dataclasses.asdict(cfg))})
+    print(f"{args.n} frame(s) -> {args.out} (rgb/ depth/ gt/ lines/ yolo/"
+          f"{'' if args.no_pcd else ' pcd/'})")
+    return 0
+
+
+def _jsonable(obj):
+    """Tuples (from frozen dataclasses) as lists, recursively, for JSON."""
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
