@@ -61,6 +61,7 @@ def frame_from_args(args: argparse.Namespace):
     """The ground frame (gravity in the camera frame, camera height) the frame flags give."""
     from stairloc.inference.frames import parse_vector, read_extrinsics
     from stairloc.inference.geometry.gravity import (
+        assumed_ground_frame,
         ground_frame_from_extrinsics,
         ground_frame_from_gravity,
         ground_frame_from_imu,
@@ -76,10 +77,12 @@ def frame_from_args(args: argparse.Namespace):
         T, base_height = read_extrinsics(args.extrinsics)
         frame = ground_frame_from_extrinsics(T, base_height)
         if args.camera_height is not None:
-            frame = ground_frame_from_gravity(frame.gravity, args.camera_height)
+            frame = ground_frame_from_gravity(frame.gravity, args.camera_height, "extrinsics")
         return frame
-    gravity = parse_vector(args.gravity, 3, "--gravity") if args.gravity else (0.0, 1.0, 0.0)
-    return ground_frame_from_gravity(gravity, args.camera_height)
+    if args.gravity:
+        return ground_frame_from_gravity(parse_vector(args.gravity, 3, "--gravity"),
+                                         args.camera_height)
+    return assumed_ground_frame(args.camera_height)  # the pipeline looks at the scene
 
 
 def pipeline_from_args(args: argparse.Namespace, detector: bool = True):

@@ -72,3 +72,19 @@ brink:                      # where the detector finds nothing: a floor edge wit
   margin_px: 20             # region: the line plus this above, below and at its ends
   max_hole: 2               # samples without depth a floor run may cross
   confirm_angle_deg: 10.0   # an estimate counts only on the line and running along it
+
+gravity:                    # when none is given (--gravity, --imu, --extrinsics): from the scene
+  from_scene: true          # false: camera +y is assumed (and trusted)
+  patch_fraction: 0.025     # plane patches of this fraction of the image width (16 px at 640)
+  min_fill: 0.6             # share of a patch's pixels that need a depth
+  max_residual: 0.02        # a patch is flat within this fraction of its depth (RMS)
+  prior_cone_deg: 85.0      # "up" within this of camera -y (a floor faces up and the camera)
+  inlier_deg: 8.0           # a patch is horizontal / vertical within this
+  min_horizontal_patches: 10
+  min_vertical_patches: 5   # fewer (one plane alone): trusted only within ...
+  lone_plane_max_tilt_deg: 30.0   # ... this of camera +y (a wall seen pitched up looks the same)
+  max_rival_ratio: 0.8      # another orientation scoring this close: not trusted
+  systematic_deg: 1.0       # added to the statistical 1-sigma angle (planes bent by the sensor)
+  max_std_deg: 3.0          # above: not trusted; camera +y assumed and no direction reported
+  disagree_warn_deg: 20.0   # a given gravity this far from a trusted scene estimate: warning
+  check_given: true         # look at the scene for a given gravity too (costs the estimate)

@@ -17,6 +17,7 @@ from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.geometry.brink import BrinkProposalConfig
 from stairloc.inference.geometry.depth import DepthSamplingConfig
+from stairloc.inference.geometry.scene_gravity import SceneGravityConfig
 from stairloc.inference.geometry.stair import StairGeometryConfig
 from stairloc.inference.lines.mlsd import MLSDDecodeConfig
 
@@ -67,6 +68,7 @@ class PipelineConfig:
     geometry: StairGeometryConfig = field(default_factory=StairGeometryConfig)
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     brink: BrinkProposalConfig = field(default_factory=BrinkProposalConfig)
+    gravity: SceneGravityConfig = field(default_factory=SceneGravityConfig)
 
     def validate(self) -> PipelineConfig:
         _check_positive(self, "")
@@ -82,6 +84,15 @@ class PipelineConfig:
         if not 0 <= self.detector.conf_threshold <= 1 or not 0 <= self.detector.iou_threshold <= 1:
             raise ConfigError("detector.conf_threshold and detector.iou_threshold must be in "
                               "[0, 1]")
+        g = self.gravity
+        for name, value, hi in (("prior_cone_deg", g.prior_cone_deg, 90.0),
+                                ("inlier_deg", g.inlier_deg, 45.0),
+                                ("lone_plane_max_tilt_deg", g.lone_plane_max_tilt_deg, 90.0),
+                                ("patch_fraction", g.patch_fraction, 0.5),
+                                ("min_fill", g.min_fill, 1.0),
+                                ("max_rival_ratio", g.max_rival_ratio, 1.0)):
+            if value > hi:
+                raise ConfigError(f"gravity.{name}: expected at most {hi}, got {value}")
         if not 0 < self.brink.min_columns <= 1:
             raise ConfigError(f"brink.min_columns: expected a fraction in (0, 1], got "
                               f"{self.brink.min_columns}")
@@ -91,7 +102,8 @@ class PipelineConfig:
 #: Fields that may be zero or negative (everything else numeric must be positive).
 _MAY_BE_ZERO = {"seed", "roi_margin", "conf_threshold", "iou_threshold", "min_depth_fraction",
                 "brink_min_fraction", "score_threshold", "min_length_px", "length_threshold",
-                "min_range_m", "max_extension_m", "complete_max_steps", "snap_px"}
+                "min_range_m", "max_extension_m", "complete_max_steps", "snap_px",
+                "systematic_deg", "min_vertical_patches"}
 
 
 def _check_positive(obj: Any, prefix: str) -> None:

@@ -8,6 +8,7 @@ time each stage took.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -25,8 +26,13 @@ from stairloc.inference.frames import check_frame, check_roi
 from stairloc.inference.geometry.brink import BrinkProposal, confirms, propose_brink_roi
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.depth import valid_depth_mask
-from stairloc.inference.geometry.gravity import GroundFrame, ground_frame_from_gravity
+from stairloc.inference.geometry.gravity import (
+    GroundFrame,
+    assumed_ground_frame,
+    ground_frame_from_gravity,
+)
 from stairloc.inference.geometry.parallel import merge_collinear, select_parallel
+from stairloc.inference.geometry.scene_gravity import estimate_scene_gravity
 from stairloc.inference.geometry.stair import StairEstimate, estimate_stair
 from stairloc.inference.lines.base import LineDetector, Segments, crop_roi, detect_in_roi
 from stairloc.inference.lines.lsd import LSDLineDetector
@@ -100,6 +106,8 @@ class LocalizationResult:
     extra: dict[str, Any] = field(default_factory=dict)
     #: Of the detector and lines times, how much was inside onnxruntime (ms).
     net_ms: dict[str, float] = field(default_factory=dict)
+    #: The ground frame the geometry used (gravity, its source and std, camera height).
+    frame: GroundFrame | None = None
 
     def to_json(self) -> dict[str, Any]:
         """The documented JSON record (``stairloc localize --json``); finite numbers or null."""
@@ -123,7 +131,10 @@ class LocalizationResult:
             "width_m": e.width_m if e else None,
             "n_steps": e.n_steps if e else None,
             "evidence": e.kind if e else None,
-            "std": e.std if e else None,
+            "std": ({**e.std, "gravity_deg": self.frame.std_deg if self.frame else None}
+                    if e else None),
+            "gravity_camera": self.frame.gravity.tolist() if self.frame else None,
+            "gravity_source": self.frame.source if self.frame else None,
             "n_segments": {"kept": len(self.kept),
                            "rejected": int(len(self.segments) - len(self.kept))},
             "timings_ms": self.timings_ms,
@@ -164,6 +175,8 @@ class FrameWork:
     frame: GroundFrame
     roi: tuple[int, int, int, int] | None
     roi_given: bool
+    #: False where gravity is only camera +y assumed: no direction is reported from it.
+    gravity_trusted: bool = True
     detection: dict[str, Any] | None = None
     segments: Segments = field(default_factory=Segments.empty)
     timings: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
@@ -303,10 +316,38 @@ class Pipeline:
             raise InputError("depth: no pixel has a valid depth in "
                              f"[{self.config.depth.min_range_m}, {self.config.depth.max_range_m}]"
                              " m (check --depth-scale and that depth is aligned to colour)")
-        work = FrameWork(rgb, depth, intrinsics, frame or ground_frame_from_gravity(), roi,
-                         roi is not None or self.detector is None)
+        frame, trusted = self._gravity(depth, intrinsics, frame or assumed_ground_frame())
+        work = FrameWork(rgb, depth, intrinsics, frame, roi,
+                         roi is not None or self.detector is None, gravity_trusted=trusted)
         work.timings["pre"] = (time.perf_counter() - t_start) * 1e3
         return work
+
+    def _gravity(self, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame
+                 ) -> tuple[GroundFrame, bool]:
+        """The frame to use and whether its gravity can be trusted for direction. Nothing given
+        (``assumed``): gravity from the scene's planes where it is trusted, else camera +y,
+        untrusted. Given: kept, with a warning where a trusted scene estimate is far from it."""
+        cfg = self.config.gravity
+        if not cfg.from_scene or (frame.source != "assumed" and not cfg.check_given):
+            return frame, True
+        scene = estimate_scene_gravity(depth, intr, cfg, self.config.depth.min_range_m,
+                                       self.config.depth.max_range_m)
+        trusted = scene is not None and scene.trusted(cfg.max_std_deg)
+        if frame.source != "assumed":
+            if trusted:
+                angle = math.degrees(math.acos(min(1.0, float(scene.gravity @ frame.gravity))))
+                if angle > cfg.disagree_warn_deg:
+                    log.warning("gravity (%s) is %.0f deg from the scene's (std %.1f deg): kept "
+                                "as given; check the sensor's orientation", frame.source, angle,
+                                scene.std_deg)
+            return frame, True
+        if trusted:
+            return ground_frame_from_gravity(scene.gravity, frame.camera_height_m, "scene",
+                                             scene.std_deg), True
+        log.warning("gravity: none given and none the scene's planes can be trusted for; camera "
+                    "+y assumed and no direction reported (give --gravity, --imu or "
+                    "--extrinsics)")
+        return frame, False
 
     def detect_stage(self, work: FrameWork) -> FrameWork:
         """The detector's region of interest, unless one was given (or there is no detector)."""
@@ -382,11 +423,14 @@ class Pipeline:
             return LocalizationResult(False, "the detector found no staircase", None,
                                       self.lines.name, None, Segments.empty(), np.zeros(0, int),
                                       np.zeros(0, bool), timings, work.detection,
-                                      net_ms=work.net_ms)
+                                      net_ms=work.net_ms, frame=work.frame)
         t = time.perf_counter()
         work.segments = merge_segments(work.segments, self.config.lines)
         estimate, reason, kept, parallel, counts = self._geometry(
             work.segments, work.depth, work.intrinsics, work.frame, work.roi)
+        if estimate is not None and not work.gravity_trusted:
+            estimate = dataclasses.replace(estimate, direction="ambiguous",
+                                           direction_from_height=None, direction_from_trend=None)
         if work.brink is not None and estimate is not None and not (
                 estimate.direction == "down" and confirms(
                     work.brink, estimate.first_step_m, estimate.yaw_deg, work.frame,
@@ -400,7 +444,7 @@ class Pipeline:
                                   estimate, work.segments, kept, parallel, timings,
                                   work.detection,
                                   {"diagnostics": {"segments": len(work.segments), **counts}},
-                                  work.net_ms)
+                                  work.net_ms, work.frame)
 
     def _any_valid_depth(self, depth: np.ndarray) -> bool:
         """Whether any depth (metres) is in the configured range: a sparse look first, the

@@ -15,7 +15,7 @@ from stairloc.data.synth.staircase import StairSpec
 
 FIELDS = {"detected", "reason", "roi", "line_backend", "position_m", "first_step_m", "yaw_deg",
           "quaternion_xyzw", "direction", "height_m", "rise_m", "run_m", "width_m", "n_steps",
-          "std", "n_segments", "timings_ms"}
+          "std", "gravity_camera", "gravity_source", "n_segments", "timings_ms"}
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,11 @@ def test_localize_end_to_end(frame_files, tmp_path):
     assert rec["n_steps"] == 6 and abs(rec["height_m"] - 0.17) < 0.01
     assert set(rec["timings_ms"]) == {"pre", "detector", "lines", "geometry", "total"}
     assert set(rec["std"]) == {"position_m", "first_step_m", "yaw_deg", "height_m", "rise_m",
-                               "run_m", "width_m"}
+                               "run_m", "width_m", "gravity_deg"}
+    # No gravity given: the scene's planes give it, within a degree of the render's.
+    assert rec["gravity_source"] == "scene" and 0 < rec["std"]["gravity_deg"] <= 3.0
+    g = np.asarray(f.gravity_camera) / np.linalg.norm(f.gravity_camera)
+    assert np.degrees(np.arccos(np.clip(np.dot(rec["gravity_camera"], g), -1, 1))) < 1.0
     assert rec["n_segments"]["kept"] >= 5      # LSD may miss one of the six nosings
     img = cv2.imread(str(vis))
     assert img.shape == (480, 640, 3)

@@ -62,10 +62,14 @@ class GroundFrame:
 
     ``R`` has the axes of G as its columns, in camera coordinates: p_G = R.T @ p_camera.
     ``camera_height_m`` is the height of the camera centre above the floor under it, or None.
+    ``source`` says where gravity came from (:data:`GRAVITY_SOURCES`); ``std_deg`` is its
+    1-sigma angle in degrees where known (a scene estimate), else None.
     """
 
     R: np.ndarray
     camera_height_m: float | None = None
+    source: str = "given"
+    std_deg: float | None = None
 
     @property
     def gravity(self) -> np.ndarray:
@@ -87,9 +91,19 @@ class GroundFrame:
         return self.camera_height_m - self.to_ground(points_cam)[:, 1]
 
 
+#: Where a frame's gravity came from: a vector given by the user (``--gravity``), an IMU or
+#: SLAM orientation, the robot's extrinsics, a sequence's camera pose, the scene's planes
+#: (:mod:`stairloc.inference.geometry.scene_gravity`), or nowhere (camera +y assumed).
+GRAVITY_SOURCES = ("given", "imu", "extrinsics", "pose", "scene", "assumed")
+
+
 def ground_frame_from_gravity(gravity_cam: np.ndarray = (0.0, 1.0, 0.0),
-                              camera_height_m: float | None = None) -> GroundFrame:
-    """G from the gravity direction (any length, pointing down) in the camera frame."""
+                              camera_height_m: float | None = None, source: str = "given",
+                              std_deg: float | None = None) -> GroundFrame:
+    """G from the gravity direction (any length, pointing down) in the camera frame; ``source``
+    and ``std_deg`` as in :class:`GroundFrame`."""
+    if source not in GRAVITY_SOURCES:
+        raise ValueError(f"gravity source {source!r}: expected one of {GRAVITY_SOURCES}")
     g = _unit(gravity_cam, "gravity")
     x = np.array([1.0, 0.0, 0.0]) - g[0] * g
     if np.linalg.norm(x) < 1e-6:  # camera x vertical (rolled 90 deg): use camera z instead
@@ -101,14 +115,21 @@ def ground_frame_from_gravity(gravity_cam: np.ndarray = (0.0, 1.0, 0.0),
     if camera_height_m is not None and not (np.isfinite(camera_height_m) and camera_height_m > 0):
         raise InputError(f"camera height: expected a positive number of metres, "
                          f"got {camera_height_m}")
-    return GroundFrame(np.column_stack((x, g, z)), camera_height_m)
+    return GroundFrame(np.column_stack((x, g, z)), camera_height_m, source, std_deg)
+
+
+def assumed_ground_frame(camera_height_m: float | None = None) -> GroundFrame:
+    """G when nothing gives gravity: camera +y, marked ``assumed`` so that the pipeline looks
+    for gravity in the scene (and reports no direction where it finds none it can trust)."""
+    return ground_frame_from_gravity((0.0, 1.0, 0.0), camera_height_m, "assumed")
 
 
 def ground_frame_from_imu(world_q_camera_xyzw: np.ndarray,
                           camera_height_m: float | None = None) -> GroundFrame:
     """G from an IMU/SLAM orientation: world_R_camera as a quaternion, world z pointing up."""
     R_wc = quaternion_to_matrix(world_q_camera_xyzw)
-    return ground_frame_from_gravity(R_wc.T @ np.array([0.0, 0.0, -1.0]), camera_height_m)
+    return ground_frame_from_gravity(R_wc.T @ np.array([0.0, 0.0, -1.0]), camera_height_m,
+                                     "imu")
 
 
 def ground_frame_from_extrinsics(base_T_camera: np.ndarray,
@@ -128,4 +149,4 @@ def ground_frame_from_extrinsics(base_T_camera: np.ndarray,
     if height <= 0:
         raise InputError(f"extrinsics: the camera is {height:.3f} m above the floor; "
                          "expected a positive height (is the base frame z up?)")
-    return ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), height)
+    return ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), height, "extrinsics")
