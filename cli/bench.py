@@ -1,11 +1,11 @@
-"""``stairloc bench localization | latency | synth``: each prints a table and writes JSON; the
-measuring is in :mod:`stairloc.benchmarks`, this module only reads the flags."""
+"""``stairloc bench localization | latency | real | synth``: each prints a table and writes
+JSON; the measuring is in :mod:`stairloc.benchmarks`, this module only reads the flags."""
 
 from __future__ import annotations
 
 import argparse
 
-from stairloc.cli.args import add_bundle_args, positive, precision_list
+from stairloc.cli.args import add_bundle_args, pipeline_from_args, positive, precision_list
 from stairloc.inference.common.errors import InputError
 
 
@@ -49,6 +49,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_latency)
+
+    q = bench.add_parser("real", help="real RGB-D frames of a folder, scored against their "
+                                      "truth and gravity files where present")
+    q.add_argument("--data", required=True, metavar="DIR",
+                   help="NNNN_rgb.png, NNNN_depth.png, intrinsics.yaml; optional "
+                        "NNNN_gravity.txt, truth.json")
+    q.add_argument("--detector", default=None, metavar="DET.onnx")
+    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    add_bundle_args(q)
+    q.add_argument("--config", default=None, help="pipeline YAML")
+    q.add_argument("--threads", type=int, default=None)
+    q.add_argument("--depth-scale", type=float, default=0.001,
+                   help="metres per depth unit (default 0.001: millimetres)")
+    q.add_argument("--camera-height", type=float, default=None, metavar="H",
+                   help="camera height above the floor, metres (all frames)")
+    q.add_argument("--gravity-from-files", action="store_true",
+                   help="give each frame its NNNN_gravity.txt (default: none, gravity from the "
+                        "scene, its error against the file reported)")
+    q.add_argument("--json", default=None, metavar="OUT.json",
+                   help="write the record here (and OUT.md beside it)")
+    q.set_defaults(func=cmd_bench_real)
 
     q = bench.add_parser("synth", help="renderer speed (frames/s at the configs' size)")
     q.add_argument("--configs", default="indoor,outdoor", metavar="NAME,...")
@@ -99,6 +120,20 @@ def cmd_bench_latency(args: argparse.Namespace) -> int:
         precision_list(args.precision) if args.precision else None)
     _, table = bench_latency(make, precisions, threads, args.frames, args.seed,
                              json_out=args.json, repeat=args.repeat, spin=not args.no_spin)
+    print(table)
+    return 0
+
+
+def cmd_bench_real(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.real import bench_real
+
+    if not args.depth_scale > 0:
+        raise InputError(f"--depth-scale: expected a positive number, got {args.depth_scale}")
+    if args.camera_height is not None and not args.camera_height > 0:
+        raise InputError(f"--camera-height: expected a positive number of metres, got "
+                         f"{args.camera_height}")
+    _, table = bench_real(pipeline_from_args(args), args.data, args.gravity_from_files,
+                          args.depth_scale, args.camera_height, args.json)
     print(table)
     return 0
 
