@@ -172,9 +172,12 @@ class FrameWork:
     rgb: np.ndarray
     depth: np.ndarray
     intrinsics: Intrinsics
+    #: Gravity and camera height: as given (or ``assumed``) until :meth:`Pipeline.resolve_gravity`
+    #: has looked at the scene, then the one the geometry uses.
     frame: GroundFrame
     roi: tuple[int, int, int, int] | None
     roi_given: bool
+    gravity_resolved: bool = False
     #: False where gravity is only camera +y assumed: no direction is reported from it.
     gravity_trusted: bool = True
     detection: dict[str, Any] | None = None
@@ -316,11 +319,20 @@ class Pipeline:
             raise InputError("depth: no pixel has a valid depth in "
                              f"[{self.config.depth.min_range_m}, {self.config.depth.max_range_m}]"
                              " m (check --depth-scale and that depth is aligned to colour)")
-        frame, trusted = self._gravity(depth, intrinsics, frame or assumed_ground_frame())
-        work = FrameWork(rgb, depth, intrinsics, frame, roi,
-                         roi is not None or self.detector is None, gravity_trusted=trusted)
+        work = FrameWork(rgb, depth, intrinsics, frame or assumed_ground_frame(), roi,
+                         roi is not None or self.detector is None)
         work.timings["pre"] = (time.perf_counter() - t_start) * 1e3
         return work
+
+    def resolve_gravity(self, work: FrameWork) -> None:
+        """Settle the frame's gravity (:meth:`_gravity`), once. It runs where it is first needed:
+        in the detector stage when the brink proposal needs it, else at the start of the
+        geometry stage. (In a stream the detector's thread mostly waits on onnxruntime; numpy
+        work there competes with the geometry thread for the GIL and took 6x as long.)"""
+        if not work.gravity_resolved:
+            work.frame, work.gravity_trusted = self._gravity(work.depth, work.intrinsics,
+                                                             work.frame)
+            work.gravity_resolved = True
 
     def _gravity(self, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame
                  ) -> tuple[GroundFrame, bool]:
@@ -356,6 +368,7 @@ class Pipeline:
             work.roi, work.detection = self._detect_roi(work.rgb)
             cfg = self.config.brink
             if work.roi is None and cfg.enabled:
+                self.resolve_gravity(work)
                 work.brink = propose_brink_roi(work.depth, work.intrinsics, work.frame, cfg,
                                                self.config.depth.min_range_m,
                                                self.config.depth.max_range_m)
@@ -418,13 +431,16 @@ class Pipeline:
         frame's result."""
         self._lines_output(work)
         timings = work.timings
+        t = time.perf_counter()
+        self.resolve_gravity(work)
+        timings["geometry"] = (time.perf_counter() - t) * 1e3
         if not work.roi_given and work.roi is None:
             timings["total"] = _stage_sum(timings)
             return LocalizationResult(False, "the detector found no staircase", None,
                                       self.lines.name, None, Segments.empty(), np.zeros(0, int),
                                       np.zeros(0, bool), timings, work.detection,
                                       net_ms=work.net_ms, frame=work.frame)
-        t = time.perf_counter()
+        t = time.perf_counter() - timings["geometry"] / 1e3  # the gravity's time included
         work.segments = merge_segments(work.segments, self.config.lines)
         estimate, reason, kept, parallel, counts = self._geometry(
             work.segments, work.depth, work.intrinsics, work.frame, work.roi)

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from stairloc.inference.geometry.camera import Intrinsics
@@ -41,9 +42,11 @@ from stairloc.inference.geometry.depth import valid_depth_mask
 
 #: Hypotheses at least this far from the best count as a different answer (degrees).
 _RIVAL_SEPARATION_DEG = 20.0
-#: Depth is sampled down to at least this many columns (a patch is then 8 samples a side at the
+#: Depth is sampled down to at most this many columns (a patch is then 8 samples a side at the
 #: default patch_fraction): the planes' normals need no more, and it keeps the estimate cheap.
 _SAMPLED_WIDTH = 320
+#: Patch normals tried as "up" (evenly spread over the image when there are more).
+_MAX_HYPOTHESES = 64
 #: Vertical support counts half: the band of normals perpendicular to a hypothesis covers far
 #: more of the sphere than the cap around it, so it also collects noisy normals of any plane.
 _VERTICAL_WEIGHT = 0.5
@@ -121,7 +124,7 @@ def patch_planes(depth: np.ndarray, intr: Intrinsics, patch_px: int, min_fill: f
         return np.zeros((0, 3)), np.zeros(0)
     z = np.asarray(sampled[:h * patch_px, :w * patch_px], dtype=np.float64)
     valid = valid_depth_mask(z, min_range_m, max_range_m)
-    inv = np.where(valid, 1.0 / np.where(valid, z, 1.0), 0.0)
+    inv = np.divide(1.0, z, out=np.zeros_like(z), where=valid)
     # Pixel coordinates within each patch (a well-conditioned fit); the patches' origins apart.
     local = np.arange(patch_px, dtype=np.float64) * step
     one = valid.astype(np.float64)
@@ -130,27 +133,30 @@ def patch_planes(depth: np.ndarray, intr: Intrinsics, patch_px: int, min_fill: f
     side = patch_px * step
     u0 = np.tile(np.arange(w) * side, h).astype(np.float64)
     v0 = np.repeat(np.arange(h) * side, w).astype(np.float64)
-
-    def per_patch(a: np.ndarray) -> np.ndarray:
-        return a.reshape(h, patch_px, w, patch_px).sum(axis=(1, 3)).reshape(-1)
-
-    count = per_patch(one)
+    # Per-patch sums by OpenCV's area resize (at an integer ratio, each block's mean): several
+    # times faster than numpy's reshape-and-sum.
+    sums = np.column_stack([
+        cv2.resize(np.multiply(a, b), (w, h), interpolation=cv2.INTER_AREA).reshape(-1)
+        for a, b in ((one, one), (u, one), (v, one), (u, u), (u, v), (v, v), (u, inv),
+                     (v, inv), (inv, one), (inv, inv))]) * float(patch_px * patch_px)
+    count = sums[:, 0]
     full = count >= min_fill * patch_px * patch_px
     if not full.any():
         return np.zeros((0, 3)), np.zeros(0)
-    basis = (u, v, one)
-    normal_eq = np.empty((int(full.sum()), 3, 3))
-    for i in range(3):
-        for j in range(i, 3):
-            normal_eq[:, i, j] = normal_eq[:, j, i] = per_patch(basis[i] * basis[j])[full]
-    rhs = np.column_stack([per_patch(b * inv)[full] for b in basis])
-    scale = normal_eq[:, 0, 0] * normal_eq[:, 1, 1] * normal_eq[:, 2, 2]
-    solvable = np.linalg.det(normal_eq) > 1e-6 * scale
-    coef = np.zeros_like(rhs)
-    coef[solvable] = np.linalg.solve(normal_eq[solvable], rhs[solvable][..., None])[..., 0]
-    n_pts, mean_inv = count[full], rhs[:, 2] / count[full]
+    n1, su, sv, suu, suv, svv, suw, svw, sw, sww = sums[full].T
+    # The normal equations of 1/z = A u + B v + C per patch, solved in closed form.
+    rhs = np.column_stack((suw, svw, sw))
+    adj = np.stack((svv * n1 - sv * sv, sv * su - suv * n1, suv * sv - svv * su,
+                    suu * n1 - su * su, suv * su - suu * sv, suu * svv - suv * suv), axis=1)
+    det = suu * adj[:, 0] + suv * adj[:, 1] + su * adj[:, 2]
+    solvable = det > 1e-6 * suu * svv * n1
+    safe = np.where(solvable, det, 1.0)
+    coef = np.column_stack((adj[:, 0] * suw + adj[:, 1] * svw + adj[:, 2] * sw,
+                            adj[:, 1] * suw + adj[:, 3] * svw + adj[:, 4] * sw,
+                            adj[:, 2] * suw + adj[:, 4] * svw + adj[:, 5] * sw)) / safe[:, None]
+    n_pts, mean_inv = n1, sw / n1
     # RMS residual from the sums: sum r^2 = sum w^2 - coef . rhs (least squares identity).
-    sq = per_patch(inv * inv)[full] - np.sum(coef * rhs, axis=1)
+    sq = sww - np.sum(coef * rhs, axis=1)
     flat = solvable & (np.sqrt(np.maximum(sq, 0.0) / n_pts) <= max_residual * mean_inv)
     A, B = coef[:, 0], coef[:, 1]
     C = coef[:, 2] - A * u0[full] - B * v0[full]
@@ -178,14 +184,16 @@ def _modes(hypotheses: np.ndarray, horizontal: np.ndarray, separation_deg: float
     each at least ``separation_deg`` from those taken before, down to ``min_share`` of the best.
     (Scoring every hypothesis by vertical support too would favour any direction lying in a
     large plane: all of the floor is vertical to it.)"""
-    order = np.argsort(-horizontal, kind="stable")
+    remaining = horizontal.astype(np.float64)
+    floor = min_share * float(remaining.max())
     cos_sep = np.cos(np.radians(separation_deg))
     taken: list[int] = []
-    for i in order:
-        if horizontal[i] < min_share * horizontal[order[0]] or len(taken) == max_modes:
+    while len(taken) < max_modes:
+        i = int(np.argmax(remaining))
+        if remaining[i] < floor or remaining[i] < 0:
             break
-        if all(hypotheses[i] @ hypotheses[j] < cos_sep for j in taken):
-            taken.append(int(i))
+        taken.append(i)
+        remaining[hypotheses @ hypotheses[i] >= cos_sep] = -1.0  # suppress its neighbours
     return np.asarray(taken, dtype=int)
 
 
@@ -212,16 +220,16 @@ def estimate_scene_gravity(depth: np.ndarray, intr: Intrinsics, cfg: SceneGravit
                            ) -> SceneGravity | None:
     """Gravity (down, unit, camera frame) from the depth image's planes; None where no patch is
     flat or none faces up within the prior cone. See the module docstring."""
-    step = max(1, depth.shape[1] // _SAMPLED_WIDTH)
+    step = max(1, -(-depth.shape[1] // _SAMPLED_WIDTH))  # ceil: at most _SAMPLED_WIDTH columns
     patch = max(4, round(cfg.patch_fraction * depth.shape[1] / step))
     normals, weights = patch_planes(depth, intr, patch, cfg.min_fill, cfg.max_residual,
                                     min_range_m, max_range_m, step)
     candidates = normals[-normals[:, 1] > np.cos(np.radians(cfg.prior_cone_deg))]
     if len(candidates) == 0:
         return None
-    if len(candidates) > 400:  # enough hypotheses: a plane has many patches
-        step = len(candidates) / 400
-        candidates = candidates[(np.arange(400) * step).astype(int)]
+    if len(candidates) > _MAX_HYPOTHESES:  # enough: a plane has many patches
+        pick = np.arange(_MAX_HYPOTHESES) * (len(candidates) / _MAX_HYPOTHESES)
+        candidates = candidates[pick.astype(int)]
     horizontal, _ = _support(candidates, normals, weights, cfg.inlier_deg)
     modes = _modes(candidates, horizontal, _RIVAL_SEPARATION_DEG)
     refined = np.array([_refine(candidates[m], normals, weights, cfg.inlier_deg)[0]
