@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import argparse
 import logging
-import platform
 import time
 from pathlib import Path
 
 import torch
 
+from stairloc.benchmarks.machine import machine_record
 from stairloc.inference.common.atomic import write_json_atomic
 
 
@@ -49,8 +49,7 @@ def run(data: str, weights: str, img: int, epochs: int, batch: int, out: Path, w
                      "train_seconds": sum(h["train_seconds"] for h in history),
                      "wall_seconds_this_call": wall, "history": history})
     return {"data": data, "img": img, "batch": batch, "epochs": epochs, "runs": runs,
-            "machine": {"cpu": platform.processor() or platform.machine(),
-                        "threads": torch.get_num_threads(),
+            "machine": {**machine_record(), "threads": torch.get_num_threads(),
                         "cuda": torch.cuda.is_available(), "torch": torch.__version__}}
 
 

@@ -18,7 +18,6 @@ and the range over the N.
 from __future__ import annotations
 
 import os
-import platform
 import time
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from stairloc import __version__
+from stairloc.benchmarks.machine import machine_line, machine_record
 from stairloc.inference.common.atomic import write_json_atomic
 
 
@@ -158,19 +158,11 @@ def bench_latency(make_pipeline, precisions: list[str], threads: list[int], fram
                              "detector": pipeline.detector is not None, **r,
                              "fps_runs": [t["fps"] for t in tries[mode]]})
     record = {"runs": runs, "frames": frames, "repeat": repeat, "size": [640, 480],
-              "machine": {"cpu": platform.processor() or platform.machine(),
-                          "cores": os.cpu_count(), "python": platform.python_version(),
-                          "onnxruntime": _ort_version(), "stairloc": __version__}}
-    table = format_table(runs)
+              "machine": machine_record(), "stairloc": __version__}
+    table = machine_line(record["machine"]) + "\n\n" + format_table(runs)
     if json_out:
         write_json_atomic(json_out, record)
     return record, table
-
-
-def _ort_version() -> str:
-    import onnxruntime
-
-    return onnxruntime.__version__
 
 
 def format_table(runs: list[dict]) -> str:

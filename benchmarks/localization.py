@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import itertools
 import logging
-import platform
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -25,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from stairloc import __version__
+from stairloc.benchmarks.machine import machine_record
 from stairloc.data.synth.render import Frame, render_scene
 from stairloc.data.synth.scene import SynthConfig, load_synth_config, sample_scene
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
@@ -251,18 +251,11 @@ def run_benchmark(variants: list[Variant], spec: BenchSpec,
         for k, v in enumerate(variants):
             fp[k] += score_frame(v.pipeline, frame, False).reported
     wall = time.perf_counter() - t0
-    machine = {"python": platform.python_version(),
-               "cpu": platform.processor() or platform.machine(), "cores": _cores()}
+    machine = machine_record()
     return [{"label": v.label, "configs": configs[k], "overall": overall(every[k]),
              "no_stair_frames": n_free, "false_positive_rate": fp[k] / n_free if n_free else None,
              "gt_roi": spec.gt_roi, "models": v.models, "wall_s": wall, "machine": machine,
              "version": __version__} for k, v in enumerate(variants)]
-
-
-def _cores() -> int:
-    import os
-
-    return os.cpu_count() or 1
 
 
 def _fmt(v: float | None, scale: float = 1.0, digits: int = 1) -> str:

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import math
-import platform
 import re
 import time
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from stairloc import __version__
+from stairloc.benchmarks.machine import machine_record
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.frames import parse_vector, read_depth, read_intrinsics, read_rgb
@@ -228,8 +228,7 @@ def bench_real(pipeline: Pipeline, folder: str | Path, use_gravity: bool = False
     record = {"data": str(folder), "gravity_given": use_gravity, "rows": rows,
               "summary": summarize(rows), "flights": flight_spreads(rows),
               "models": pipeline.models_record(),
-              "machine": {"cpu": platform.processor() or platform.machine(),
-                          "python": platform.python_version()},
+              "machine": machine_record(),
               "version": __version__}
     table = format_table(record)
     if json_out:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import platform
 import time
 from pathlib import Path
 from typing import Any
@@ -11,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from stairloc import __version__
+from stairloc.benchmarks.machine import machine_record
 from stairloc.data.synth.render import render_scene
 from stairloc.data.synth.scene import load_synth_config, sample_scene
 from stairloc.inference.common.atomic import write_json_atomic
@@ -42,8 +42,7 @@ def bench_render(configs: tuple[str, ...], frames: int, seed: int = 0,
                      "fps": float(1.0 / np.mean(total))})
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     record = {"runs": runs, "cores_allowed": affinity, "version": __version__,
-              "machine": {"python": platform.python_version(),
-                          "cpu": platform.processor() or platform.machine()}}
+              "machine": machine_record()}
     lines = ["| config | size | frames | draw ms | render ms | ms/frame | p90 ms | frames/s |",
              "|---|---|---|---|---|---|---|---|"]
     for r in runs:
