@@ -19,6 +19,21 @@ def shared_path(*parts: str) -> Path:
     return path
 
 
+#: Parity with a reference implementation: within this fraction of the output's own range. An
+#: absolute bound breaks on CPUs whose kernels sum in another order (AVX2 vs AVX-512: 3e-3 on
+#: M-LSD maps reaching 113), while a 0.1% change of any one weight tensor moves every tested
+#: output by more than 7e-4 of its range (tests check that the bound still catches that).
+REFERENCE_RTOL = 1e-4
+
+
+def reference_error(out, ref) -> float:
+    """Largest deviation of ``out`` from ``ref`` as a fraction of ``max |ref|``."""
+    import numpy as np
+
+    ref = np.asarray(ref, dtype=np.float64)
+    return float(np.abs(np.asarray(out, dtype=np.float64) - ref).max() / np.abs(ref).max())
+
+
 @pytest.fixture(scope="session")
 def mlsd_weights() -> Path:
     return shared_path("weights", "mlsd_tiny_512_fp32.pth")

@@ -71,6 +71,34 @@ def test_localize_end_to_end(frame_files, tmp_path):
     assert "NaN" not in out.read_text()
 
 
+def _default_bundle_precisions() -> list[str]:
+    from stairloc.benchmarks.latency import bundle_precisions
+    from stairloc.inference.bundle import default_bundle
+
+    bundle = default_bundle()
+    if bundle is None:
+        pytest.skip("this checkout has no default bundle (make models)")
+    return bundle_precisions(bundle)
+
+
+def test_the_default_detector_finds_the_test_frame_with_a_margin_at_every_precision(
+        frame_files, tmp_path):
+    """Not a bare detection: a score that sits just above the threshold passes on one CPU and
+    fails on another (int8 kernels differ between AVX2 and AVX-512 VNNI)."""
+    from stairloc.inference.config import load_config
+
+    folder, _ = frame_files
+    threshold = load_config().detector.conf_threshold
+    for precision in _default_bundle_precisions():
+        out = tmp_path / f"{precision}.json"
+        assert main(["localize", "--rgb", str(folder / "rgb.png"), "--depth",
+                     str(folder / "depth.png"), "--intrinsics", str(folder / "cam.yaml"),
+                     "--precision", precision, "--json", str(out)]) == 0
+        rec = json.loads(out.read_text())
+        assert rec["detected"] and rec["models"]["precision"] == precision
+        assert rec["detection"]["conf"] >= threshold + 0.1, (precision, rec["detection"])
+
+
 def test_localize_with_npy_depth_ros_intrinsics_and_roi(frame_files, tmp_path):
     folder, _ = frame_files
     out = tmp_path / "out.json"

@@ -14,7 +14,7 @@ from stairloc.inference.lines.mlsd import (  # noqa: E402
 )
 from stairloc.training.mlsd import MLSDTiny, load_mlsd_tiny  # noqa: E402
 
-from conftest import shared_path  # noqa: E402
+from conftest import REFERENCE_RTOL, reference_error, shared_path  # noqa: E402
 
 
 def _match(a: np.ndarray, b: np.ndarray) -> float:
@@ -38,7 +38,18 @@ def test_raw_output_matches_the_reference(mlsd_weights, mlsd_reference):
     with torch.no_grad():
         out = model(torch.from_numpy(ref["random_input"])).numpy()
     assert out.shape == (1, 9, 256, 256)
-    assert np.abs(out - ref["random_output"]).max() <= 1e-4
+    assert reference_error(out, ref["random_output"]) <= REFERENCE_RTOL
+
+
+def test_the_reference_bound_catches_a_small_weight_change(mlsd_weights, mlsd_reference):
+    """0.1% on the last layer's weights (the change that moves the output least) fails it."""
+    ref = np.load(mlsd_reference)
+    model = load_mlsd_tiny(mlsd_weights)
+    last = [p for p in model.parameters() if p.dim() == 4][-1]
+    with torch.no_grad():
+        last.mul_(1.001)
+        out = model(torch.from_numpy(ref["random_input"])).numpy()
+    assert reference_error(out, ref["random_output"]) > 5 * REFERENCE_RTOL
 
 
 def _reference_picture(ref):

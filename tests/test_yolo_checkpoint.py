@@ -21,7 +21,7 @@ from stairloc.training.checkpoint import (  # noqa: E402
 )
 from stairloc.training.yolo_model import YoloV5, count_parameters, load_arch  # noqa: E402
 
-from conftest import shared_path  # noqa: E402
+from conftest import REFERENCE_RTOL, reference_error, shared_path  # noqa: E402
 
 
 def test_architecture_sizes_match_the_official_models():
@@ -129,7 +129,23 @@ def test_official_yolov5n_matches_the_reference():
     with torch.no_grad():
         for key in ("bus", "stairs"):
             raw = model(torch.from_numpy(ref[f"{key}_input"])).numpy()
-            assert np.abs(raw - ref[f"{key}_raw_output"]).max() <= 1e-3
+            assert max(_yolo_errors(raw, ref[f"{key}_raw_output"])) <= REFERENCE_RTOL
+
+
+def _yolo_errors(raw, ref) -> tuple[float, float]:
+    """Deviation of the raw output's boxes (pixels) and scores (0-1), each over its own range."""
+    return reference_error(raw[..., :4], ref[..., :4]), reference_error(raw[..., 4:], ref[..., 4:])
+
+
+def test_the_yolo_reference_bound_catches_a_small_weight_change():
+    weights = shared_path("weights", "yolov5n.pt")
+    ref = np.load(shared_path("reference", "yolov5n_coco_ref.npz"))
+    model, _ = load_detector(weights)
+    head = [p for p in model.parameters() if p.dim() == 4][-1]
+    with torch.no_grad():
+        head.mul_(1.001)
+        raw = model(torch.from_numpy(ref["bus_input"])).numpy()
+    assert max(_yolo_errors(raw, ref["bus_raw_output"])) > 5 * REFERENCE_RTOL
 
 
 def test_official_yolov5n_detections_match_the_reference():
