@@ -19,9 +19,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("localize", help="localize a staircase in one RGB-D frame")
     p.add_argument("--rgb", required=True, help="colour image")
     p.add_argument("--depth", required=True,
-                   help="aligned depth: 16-bit PNG (units of --depth-scale) or .npy (metres)")
-    p.add_argument("--intrinsics", required=True, metavar="CAM.yaml",
-                   help="fx fy cx cy width height, or a ROS camera_info YAML")
+                   help="aligned depth: 16-bit PNG (units of --depth-scale), .npy (metres), or a "
+                        "camera-frame point cloud (.pcd, .ply; metres)")
+    p.add_argument("--intrinsics", default=None, metavar="CAM.yaml",
+                   help="fx fy cx cy width height, or a ROS camera_info YAML (optional for an "
+                        "organised point cloud, which gives its own)")
     p.add_argument("--depth-scale", type=float, default=0.001,
                    help="metres per depth unit of a PNG (default 0.001: millimetres)")
     p.add_argument("--roi", default=None, metavar="X0,Y0,X1,Y1",
@@ -51,12 +53,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def cmd_localize(args: argparse.Namespace) -> int:
     from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
-    from stairloc.inference.frames import parse_roi, read_depth, read_intrinsics, read_rgb
+    from stairloc.inference.frames import parse_roi, read_depth_and_intrinsics, read_rgb
     from stairloc.inference.visualize import draw_overlay, encode_png
 
     rgb = read_rgb(args.rgb)
-    depth = read_depth(args.depth, args.depth_scale)
-    intr = read_intrinsics(args.intrinsics)
+    depth, intr = read_depth_and_intrinsics(args.depth, args.intrinsics, args.depth_scale)
     roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi else None
     frame = frame_from_args(args)
     pipeline = pipeline_from_args(args)
@@ -64,7 +65,10 @@ def cmd_localize(args: argparse.Namespace) -> int:
     record = result.to_json()
     record["models"] = pipeline.models_record()
     record["inputs"] = {"rgb": str(args.rgb), "depth": str(args.depth),
-                        "intrinsics": str(args.intrinsics)}
+                        "intrinsics": str(args.intrinsics) if args.intrinsics else None}
+    if not args.intrinsics:  # fitted to the organised cloud's pixel grid
+        record["inputs"]["intrinsics_fitted"] = {k: getattr(intr, k) for k in
+                                                 ("fx", "fy", "cx", "cy", "width", "height")}
     if args.json:
         write_json_atomic(args.json, record)
     if args.vis:

@@ -2,7 +2,8 @@
 
 Depth: a 16-bit PNG in depth units (millimetres by default, ``depth_scale`` metres per unit), or
 a ``.npy`` float array in metres (an integer ``.npy`` is scaled like a PNG). Depth is z-depth
-in the camera frame (OpenCV optical), aligned to the colour image.
+in the camera frame (OpenCV optical), aligned to the colour image. A PCD / PLY point cloud in
+the camera frame is turned into such an image (:func:`read_depth_and_intrinsics`).
 
 Intrinsics YAML, either plain ``{fx, fy, cx, cy, width, height[, dist]}`` or ROS layouts:
 ``camera_calibration``'s ``{image_width, image_height, camera_matrix: {data},
@@ -92,6 +93,22 @@ def read_depth(path: str | Path, depth_scale: float = 0.001) -> np.ndarray:
         depth = raw.astype(np.float32) * np.float32(depth_scale)
     depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
     return depth
+
+
+def read_depth_and_intrinsics(depth_path: str | Path, intrinsics_path: str | Path | None,
+                              depth_scale: float = 0.001) -> tuple[np.ndarray, Intrinsics]:
+    """(depth in metres, intrinsics) of a depth image or a camera-frame point cloud (PCD / PLY,
+    :mod:`stairloc.inference.clouds`). Intrinsics come from ``intrinsics_path``; an organised
+    cloud without one gives its own."""
+    from stairloc.inference.clouds import depth_from_cloud, is_cloud, read_cloud
+
+    intr = read_intrinsics(intrinsics_path) if intrinsics_path is not None else None
+    if is_cloud(depth_path):
+        return depth_from_cloud(read_cloud(depth_path), intr, str(depth_path))
+    if intr is None:
+        raise InputError(f"--intrinsics: required for the depth image {depth_path} (only an "
+                         "organised point cloud carries its own)")
+    return read_depth(depth_path, depth_scale), intr
 
 
 def _load_yaml(path: Path, what: str) -> dict[str, Any]:

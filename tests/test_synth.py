@@ -15,7 +15,7 @@ from stairloc.data.synth.scene import (
     load_synth_config,
     sample_scene,
 )
-from stairloc.data.synth.writers import read_pcd
+from stairloc.inference.clouds import read_cloud
 from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.frames import read_depth, read_intrinsics
 
@@ -101,9 +101,9 @@ def test_writers_round_trip(tmp_path):
     gt = json.loads((tmp_path / "gt" / "000000.json").read_text())
     assert gt["stair"]["first_step_m"] == pytest.approx(frame.truth["stair"]["first_step_m"])
     cam, ground = frame_points(frame)
-    np.testing.assert_allclose(read_pcd(tmp_path / "pcd" / "000000_camera.pcd"), cam,
+    np.testing.assert_allclose(read_cloud(tmp_path / "pcd" / "000000_camera.pcd").points, cam,
                                atol=1e-5)
-    g = read_pcd(tmp_path / "pcd" / "000000_ground.pcd")
+    g = read_cloud(tmp_path / "pcd" / "000000_ground.pcd").points
     np.testing.assert_allclose(g, ground, atol=1e-4)
     floor = g[np.abs(g[:, 2]) < 0.05]
     assert len(floor) > 1000                      # the floor is at z = 0 in the ground cloud

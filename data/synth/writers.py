@@ -25,6 +25,7 @@ import yaml
 
 from stairloc.data.synth.render import Frame
 from stairloc.data.synth.truth import CLASS_NAMES
+from stairloc.inference.clouds import pcd_bytes
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.geometry.camera import unproject
 from stairloc.inference.visualize import encode_png
@@ -34,25 +35,6 @@ def depth_to_png_mm(depth_m: np.ndarray) -> bytes:
     """Float metres -> 16-bit PNG in millimetres (0 stays 0; clipped at 65.535 m)."""
     mm = np.clip(np.round(np.nan_to_num(depth_m) * 1000.0), 0, 65535).astype(np.uint16)
     return encode_png(mm)
-
-
-def pcd_bytes(points: np.ndarray) -> bytes:
-    """A binary PCD v0.7 file of float32 x y z points."""
-    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
-    header = ("# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\n"
-              "SIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
-              f"WIDTH {len(pts)}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {len(pts)}\n"
-              "DATA binary\n")
-    return header.encode("ascii") + pts.tobytes()
-
-
-def read_pcd(path: str | Path) -> np.ndarray:
-    """Points (N, 3) of a binary x y z PCD written by :func:`pcd_bytes`."""
-    data = Path(path).read_bytes()
-    end = data.index(b"DATA binary\n") + len(b"DATA binary\n")
-    n = int(next(line.split()[1] for line in data[:end].decode().splitlines()
-                 if line.startswith("POINTS")))
-    return np.frombuffer(data[end:], dtype=np.float32, count=3 * n).reshape(n, 3)
 
 
 def frame_points(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
