@@ -52,13 +52,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
-    from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
+    from stairloc.inference.common.atomic import (
+        check_output_path,
+        write_bytes_atomic,
+        write_json_atomic,
+    )
     from stairloc.inference.frames import parse_roi, read_depth_and_intrinsics, read_rgb
     from stairloc.inference.visualize import draw_overlay, encode_png
 
+    for out in (args.json, args.vis):  # both checked before any work: nothing written half
+        if out:
+            check_output_path(out)
     rgb = read_rgb(args.rgb)
     depth, intr = read_depth_and_intrinsics(args.depth, args.intrinsics, args.depth_scale)
-    roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi else None
+    roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi is not None else None
     frame = frame_from_args(args)
     pipeline = pipeline_from_args(args)
     result = pipeline.localize(rgb, depth, intr, frame=frame, roi=roi)
@@ -102,7 +109,7 @@ def cmd_lines(args: argparse.Namespace) -> int:
     for path in tqdm(image_files(args.source), desc="lines", unit="img",
                      disable=not sys.stderr.isatty()):
         rgb = read_rgb(path)
-        roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi else None
+        roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi is not None else None
         seg = detect_in_roi(detector, rgb, roi)
         images.append({"file": path.name, "width": rgb.shape[1], "height": rgb.shape[0],
                        "roi": list(roi) if roi else None,

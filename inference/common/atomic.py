@@ -1,28 +1,86 @@
-"""Atomic file writes: a reader sees the old file or the whole new one, never half of it."""
+"""Atomic file writes: a reader sees the old file or the whole new one, never half of it; and
+what stands at the path is never replaced by something of another kind.
+
+- A regular file (or a new path) is written to a temporary file beside it, then renamed over it.
+- A symbolic link is followed: the file it points to is written the same way, the link stays.
+- A character device or a FIFO (``/dev/null``, ``/dev/stdout`` in a pipe) is written through;
+  renaming over it would put a regular file in its place (as root, in ``/dev``).
+- A folder, a block device or a socket is refused with an :class:`~.errors.InputError`, and so
+  is a path below a file.
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
 
+from stairloc.inference.common.errors import InputError
+
+
+def _target(path: Path) -> tuple[Path, os.stat_result | None]:
+    """Where the bytes go (symlinks followed) and what stands there now (None: nothing)."""
+    real = Path(os.path.realpath(path)) if path.is_symlink() else path
+    try:
+        return real, os.stat(real)
+    except FileNotFoundError:
+        return real, None
+    except NotADirectoryError:
+        raise InputError(f"{path}: a parent of it is a file, not a folder") from None
+
+
+def _refuse(path: Path, st: os.stat_result | None) -> None:
+    if st is not None and not (stat.S_ISREG(st.st_mode) or stat.S_ISCHR(st.st_mode)
+                               or stat.S_ISFIFO(st.st_mode)):
+        kind = ("a folder" if stat.S_ISDIR(st.st_mode) else
+                "a block device" if stat.S_ISBLK(st.st_mode) else "not a regular file")
+        raise InputError(f"{path}: is {kind}; expected a file path to write")
+
+
+def check_output_path(path: str | Path) -> Path:
+    """``path`` if :func:`write_bytes_atomic` can write there, else its InputError now: a
+    command checks every output before its work, so that none is written half."""
+    path = Path(path)
+    target, st = _target(path)
+    _refuse(path, st)
+    parent = target.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{path}: a parent of it is a file, not a folder")
+    return path
+
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to a temporary file beside ``path``, then rename it over ``path``."""
+    """Write ``data`` to ``path`` atomically (see the module docstring); returns ``path``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    target, st = _target(path)
+    _refuse(path, st)
+    if st is not None and not stat.S_ISREG(st.st_mode):
+        with open(target, "wb") as fh:  # a device or pipe: written through, kept as it is
+            fh.write(data)
+        return path
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise InputError(f"{path}: a parent of it is a file, not a folder") from None
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+        if st is not None:
+            mode = stat.S_IMODE(st.st_mode)  # an existing file keeps its permissions
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(tmp, mode)
+        os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
