@@ -91,6 +91,8 @@ def pipeline_from_args(args: argparse.Namespace, detector: bool = True):
     has no --detector."""
     from stairloc.inference.pipeline import Pipeline
 
+    if args.threads is not None and args.threads <= 0:
+        raise InputError(f"--threads: expected a positive number of threads, got {args.threads}")
     bundle, det = getattr(args, "bundle", None), getattr(args, "detector", None)
     if bundle and det and detector:
         raise InputError("--bundle and --detector both give a detector: give one")

@@ -29,6 +29,9 @@ from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import quaternion_to_matrix
 
+#: The largest image side (pixels) intrinsics may give.
+MAX_IMAGE_SIDE = 20000
+
 #: Image files the commands read from folders.
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 
@@ -70,7 +73,7 @@ def read_depth(path: str | Path, depth_scale: float = 0.001) -> np.ndarray:
     if path.suffix.lower() == ".npy":
         try:
             arr = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, EOFError) as exc:
             raise InputError(f"{path}: cannot be read as a .npy array ({exc})") from None
         if arr.ndim == 3 and arr.shape[2] == 1:
             arr = arr[:, :, 0]
@@ -147,21 +150,35 @@ def intrinsics_from_dict(data: dict[str, Any], source: str = "intrinsics") -> In
         raise InputError(f"{path}: missing field {exc.args[0]} (expected fx fy cx cy width "
                          "height, or a ROS camera_info layout)") from None
     dist_vals = _numbers(path, "distortion", dist or [])
-    fx, fy, cx, cy = (float(v) for v in (k[0], k[4], k[2], k[5]))
+    values = {}
+    for name, v in (("fx", k[0]), ("fy", k[4]), ("cx", k[2]), ("cy", k[5])):
+        try:
+            values[name] = float(v)
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: field {name}: expected a number, got {v!r}") from None
+    fx, fy, cx, cy = values["fx"], values["fy"], values["cx"], values["cy"]
+    try:
+        w, h = int(width), int(height)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{path}: width and height must be whole numbers of pixels, got "
+                         f"{width!r} x {height!r}") from None
+    if not (0 < w <= MAX_IMAGE_SIDE and 0 < h <= MAX_IMAGE_SIDE) or w != float(width) \
+            or h != float(height):
+        raise InputError(f"{path}: width and height must be whole numbers of pixels in "
+                         f"1..{MAX_IMAGE_SIDE}, got {width} x {height}")
+    side = max(w, h)
     for name, v in (("fx", fx), ("fy", fy)):
+        # 0.05 x the image side is a 170-degree field of view, 100 x a 0.6-degree one.
         if not (math.isfinite(v) and v > 0):
             raise InputError(f"{path}: field {name}: expected a positive focal length in "
                              f"pixels, got {v}")
-    for name, v in (("cx", cx), ("cy", cy)):
-        if not math.isfinite(v):
-            raise InputError(f"{path}: field {name}: expected a finite number, got {v}")
-    try:
-        w, h = int(width), int(height)
-    except (TypeError, ValueError):
-        raise InputError(f"{path}: width and height must be whole numbers of pixels") from None
-    if w <= 0 or h <= 0 or w != float(width) or h != float(height):
-        raise InputError(f"{path}: width and height must be positive whole numbers, got "
-                         f"{width} x {height}")
+        if not 0.05 * side <= v <= 100 * side:
+            raise InputError(f"{path}: field {name}: {v:g} px is no focal length of a "
+                             f"{w}x{h} camera (expected {0.05 * side:g} to {100 * side:g})")
+    for name, v, size in (("cx", cx, w), ("cy", cy, h)):
+        if not (math.isfinite(v) and -size <= v <= 2 * size):
+            raise InputError(f"{path}: field {name}: expected a principal point near the "
+                             f"{w}x{h} image (-{size} to {2 * size}), got {v:g}")
     if not all(math.isfinite(v) for v in dist_vals) or len(dist_vals) not in (0, 4, 5, 8, 12, 14):
         raise InputError(f"{path}: field distortion: expected 4, 5, 8, 12 or 14 finite OpenCV "
                          f"coefficients, found {len(dist_vals)}")
@@ -220,7 +237,7 @@ def parse_roi(text: str, width: int, height: int) -> tuple[int, int, int, int]:
     """'x0,y0,x1,y1' (pixels, x1 and y1 exclusive) -> a tuple inside a width x height image."""
     try:
         x0, y0, x1, y1 = (int(round(float(v))) for v in text.split(","))
-    except ValueError:
+    except (ValueError, OverflowError):
         raise InputError(f"--roi: expected x0,y0,x1,y1 in pixels, got {text!r}") from None
     return check_roi((x0, y0, x1, y1), width, height)
 

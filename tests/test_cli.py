@@ -1,5 +1,6 @@
 """``stairloc localize`` and ``stairloc lines`` end to end, and their answers to bad input."""
 
+import functools
 import json
 import subprocess
 import sys
@@ -135,6 +136,21 @@ def test_lines_command_writes_every_segment(frame_files, tmp_path):
     assert len(rgb["segments_xyxy"]) == len(rgb["scores"]) > 5
 
 
+_CAMERA = "fy: 382\ncy: 240\nheight: 480\n"
+BAD_INTRINSICS = {
+    "FXABC": "fx: abc\ncx: 320\nwidth: 640\n" + _CAMERA,
+    "FXNULL": "fx: null\ncx: 320\nwidth: 640\n" + _CAMERA,
+    "FXLIST": "fx: [1, 2]\ncx: 320\nwidth: 640\n" + _CAMERA,
+    "WINF": "fx: 382\ncx: 320\nwidth: .inf\n" + _CAMERA,
+    "TINYF": "fx: 1e-300\ncx: 320\nwidth: 640\n" + _CAMERA,
+    "HUGECX": "fx: 382\ncx: 1e300\nwidth: 640\n" + _CAMERA,
+}
+
+
+def _write_yaml(path, text):
+    path.with_suffix(".yaml").write_text(text)
+
+
 def _bad(args, folder):
     base = {"--rgb": str(folder / "rgb.png"), "--depth": str(folder / "depth.png"),
             "--intrinsics": str(folder / "cam.yaml")}
@@ -156,8 +172,19 @@ def _bad(args, folder):
     ({"--roi": "a,b"}, "--roi: expected x0,y0,x1,y1"),
     ({"--lines": "NOTONNX"}, "cannot be loaded as an M-LSD ONNX model"),
     ({"--gravity": "0,0,0"}, "gravity: expected a finite, non-zero 3-vector"),
-    ({"--imu": "0,0,0,0"}, "quaternion (x y z w): expected a finite, non-zero 4-vector"),
+    ({"--imu": "0,0,0,0"}, "expected a unit quaternion x,y,z,w, got [0.0, 0.0, 0.0, 0.0]"),
     ({"--depth-scale": "-1"}, "--depth-scale: expected a positive number"),
+    ({"--intrinsics": "FXABC"}, "field fx: expected a number, got 'abc'"),
+    ({"--intrinsics": "FXNULL"}, "field fx: expected a number, got None"),
+    ({"--intrinsics": "FXLIST"}, "field fx: expected a number, got [1, 2]"),
+    ({"--intrinsics": "WINF"}, "width and height must be whole numbers of pixels"),
+    ({"--intrinsics": "TINYF"}, "field fx: 1e-300 px is no focal length of a 640x480 camera"),
+    ({"--intrinsics": "HUGECX"}, "field cx: expected a principal point near the 640x480"),
+    ({"--roi": "inf,0,100,100"}, "--roi: expected x0,y0,x1,y1"),
+    ({"--roi": ""}, "--roi: expected x0,y0,x1,y1"),
+    ({"--depth": "EMPTYNPY"}, "cannot be read as a .npy array"),
+    ({"--threads": "-1"}, "--threads: expected a positive number"),
+    ({"--imu": "0,0,0,2"}, "expected a unit quaternion x,y,z,w"),
 ])
 def test_bad_input_gives_one_line_and_exit_2(frame_files, tmp_path, change, message):
     folder, _ = frame_files
@@ -173,12 +200,16 @@ def test_bad_input_gives_one_line_and_exit_2(frame_files, tmp_path, change, mess
             "fx: 382\nfy: 382\ncx: 320\ncy: 240\nwidth: 1280\nheight: 720\n"),
         "NOTYAML": lambda p: p.with_suffix(".yaml").write_text("fx: [1, 2\n"),
         "NOTONNX": lambda p: p.with_suffix(".onnx").write_bytes(b"hello"),
+        "EMPTYNPY": lambda p: p.with_suffix(".npy").write_bytes(b""),
+        **{name: functools.partial(_write_yaml, text=text)
+           for name, text in BAD_INTRINSICS.items()},
     }
     for key, value in list(change.items()):
         if value in files:
             target = tmp_path / value.lower()
             files[value](target)
-            suffix = {"--intrinsics": ".yaml", "--lines": ".onnx"}.get(key, ".png")
+            suffix = {"--intrinsics": ".yaml", "--lines": ".onnx"}.get(
+                key, ".npy" if value == "EMPTYNPY" else ".png")
             change[key] = str(target.with_suffix(suffix))
     code, stdout, stderr = _bad(change, folder)
     assert code == 2, (stdout, stderr)

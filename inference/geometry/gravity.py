@@ -126,8 +126,14 @@ def assumed_ground_frame(camera_height_m: float | None = None) -> GroundFrame:
 
 def ground_frame_from_imu(world_q_camera_xyzw: np.ndarray,
                           camera_height_m: float | None = None) -> GroundFrame:
-    """G from an IMU/SLAM orientation: world_R_camera as a quaternion, world z pointing up."""
-    R_wc = quaternion_to_matrix(world_q_camera_xyzw)
+    """G from an IMU/SLAM orientation: world_R_camera as a unit quaternion (x, y, z, w; within
+    1e-3 of unit length, normalised), world z pointing up."""
+    q = np.asarray(world_q_camera_xyzw, dtype=np.float64).reshape(-1)
+    norm = float(np.linalg.norm(q)) if q.size == 4 and np.all(np.isfinite(q)) else 0.0
+    if abs(norm - 1.0) > 1e-3:
+        raise InputError(f"imu quaternion: expected a unit quaternion x,y,z,w, got {q.tolist()} "
+                         f"(length {norm:.4g})")
+    R_wc = quaternion_to_matrix(q)
     return ground_frame_from_gravity(R_wc.T @ np.array([0.0, 0.0, -1.0]), camera_height_m,
                                      "imu")
 
