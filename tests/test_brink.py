@@ -160,3 +160,43 @@ def test_without_a_camera_height_the_floor_is_the_commonest_low_height():
     assert a is not None and b is not None
     assert b.floor_height_m == pytest.approx(-0.7, abs=0.02)
     assert b.roi == a.roi and b.slope == pytest.approx(a.slope)
+
+
+def _floor_ends_by_walking(on_floor, valid, near, drop, max_hole):
+    """The column walk written plainly, one column and one sample at a time (the oracle)."""
+    n_rows, n_cols = on_floor.shape
+    out = np.full(n_cols, -1)
+    for j in range(n_cols):
+        col = on_floor[:, j]
+        if not col[-2:].any():
+            continue
+        i = n_rows - 1
+        while i > 0 and not col[i]:
+            i -= 1
+        while i > 0:
+            nxt = next((k for k in range(i - 1, max(-1, i - 2 - max_hole), -1)
+                        if col[k] or valid[k, j]), None)
+            if nxt is None or not col[nxt]:
+                break
+            i = nxt
+        if i == 0 or not near[i, j]:
+            continue
+        if drop[max(0, i - 2):i, j].all():
+            out[j] = i
+    return out
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 10_000), rows=st.integers(2, 40), cols=st.integers(1, 30),
+       p_valid=st.floats(0.3, 1.0), p_floor=st.floats(0.0, 1.0), max_hole=st.integers(0, 4))
+def test_the_vectorised_floor_walk_matches_the_plain_one(seed, rows, cols, p_valid, p_floor,
+                                                         max_hole):
+    from stairloc.inference.geometry.brink import _floor_ends
+
+    rng = np.random.default_rng(seed)
+    valid = rng.random((rows, cols)) < p_valid
+    on_floor = valid & (rng.random((rows, cols)) < p_floor)
+    near = rng.random((rows, cols)) < 0.8
+    drop = rng.random((rows, cols)) < 0.5
+    np.testing.assert_array_equal(_floor_ends(on_floor, valid, near, drop, max_hole),
+                                  _floor_ends_by_walking(on_floor, valid, near, drop, max_hole))

@@ -122,6 +122,35 @@ def _nearest_line(u: np.ndarray, v: np.ndarray, need: float, tol: float, max_lin
     return a, b, keep
 
 
+def _floor_ends(on_floor: np.ndarray, valid: np.ndarray, near: np.ndarray, drop: np.ndarray,
+                max_hole: int) -> np.ndarray:
+    """Per sampled column (rows top to bottom): the row where the floor run that starts at the
+    robot's feet ends with a drop beyond it, or -1.
+
+    The run starts at the bottom-most floor sample of the last two rows and goes up while the
+    next valid sample is floor, crossing at most ``max_hole`` samples without depth; it must end
+    below the top row, within range (``near``), with the next one or two samples beyond it a
+    ``drop``. All columns walk together, one row at a time."""
+    n_rows, n_cols = on_floor.shape
+    starts = on_floor[-2:].any(axis=0)
+    start = np.where(on_floor[-1], n_rows - 1, n_rows - 2)
+    end = np.where(starts, start, 0)          # the current top of each column's floor run
+    walking = starts.copy()
+    holes = np.zeros(n_cols, dtype=int)
+    for r in range(n_rows - 2, -1, -1):
+        step = walking & (r < start)
+        seen = step & valid[r]
+        floor_here = seen & on_floor[r]
+        end = np.where(floor_here, r, end)
+        holes = np.where(floor_here, 0, holes + (step & ~valid[r]))
+        walking &= ~(seen & ~on_floor[r]) & (holes <= max_hole)
+    cols = np.arange(n_cols)
+    ok = starts & (end > 0) & near[end, cols]
+    beyond = drop[np.maximum(end - 1, 0), cols] & np.where(end >= 2, drop[np.maximum(end - 2, 0),
+                                                                           cols], True)
+    return np.where(ok & beyond, end, -1)
+
+
 def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
                       cfg: BrinkProposalConfig = BrinkProposalConfig(),
                       min_range_m: float = 0.1, max_range_m: float = 10.0
@@ -153,25 +182,7 @@ def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     ray_len = np.linalg.norm(rays, axis=1).reshape(z.shape)
     near = np.where(valid, z * ray_len, np.inf) <= cfg.max_distance_m
 
-    brink_rows = np.full(len(cols), -1)
-    for j in range(len(cols)):
-        col = on_floor[:, j]
-        if not col[-2:].any():               # no floor at the robot's feet in this column
-            continue
-        i = len(rows) - 1
-        while i > 0 and not col[i]:          # the floor may start a little above the bottom
-            i -= 1
-        while i > 0:                         # walk the floor run upwards, over small holes
-            nxt = next((k for k in range(i - 1, max(-1, i - 2 - cfg.max_hole), -1)
-                        if col[k] or valid[k, j]), None)
-            if nxt is None or not col[nxt]:
-                break
-            i = nxt
-        if i == 0 or not near[i, j]:
-            continue
-        above = slice(max(0, i - 2), i)      # the next samples beyond the floor's end
-        if (below[above, j] | unseen_down[above, j]).all():
-            brink_rows[j] = i
+    brink_rows = _floor_ends(on_floor, valid, near, below | unseen_down, cfg.max_hole)
     found = np.nonzero(brink_rows >= 0)[0]
     if len(found) < max(3, cfg.min_columns * len(cols)):
         return None
