@@ -14,7 +14,8 @@ from stairloc.inference.geometry.depth import DepthSamplingConfig, _nanmedian, v
 def edge_support(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
                  intr: Intrinsics, tolerance_m: np.ndarray | float,
                  depth_cfg: DepthSamplingConfig) -> np.ndarray:
-    """For points (N, 3) on a 3D line of unit ``direction``: does the depth image show an edge
+    """For points (N, 3) on a 3D line of unit ``direction`` ((3,), or (N, 3): one line per
+    point, so that several lines are judged in one call): does the depth image show an edge
     through each one?
 
     Yes when (a) a pixel within ``depth_cfg.window_px`` of the point's projection, across the
@@ -32,8 +33,9 @@ def edge_support(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
     ref = pts[np.argmax(in_front)] if in_front.any() else np.array([0.0, 0.0, 1.0])
     safe = np.where(in_front[:, None], pts, ref)
     px = project(safe, intr)
-    ends = project(np.stack([safe, safe + 0.01 * np.asarray(direction)[None, :]], axis=1)
-                   .reshape(-1, 3), intr).reshape(n, 2, 2)
+    dirs = np.broadcast_to(np.asarray(direction, dtype=np.float64), (n, 3))
+    ends = project(np.stack([safe, safe + 0.01 * dirs], axis=1).reshape(-1, 3),
+                   intr).reshape(n, 2, 2)
     along = ends[:, 1] - ends[:, 0]
     normal = np.column_stack((-along[:, 1], along[:, 0]))
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)

@@ -205,38 +205,53 @@ def _line_tolerance(z: np.ndarray, cfg: StairGeometryConfig,
                       3 * depth_cfg.sigma(z))
 
 
-def _extend_by_depth(nosing: Nosing, depth: np.ndarray, intr: Intrinsics,
-                     cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig) -> Nosing:
-    """Grow a nosing's 3D extent along its line while the depth image still shows its edge.
+def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
+                     cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig) -> list[Nosing]:
+    """Grow each nosing's 3D extent along its line while the depth image still shows its edge.
 
     Line detectors often stop short of an edge's ends where contrast fades; the depth does not.
     From each end, step along the 3D line by one pixel's worth; ``extension_max_gap_px`` steps
     in a row without :func:`~stairloc.inference.geometry.edges.edge_support` end the growth
-    (a gap that short, say behind a railing post, is bridged).
+    (a gap that short, say behind a railing post, is bridged). Every nosing's steps on both
+    sides are judged in one call (a call costs about half a millisecond however many points).
     """
-    line = nosing.line
-    step = max(float(line.midpoint[2]) / intr.fx, 1e-3)       # metres per pixel at the nosing
-    max_steps = int(cfg.max_extension_m / step)
-    if max_steps <= 0:
-        return nosing
-    ends = list(line.extent)
-    for side, sign in ((1, 1.0), (0, -1.0)):
-        t = sign * np.arange(1, max_steps + 1) * step + ends[side]
-        pts = line.centroid + t[:, None] * line.direction
-        supported = edge_support(pts, line.direction, depth, intr,
+    probes = []                                   # (nosing index, side, t, points)
+    for i, nosing in enumerate(nosings):
+        line = nosing.line
+        step = max(float(line.midpoint[2]) / intr.fx, 1e-3)   # metres per pixel at the nosing
+        max_steps = int(cfg.max_extension_m / step)
+        for side, sign in ((1, 1.0), (0, -1.0)):
+            if max_steps > 0:
+                t = sign * np.arange(1, max_steps + 1) * step + line.extent[side]
+                probes.append((i, side, t, line.centroid + t[:, None] * line.direction))
+    if not probes:
+        return nosings
+    pts = np.concatenate([q[3] for q in probes])
+    dirs = np.concatenate([np.broadcast_to(nosings[q[0]].line.direction, q[3].shape)
+                           for q in probes])
+    supported_all = edge_support(pts, dirs, depth, intr,
                                  _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
-        gap = cfg.extension_max_gap_px
+    bounds = np.cumsum([0] + [len(q[2]) for q in probes])
+    ends = [list(n.line.extent) for n in nosings]
+    gap = cfg.extension_max_gap_px
+    for (i, side, t, _), lo, hi in zip(probes, bounds[:-1], bounds[1:], strict=True):
+        supported = supported_all[lo:hi]
         misses = np.convolve(~supported, np.ones(gap, dtype=int), mode="full")[:len(supported)]
         stop = np.flatnonzero(misses >= gap)
         n_ok = (stop[0] - gap + 1) if len(stop) else len(supported)
         good = np.flatnonzero(supported[:max(n_ok, 0)])
         if len(good):
-            ends[side] = float(t[good[-1]])
-    if ends == list(line.extent):
-        return nosing
-    grown = LineFit(line.centroid, line.direction, (ends[0], ends[1]), line.rms, line.n)
-    return Nosing(nosing.points, nosing.segment_ids, grown, nosing.s, nosing.h, nosing.s_se,
-                  nosing.h_se)
+            ends[i][side] = float(t[good[-1]])
+    out = []
+    for nosing, (e0, e1) in zip(nosings, ends, strict=True):
+        line = nosing.line
+        if [e0, e1] == list(line.extent):
+            out.append(nosing)
+            continue
+        grown = LineFit(line.centroid, line.direction, (e0, e1), line.rms, line.n)
+        out.append(Nosing(nosing.points, nosing.segment_ids, grown, nosing.s, nosing.h,
+                          nosing.s_se, nosing.h_se))
+    return out
 
 
 def _complete_flight(chain: list[Nosing], model: StepModel, depth: np.ndarray,
@@ -261,18 +276,22 @@ def _complete_flight(chain: list[Nosing], model: StepModel, depth: np.ndarray,
     t_mid = float(g0 @ nosing_dir_g)
     last = int(model.index[-1])
     out = dict(by_index)
-    for k in range(1, last + cfg.complete_max_steps + 1):
-        if k in out:
-            continue
-        s_k = model.s0 + k * model.run_m
-        h_k = model.h0 + k * model.rise_m
-        base = s_k * run_axis_g + np.array([0.0, -h_k, 0.0])
-        t = np.linspace(t_mid - half, t_mid + half, 64)
-        pts_g = base[None, :] + t[:, None] * nosing_dir_g[None, :]
-        pts = frame.to_camera(pts_g)
-        line_dir = frame.to_camera(nosing_dir_g[None])[0]
-        ok = edge_support(pts, line_dir, depth, intr, _line_tolerance(pts[:, 2], cfg, depth_cfg),
-                          depth_cfg)
+    # Every predicted nosing's samples, judged in one edge_support call (the loop below then
+    # stops where the sequential search would).
+    wanted = [k for k in range(1, last + cfg.complete_max_steps + 1) if k not in out]
+    if not wanted:
+        return chain, model.index.tolist()
+    t = np.linspace(t_mid - half, t_mid + half, 64)
+    ks = np.asarray(wanted, dtype=np.float64)
+    base = ((model.s0 + ks * model.run_m)[:, None] * run_axis_g[None, :]
+            - (model.h0 + ks * model.rise_m)[:, None] * np.array([0.0, 1.0, 0.0])[None, :])
+    pts_all = frame.to_camera((base[:, None, :] + t[None, :, None] * nosing_dir_g).reshape(-1, 3))
+    line_dir = frame.to_camera(nosing_dir_g[None])[0]
+    ok_all = edge_support(pts_all, line_dir, depth, intr,
+                          _line_tolerance(pts_all[:, 2], cfg, depth_cfg),
+                          depth_cfg).reshape(len(wanted), len(t))
+    pts_all = pts_all.reshape(len(wanted), len(t), 3)
+    for k, pts, ok in zip(wanted, pts_all, ok_all, strict=True):
         if ok.mean() < cfg.complete_min_support:
             if k > last:
                 break
@@ -485,7 +504,7 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
                                           run_axis_g, cfg, depth_cfg)
         counts["completed"] = len(chain)
         n_steps = indices[-1] - indices[0] + 1
-    chain = [_extend_by_depth(n, depth, intr, cfg, depth_cfg) for n in chain]
+    chain = _extend_by_depth(chain, depth, intr, cfg, depth_cfg)
     first = chain[0]
     pts = np.concatenate([n.points for n in chain])
     position, _ = _per_pixel_mean(chain, intr)
