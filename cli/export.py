@@ -42,6 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--dynamic", action="store_true", help="detector with dynamic input size")
     q.add_argument("--config", default=None, metavar="PIPELINE.yaml",
                    help="pipeline config to ship (default: the packaged one)")
+    q.add_argument("--requantize", action="store_true",
+                   help="with a bundle as --detector and --int8 --calib: make its int8 detector "
+                        "anew from its fp32 one (else it is copied as it is)")
     q.set_defaults(func=cmd_export_bundle)
 
 
@@ -81,7 +84,7 @@ def cmd_export_bundle(args: argparse.Namespace) -> int:
             raise InputError("--detector default: this install has no default bundle "
                              "(make models builds one)")
     manifest = export_bundle(args.detector, args.out, args.mlsd, args.img, args.int8, args.calib,
-                             args.half, args.dynamic, args.config)
+                             args.half, args.dynamic, args.config, requantize=args.requantize)
     print(f"wrote bundle {args.out}: {bundle_summary(manifest)}; parity in "
           f"{Path(args.out) / 'parity.json'}")
     return 0

@@ -144,9 +144,12 @@ def _detector_from_checkpoint(detector: str | Path, img: int | None, dynamic: bo
     return _DetectorPart(files, models, parity, section, det_img, dynamic)
 
 
-def _detector_from_bundle(root: Path, img: int | None, dynamic: bool, half: bool
-                          ) -> _DetectorPart:
-    """The detector files of an existing bundle, verified, as they are (every precision)."""
+def _detector_from_bundle(root: Path, img: int | None, dynamic: bool, half: bool,
+                          requantize: bool = False, images: list[np.ndarray] | None = None,
+                          conf: float = 0.25) -> _DetectorPart:
+    """The detector files of an existing bundle, verified, as they are (every precision); with
+    ``requantize``, its int8 model made anew from its fp32 one on ``images`` (after a change of
+    the int8 recipe), with that parity measured again."""
     import json
 
     from stairloc.inference.bundle import read_manifest, verify_files
@@ -164,6 +167,23 @@ def _detector_from_bundle(root: Path, img: int | None, dynamic: bool, half: bool
     parity = json.loads((root / "parity.json").read_text()).get("detector", {}) \
         if (root / "parity.json").is_file() else {}
     section = {**manifest["detector"], "copied_from_bundle": manifest.get("name", root.name)}
+    if requantize:
+        from stairloc.export.precision import quantize_int8
+
+        if "fp32" not in models:
+            raise InputError(f"--detector {root}: --requantize needs the bundle's fp32 detector")
+        size = int(section["imgsz"])
+        inputs = [(letterbox(im, size)[0].transpose(2, 0, 1)[None] / 255.0).astype(np.float32)
+                  for im in images or []]
+        fp32 = files[models["fp32"]]
+        files.pop(models.get("int8", ""), None)
+        models["int8"] = "detector.int8.onnx"
+        files["detector.int8.onnx"] = quantize_int8(fp32, "images", inputs, float_head_convs=3)
+        ref = _session_outputs(fp32, "images", inputs)
+        got = _session_outputs(files["detector.int8.onnx"], "images", inputs)
+        parity["int8"] = (_compare_detector(ref, got, conf) if not isinstance(got, str)
+                          and not isinstance(ref, str) else {"error": got})
+        section["int8_requantized"] = True
     card = root / "MODEL_CARD.md"
     return _DetectorPart(files, models, parity, section, int(section["imgsz"]),
                          bool(section.get("dynamic")), card if card.is_file() else None)
@@ -172,12 +192,13 @@ def _detector_from_bundle(root: Path, img: int | None, dynamic: bool, half: bool
 def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None = None,
                   img: int | None = None, int8: bool = False, calib: str | Path | None = None,
                   half: bool = False, dynamic: bool = False, config: str | Path | None = None,
-                  extra_files: dict[str, Path] | None = None) -> dict:
+                  extra_files: dict[str, Path] | None = None, requantize: bool = False) -> dict:
     """Build the bundle; returns its manifest.
 
     ``detector``: a checkpoint (.pt), exported here, or an existing bundle's folder, whose
     detector models (every precision) are copied as they are, e.g. to add M-LSD to the default
-    bundle. ``int8`` / ``half`` then apply to M-LSD only."""
+    bundle. ``int8`` / ``half`` then apply to M-LSD only, and ``requantize`` (with ``int8``)
+    makes the copied detector's int8 model anew from its fp32 one."""
     from stairloc.export.mlsd import build_mlsd_onnx
     from stairloc.export.precision import quantize_int8, simplify, to_fp16
 
@@ -187,8 +208,11 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
     config_path = Path(config) if config else default_config_path()
     conf = load_config(config_path).detector.conf_threshold  # a bad config fails first
     images = read_calibration_images(calib) if calib else []
+    if requantize and not (Path(detector).is_dir() and int8):
+        raise InputError("--requantize: re-makes a bundle's int8 detector: give a bundle as "
+                         "--detector, and --int8 --calib")
     if Path(detector).is_dir():
-        det = _detector_from_bundle(Path(detector), img, dynamic, half)
+        det = _detector_from_bundle(Path(detector), img, dynamic, half, requantize, images, conf)
     else:
         det = _detector_from_checkpoint(detector, img, dynamic, int8, half, images, conf)
     files = dict(det.files)

@@ -3,7 +3,13 @@
 - ``simplify``: onnxruntime's pre-processing (symbolic shape inference, basic graph optimisations
   that hold on every machine: constant folding, redundant node elimination).
 - ``quantize_int8``: static QDQ quantisation calibrated on given inputs; weights int8 per output
-  channel, activations uint8 (the u8s8 layout that onnxruntime's VNNI / AMX int8 kernels run).
+  channel in 7 bits (``reduce_range``), activations uint8: the u8s8 layout that onnxruntime's
+  int8 kernels run on every x86 CPU. On AVX2 without VNNI those kernels add two u8 x s8
+  products into an int16 that saturates past 32767 (255 x 127 x 2 = 64770); with 7-bit weights
+  the pair stays below it (255 x 64 x 2 = 32640), so int8 means the same on AVX2 as on AVX-512
+  VNNI and AMX. Measured on the default detector (Xeon, AVX-512 VNNI): 46 of 47 fp32
+  detections kept (8-bit weights, same calibration: 44), the same 8.1 ms at 1 thread; u8u8, the
+  other way round the saturation, took 14.0 ms.
 - ``to_fp16``: weights and activations in float16 with float32 inputs and outputs, for GPU
   execution providers (on a CPU it is slower than fp32).
 """
@@ -71,11 +77,12 @@ def quantize_int8(model: bytes, input_name: str, calibration: Sequence[np.ndarra
         src, dst = Path(tmp) / "fp32.onnx", Path(tmp) / "int8.onnx"
         src.write_bytes(model)
         quantize_static(str(src), str(dst), _Reader(), quant_format=QuantFormat.QDQ,
-                        per_channel=True, activation_type=QuantType.QUInt8,
+                        per_channel=True, reduce_range=True, activation_type=QuantType.QUInt8,
                         weight_type=QuantType.QInt8, nodes_to_exclude=exclude or None,
                         extra_options={"ActivationSymmetric": False})
         out = dst.read_bytes()
-    return _with_precision(_keep_metadata(model, out), "int8")
+    return _with_precision(_keep_metadata(model, out), "int8",
+                           {"int8_weights": "s8 per channel, 7-bit range (reduce_range)"})
 
 
 def to_fp16(model: bytes) -> bytes:
@@ -87,14 +94,15 @@ def to_fp16(model: bytes) -> bytes:
     return _with_precision(_keep_metadata(model, proto.SerializeToString()), "fp16")
 
 
-def _with_precision(model: bytes, precision: str) -> bytes:
+def _with_precision(model: bytes, precision: str, extra: dict[str, str] | None = None) -> bytes:
     import onnx
 
     proto = onnx.load_from_string(model)
-    for p in proto.metadata_props:
-        if p.key == "precision":
-            p.value = precision
-            break
-    else:
-        proto.metadata_props.add(key="precision", value=precision)
+    for key, value in {"precision": precision, **(extra or {})}.items():
+        for p in proto.metadata_props:
+            if p.key == key:
+                p.value = value
+                break
+        else:
+            proto.metadata_props.add(key=key, value=value)
     return proto.SerializeToString()

@@ -312,3 +312,44 @@ def test_bench_localization_compares_precisions_of_a_bundle(bundle, tmp_path, ca
     assert "--lines bundle" in capsys.readouterr().err
     assert main(args[:-2] + ["--precision", "int4"]) == 2
     assert "--precision int4: expected fp32, int8 or fp16" in capsys.readouterr().err
+
+
+def _int8_weights(path) -> tuple[str | None, int]:
+    """The int8 model's recorded weight recipe, and the largest |weight| of its quantised
+    (int8) initialisers."""
+    import onnx
+    from onnx import numpy_helper
+
+    m = onnx.load(str(path))
+    meta = {p.key: p.value for p in m.metadata_props}
+    ints = [numpy_helper.to_array(t) for t in m.graph.initializer
+            if t.data_type == onnx.TensorProto.INT8]
+    return meta.get("int8_weights"), max(int(np.abs(w.astype(int)).max()) for w in ints)
+
+
+def test_int8_weights_keep_to_7_bits_and_requantize_remakes_them(bundle, tmp_path, capsys):
+    recipe, largest = _int8_weights(bundle / "detector.int8.onnx")
+    assert recipe == "s8 per channel, 7-bit range (reduce_range)" and largest <= 64
+    calib = bundle.parent / "calib"
+    out = tmp_path / "re"
+    assert main(["export", "bundle", "--detector", str(bundle), "--requantize", "--int8",
+                 "--calib", str(calib), "--out", str(out)]) == 0
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["detector"]["int8_requantized"] is True
+    assert (out / "detector.onnx").read_bytes() == (bundle / "detector.onnx").read_bytes()
+    assert _int8_weights(out / "detector.int8.onnx")[1] <= 64
+    assert json.loads((out / "parity.json").read_text())["detector"]["int8"]["images"] == 3
+    assert Pipeline.from_bundle(out, "int8").bundle.precision == "int8"
+    capsys.readouterr()
+    assert main(["export", "bundle", "--detector", str(bundle), "--requantize", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "--requantize: re-makes a bundle's int8 detector" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_default_bundle_int8_keeps_to_7_bits():
+    from stairloc.inference.bundle import default_bundle
+
+    if default_bundle() is None:
+        pytest.skip("this checkout has no default bundle (make models)")
+    assert _int8_weights(default_bundle() / "detector.int8.onnx")[1] <= 64
