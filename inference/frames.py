@@ -29,8 +29,8 @@ from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import quaternion_to_matrix
 
-#: The largest image side (pixels) intrinsics may give.
-MAX_IMAGE_SIDE = 20000
+#: The largest image side (pixels) an image file or intrinsics may have.
+MAX_IMAGE_SIDE = 16384
 
 #: Image files the commands read from folders.
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
@@ -51,11 +51,54 @@ def image_files(source: str | Path, what: str = "") -> list[Path]:
     return [source]
 
 
+def _png_size(data: bytes) -> tuple[int, int] | None:
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR" and len(data) >= 24:
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    return None
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    """Width and height from the first start-of-frame marker of a JPEG."""
+    i = 2
+    while i + 9 < len(data) and data[i] == 0xFF:
+        marker, length = data[i + 1], int.from_bytes(data[i + 2:i + 4], "big")
+        if marker in (0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE,
+                      0xCF):
+            return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7],
+                                                                              "big")
+        i += 2 + length
+    return None
+
+
+def check_image_file(path: Path) -> None:
+    """Refuse, before decoding, a PNG or JPEG that is cut short (the decoder would print its own
+    warnings and hand back a partial image) or larger than :data:`MAX_IMAGE_SIDE` a side (it
+    would be decoded whole, gigabytes, before any size check)."""
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+        fh.seek(max(0, path.stat().st_size - 4096))
+        tail = fh.read()
+    # The end marker near the end of the file: some cameras append a few bytes after it.
+    if head[:8] == b"\x89PNG\r\n\x1a\n":
+        size, complete = _png_size(head), b"IEND\xaeB`\x82" in tail
+    elif head[:2] == b"\xff\xd8":
+        size, complete = _jpeg_size(head), b"\xff\xd9" in tail
+    else:
+        return
+    if not complete:
+        raise InputError(f"{path}: the image file is cut short (truncated or still being "
+                         "written)")
+    if size is not None and max(size) > MAX_IMAGE_SIDE:
+        raise InputError(f"{path}: {size[0]}x{size[1]} pixels; expected at most "
+                         f"{MAX_IMAGE_SIDE} a side")
+
+
 def read_rgb(path: str | Path) -> np.ndarray:
     """An image file as RGB uint8 (H, W, 3)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file (expected an RGB image)")
+    check_image_file(path)
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
         raise InputError(f"{path}: cannot be read as an image")
@@ -87,6 +130,7 @@ def read_depth(path: str | Path, depth_scale: float = 0.001) -> np.ndarray:
             raise InputError(f"{path}: expected float metres or integer depth units, "
                              f"found dtype {arr.dtype}")
     else:
+        check_image_file(path)
         raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if raw is None:
             raise InputError(f"{path}: cannot be read as an image")

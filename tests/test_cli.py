@@ -147,6 +147,12 @@ BAD_INTRINSICS = {
 }
 
 
+def _encoded(ext: str) -> bytes:
+    """A small noisy image encoded as ``ext`` (big enough that cutting 300 bytes leaves data)."""
+    img = np.random.default_rng(0).integers(0, 255, (120, 160, 3), dtype=np.uint8)
+    return cv2.imencode(ext, img)[1].tobytes()
+
+
 def _write_yaml(path, text):
     path.with_suffix(".yaml").write_text(text)
 
@@ -185,6 +191,10 @@ def _bad(args, folder):
     ({"--depth": "EMPTYNPY"}, "cannot be read as a .npy array"),
     ({"--threads": "-1"}, "--threads: expected a positive number"),
     ({"--imu": "0,0,0,2"}, "expected a unit quaternion x,y,z,w"),
+    ({"--rgb": "CUTPNG"}, "the image file is cut short"),
+    ({"--rgb": "CUTJPG"}, "the image file is cut short"),
+    ({"--depth": "CUTPNG"}, "the image file is cut short"),
+    ({"--rgb": "HUGEPNG"}, "20000x20000 pixels; expected at most 16384 a side"),
 ])
 def test_bad_input_gives_one_line_and_exit_2(frame_files, tmp_path, change, message):
     folder, _ = frame_files
@@ -201,6 +211,10 @@ def test_bad_input_gives_one_line_and_exit_2(frame_files, tmp_path, change, mess
         "NOTYAML": lambda p: p.with_suffix(".yaml").write_text("fx: [1, 2\n"),
         "NOTONNX": lambda p: p.with_suffix(".onnx").write_bytes(b"hello"),
         "EMPTYNPY": lambda p: p.with_suffix(".npy").write_bytes(b""),
+        "CUTPNG": lambda p: p.with_suffix(".png").write_bytes(_encoded(".png")[:-300]),
+        "CUTJPG": lambda p: p.with_suffix(".jpg").write_bytes(_encoded(".jpg")[:-300]),
+        "HUGEPNG": lambda p: p.with_suffix(".png").write_bytes(
+            _encoded(".png")[:16] + (20000).to_bytes(4, "big") * 2 + _encoded(".png")[24:]),
         **{name: functools.partial(_write_yaml, text=text)
            for name, text in BAD_INTRINSICS.items()},
     }
@@ -209,7 +223,7 @@ def test_bad_input_gives_one_line_and_exit_2(frame_files, tmp_path, change, mess
             target = tmp_path / value.lower()
             files[value](target)
             suffix = {"--intrinsics": ".yaml", "--lines": ".onnx"}.get(
-                key, ".npy" if value == "EMPTYNPY" else ".png")
+                key, {"EMPTYNPY": ".npy", "CUTJPG": ".jpg"}.get(value, ".png"))
             change[key] = str(target.with_suffix(suffix))
     code, stdout, stderr = _bad(change, folder)
     assert code == 2, (stdout, stderr)
