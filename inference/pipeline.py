@@ -347,7 +347,8 @@ class Pipeline:
         trusted = scene is not None and scene.trusted(cfg.max_std_deg)
         if frame.source != "assumed":
             if trusted:
-                angle = math.degrees(math.acos(min(1.0, float(scene.gravity @ frame.gravity))))
+                cos = float(np.clip(scene.gravity @ frame.gravity, -1.0, 1.0))
+                angle = math.degrees(math.acos(cos))
                 if angle > cfg.disagree_warn_deg:
                     log.warning("gravity (%s) is %.0f deg from the scene's (std %.1f deg): kept "
                                 "as given; check the sensor's orientation", frame.source, angle,

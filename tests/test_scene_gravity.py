@@ -145,6 +145,11 @@ def test_a_given_gravity_far_from_the_scene_is_kept_with_a_warning(caplog):
     assert angle_deg(rec["gravity_camera"], wrong.gravity) < 1e-3   # JSON rounds to 6 digits
     assert "30 deg from the scene's" in caplog.text
     caplog.clear()
+    upside_down = ground_frame_from_gravity(-tilted_gravity(20.0, 0.0))   # cos = -1 exactly
+    with caplog.at_level(logging.WARNING):
+        Pipeline.from_files().localize(rgb, depth, INTR, frame=upside_down, roi=(0, 0, 640, 480))
+    assert "180 deg from the scene's" in caplog.text
+    caplog.clear()
     near = ground_frame_from_gravity(tilted_gravity(25.0, 0.0))      # 5 degrees off: quiet
     with caplog.at_level(logging.WARNING):
         Pipeline.from_files().localize(rgb, depth, INTR, frame=near, roi=(0, 0, 640, 480))
