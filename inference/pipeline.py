@@ -432,16 +432,15 @@ class Pipeline:
         frame's result."""
         self._lines_output(work)
         timings = work.timings
-        t = time.perf_counter()
+        t = time.perf_counter()  # the geometry stage's time includes the gravity's
         self.resolve_gravity(work)
-        timings["geometry"] = (time.perf_counter() - t) * 1e3
         if not work.roi_given and work.roi is None:
+            timings["geometry"] = (time.perf_counter() - t) * 1e3
             timings["total"] = _stage_sum(timings)
             return LocalizationResult(False, "the detector found no staircase", None,
                                       self.lines.name, None, Segments.empty(), np.zeros(0, int),
                                       np.zeros(0, bool), timings, work.detection,
                                       net_ms=work.net_ms, frame=work.frame)
-        t = time.perf_counter() - timings["geometry"] / 1e3  # the gravity's time included
         work.segments = merge_segments(work.segments, self.config.lines)
         estimate, reason, kept, parallel, counts = self._geometry(
             work.segments, work.depth, work.intrinsics, work.frame, work.roi)
