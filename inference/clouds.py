@@ -124,8 +124,7 @@ def _read_pcd(path: Path, data: bytes) -> Cloud:
         table = np.frombuffer(body, dtype=dtype.newbyteorder("<"), count=n)
     elif mode == "ascii":
         rows = data[offset:].decode("ascii", errors="replace").split()
-        flat_types = [t for f in fields for t in [dtype[f].base] * max(dtype[f].shape or (1,))]
-        per_point = len(flat_types)
+        per_point = sum(counts)
         if len(rows) < n * per_point:
             raise InputError(f"{path}: truncated: {n} points of {per_point} values need "
                              f"{n * per_point} values, found {len(rows)}")
@@ -133,13 +132,11 @@ def _read_pcd(path: Path, data: bytes) -> Cloud:
             values = np.asarray(rows[:n * per_point], dtype=np.float64).reshape(n, per_point)
         except ValueError:
             raise InputError(f"{path}: ascii PCD data has values that are not numbers") from None
-        table = np.zeros(n, dtype=[(f, "f8") for f in fields if dtype[f].shape == ()])
-        k = 0
-        for f in fields:
-            width_f = max(dtype[f].shape or (1,))
-            if dtype[f].shape == ():
+        table = np.zeros(n, dtype=[(f, "f8") for f, c in zip(fields, counts, strict=True)
+                                   if c == 1])
+        for f, k, c in zip(fields, np.cumsum([0, *counts[:-1]]), counts, strict=True):
+            if c == 1:
                 table[f] = values[:, k]
-            k += width_f
     else:
         raise InputError(f"{path}: PCD DATA {mode} is not read here; save the cloud as binary or "
                          "ascii (e.g. pcl_convert_pcd_ascii_binary IN OUT 1)")
