@@ -71,6 +71,13 @@ def _compare_lines(ref: list[np.ndarray], got: list[np.ndarray], size: int) -> d
             "matched_within_2px": matched}
 
 
+def _detector_inputs(images: list[np.ndarray], size: int) -> list[np.ndarray]:
+    """The detector's inputs (1, 3, size, size) float32 of RGB images, as the runtime makes
+    them (letterbox, /255): for calibration and parity."""
+    return [(letterbox(im, size)[0].transpose(2, 0, 1)[None] / 255.0).astype(np.float32)
+            for im in images]
+
+
 @dataclass
 class _DetectorPart:
     """The detector's share of a bundle: files, model entries, parity, manifest section."""
@@ -94,8 +101,7 @@ def _detector_from_checkpoint(detector: str | Path, img: int | None, dynamic: bo
 
     _, info = load_detector(detector)
     det_img = int(img or info.get("img") or 640)
-    det_inputs = [(letterbox(im, det_img)[0].transpose(2, 0, 1)[None] / 255.0)
-                  .astype(np.float32) for im in images]
+    det_inputs = _detector_inputs(images, det_img)
     det_blob, det_report, torch_det = build_detector_onnx(
         detector, det_img, dynamic, np.concatenate(det_inputs) if det_inputs else None)
     det_blob = simplify(det_blob)
@@ -173,8 +179,7 @@ def _detector_from_bundle(root: Path, img: int | None, dynamic: bool, half: bool
         if "fp32" not in models:
             raise InputError(f"--detector {root}: --requantize needs the bundle's fp32 detector")
         size = int(section["imgsz"])
-        inputs = [(letterbox(im, size)[0].transpose(2, 0, 1)[None] / 255.0).astype(np.float32)
-                  for im in images or []]
+        inputs = _detector_inputs(images or [], size)
         fp32 = files[models["fp32"]]
         files.pop(models.get("int8", ""), None)
         models["int8"] = "detector.int8.onnx"
