@@ -34,6 +34,16 @@ def reference_error(out, ref) -> float:
     return float(np.abs(np.asarray(out, dtype=np.float64) - ref).max() / np.abs(ref).max())
 
 
+def one_line_error(capsys, code: int = 2) -> str:
+    """The CLI's user-error contract: exit 2, one ``stairloc: error: ...`` line, no traceback;
+    returns the line."""
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("stairloc: error: "), err
+    return lines[0]
+
+
 @pytest.fixture(scope="session")
 def mlsd_weights() -> Path:
     return shared_path("weights", "mlsd_tiny_512_fp32.pth")

@@ -17,6 +17,8 @@ from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.writers import depth_to_png_mm
 from stairloc.inference.visualize import encode_png
 
+from conftest import one_line_error
+
 KINECT = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "real-rgbd" / \
     "kinect2-lab-stairs"
 
@@ -68,33 +70,27 @@ def test_bench_real_scores_frames_flights_and_gravity(folder, tmp_path, capsys):
     assert json.loads(out.read_text())["summary"]["gravity_sources"] == {"given": 2, "scene": 1}
 
 
-def _error_line(capsys) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("stairloc: error: ")
-    return err[0]
-
-
 def test_bench_real_bad_folders_are_one_line_errors(folder, tmp_path, capsys):
     assert main(["bench", "real", "--data", str(tmp_path / "none")]) == 2
-    assert "no such folder" in _error_line(capsys)
+    assert "no such folder" in one_line_error(capsys)
     empty = tmp_path / "empty"
     empty.mkdir()
     assert main(["bench", "real", "--data", str(empty)]) == 2
-    assert "no NNNN_rgb.png frames" in _error_line(capsys)
+    assert "no NNNN_rgb.png frames" in one_line_error(capsys)
     broken = tmp_path / "broken"
     broken.mkdir()
     for f in folder.iterdir():
         if f.name != "0001_depth.png":
             (broken / f.name).write_bytes(f.read_bytes())
     assert main(["bench", "real", "--data", str(broken)]) == 2
-    assert "0001_depth.png: no such file" in _error_line(capsys)
+    assert "0001_depth.png: no such file" in one_line_error(capsys)
     (broken / "0001_depth.png").write_bytes((folder / "0001_depth.png").read_bytes())
     (broken / "truth.json").write_text(json.dumps({"0000": {"direction": "sideways"}}))
     assert main(["bench", "real", "--data", str(broken)]) == 2
-    assert "0000.direction: expected up or down" in _error_line(capsys)
+    assert "0000.direction: expected up or down" in one_line_error(capsys)
     (broken / "truth.json").write_text(json.dumps({"0007": {"direction": "up"}}))
     assert main(["bench", "real", "--data", str(broken)]) == 2
-    assert "frame 0007 has no 0007_rgb.png" in _error_line(capsys)
+    assert "frame 0007 has no 0007_rgb.png" in one_line_error(capsys)
 
 
 def test_bench_real_on_the_shared_kinect_frames(tmp_path):

@@ -17,6 +17,8 @@ from stairloc.inference.clouds import depth_from_cloud, fit_intrinsics, pcd_byte
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.camera import unproject
 
+from conftest import one_line_error
+
 
 def ply_bytes(points: np.ndarray, fmt: str = "binary_little_endian") -> bytes:
     pts = np.asarray(points, dtype=np.float32)
@@ -102,12 +104,6 @@ def test_ascii_pcd_with_extra_fields(tmp_path):
     assert np.isnan(pts[1]).all()
 
 
-def _one_line(capsys) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("stairloc: error: ")
-    return err[0]
-
-
 def test_bad_clouds_are_one_line_errors(scene, tmp_path, capsys):
     folder, _, pts = scene
     rgb = str(folder / "rgb.png")
@@ -116,27 +112,27 @@ def test_bad_clouds_are_one_line_errors(scene, tmp_path, capsys):
         return main(["localize", "--rgb", rgb, "--depth", str(depth), *extra])
 
     assert run(folder / "cloud.ply") == 2
-    assert "unorganised cloud needs --intrinsics" in _one_line(capsys)
+    assert "unorganised cloud needs --intrinsics" in one_line_error(capsys)
     behind = tmp_path / "behind.pcd"
     behind.write_bytes(pcd_bytes(pts * [1, 1, -1], (480, 640)))
     assert run(behind) == 2
-    assert "no point in front of the camera" in _one_line(capsys)
+    assert "no point in front of the camera" in one_line_error(capsys)
     good = (folder / "cloud.pcd").read_bytes()
     (tmp_path / "short.pcd").write_bytes(good[:len(good) // 2])
     assert run(tmp_path / "short.pcd", "--intrinsics", str(folder / "cam.yaml")) == 2
-    assert "truncated" in _one_line(capsys)
+    assert "truncated" in one_line_error(capsys)
     (tmp_path / "lzf.pcd").write_bytes(good.replace(b"DATA binary", b"DATA binary_compressed"))
     assert run(tmp_path / "lzf.pcd", "--intrinsics", str(folder / "cam.yaml")) == 2
-    assert "binary_compressed is not read here" in _one_line(capsys)
+    assert "binary_compressed is not read here" in one_line_error(capsys)
     (tmp_path / "junk.ply").write_bytes(b"\x00\x01 not a cloud" * 100)
     assert run(tmp_path / "junk.ply", "--intrinsics", str(folder / "cam.yaml")) == 2
-    assert "junk.ply: no readable end_header" in _one_line(capsys)
+    assert "junk.ply: no readable end_header" in one_line_error(capsys)
     (tmp_path / "noz.ply").write_bytes(b"ply\nformat ascii 1.0\nelement vertex 1\n"
                                        b"property float x\nproperty float y\nend_header\n1 2\n")
     assert run(tmp_path / "noz.ply", "--intrinsics", str(folder / "cam.yaml")) == 2
-    assert "no z field" in _one_line(capsys)
+    assert "no z field" in one_line_error(capsys)
     assert run(folder / "depth.png") == 2
-    assert "--intrinsics: required for the depth image" in _one_line(capsys)
+    assert "--intrinsics: required for the depth image" in one_line_error(capsys)
     with pytest.raises(InputError, match="not lie on a pinhole grid"):
         shuffled = pts.copy()
         np.random.default_rng(0).shuffle(shuffled)

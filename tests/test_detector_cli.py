@@ -14,6 +14,7 @@ onnx = pytest.importorskip("onnx")
 
 from stairloc.cli import main  # noqa: E402
 
+from conftest import one_line_error  # noqa: E402
 from yolo_helpers import STAIR_NAMES as NAMES  # noqa: E402
 from yolo_helpers import make_dataset, rigged_checkpoint  # noqa: E402
 
@@ -133,38 +134,30 @@ def test_augment_preview_and_convert(tmp_path):
     assert (tmp_path / "conv" / "data.yaml").is_file()
 
 
-def _one_line_error(capsys, code) -> str:
-    err = capsys.readouterr().err
-    assert code == 2 and "Traceback" not in err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("stairloc: error: "), err
-    return lines[0]
-
-
 def test_bad_detector_input_is_one_line(tmp_path, capsys, rigged_ckpt):
     (tmp_path / "bad.yaml").write_text("train: x\n")
-    line = _one_line_error(capsys, main(["train", "--data", str(tmp_path / "bad.yaml"),
+    line = one_line_error(capsys, main(["train", "--data", str(tmp_path / "bad.yaml"),
                                          "--out", str(tmp_path / "r")]))
     assert "missing 'names'" in line and not (tmp_path / "r").exists()
     data = make_dataset(tmp_path / "ds", n=2, size=64)
     (tmp_path / "broken.pt").write_bytes(b"PK\x03\x04garbage")
-    line = _one_line_error(capsys, main(["train", "--data", str(data), "--weights",
+    line = one_line_error(capsys, main(["train", "--data", str(data), "--weights",
                                          str(tmp_path / "broken.pt"), "--img", "64",
                                          "--out", str(tmp_path / "r")]))
     assert "broken.pt: not a readable torch checkpoint" in line
-    line = _one_line_error(capsys, main(["train", "--data", str(data), "--img", "100",
+    line = one_line_error(capsys, main(["train", "--data", str(data), "--img", "100",
                                          "--out", str(tmp_path / "r")]))
     assert "--img 100: expected a multiple of 32" in line
-    line = _one_line_error(capsys, main(["val", "--data", str(data), "--weights",
+    line = one_line_error(capsys, main(["val", "--data", str(data), "--weights",
                                          str(rigged_ckpt), "--split", "test"]))
     assert "no 'test' split" in line
-    line = _one_line_error(capsys, main(["detect", "--weights", str(tmp_path / "none.onnx"),
+    line = one_line_error(capsys, main(["detect", "--weights", str(tmp_path / "none.onnx"),
                                          "--source", str(tmp_path / "ds" / "train" / "images"),
                                          "--json",
                                          str(tmp_path / "o.json")]))
     assert "none.onnx: no such model file" in line
     mism = make_dataset(tmp_path / "three", n=2, size=64, names=("a", "b", "c"))
-    line = _one_line_error(capsys, main(["val", "--data", str(mism), "--weights",
+    line = one_line_error(capsys, main(["val", "--data", str(mism), "--weights",
                                          str(rigged_ckpt)]))
     assert "has 2 classes" in line
     assert not (tmp_path / "o.json").exists()
@@ -180,7 +173,7 @@ def test_a_batch_too_large_for_memory_is_a_clear_error(tmp_path, capsys, monkeyp
                            "123456789 bytes")
 
     monkeypatch.setattr(trainer.Trainer, "forward_backward", boom)
-    line = _one_line_error(capsys, main(["train", "--data", str(data), "--img", "64",
+    line = one_line_error(capsys, main(["train", "--data", str(data), "--img", "64",
                                          "--batch", "2", "--workers", "0", "--out",
                                          str(tmp_path / "r")]))
     assert "--batch 2 does not fit in memory" in line
