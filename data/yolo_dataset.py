@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +26,7 @@ import cv2
 import numpy as np
 
 from stairloc.inference.common.atomic import write_json_atomic
+from stairloc.inference.common.cache import cache_dir
 from stairloc.inference.common.errors import ConfigError, InputError
 from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.frames import IMAGE_SUFFIXES
@@ -238,15 +238,6 @@ def _check_label_rows(text: str, nc: int, file: Path, report: LabelReport) -> np
             continue
         rows.append(row)
     return np.asarray(rows, dtype=np.float64).reshape(-1, 5)
-
-
-def cache_dir() -> Path:
-    """Where checked labels are cached: $STAIRLOC_CACHE_DIR, else the user cache folder."""
-    env = os.environ.get("STAIRLOC_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "stairloc"
 
 
 def _fingerprint(images: list[Path], nc: int) -> str:

@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from stairloc import __version__
-from stairloc.export.compare import match_boxes, match_segments
 from stairloc.inference.bundle import FORMAT, MANIFEST, sha256_file
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.common.errors import InputError
@@ -27,6 +26,7 @@ from stairloc.inference.config import default_config_path, load_config
 from stairloc.inference.detector import YoloOnnxDetector, letterbox, postprocess
 from stairloc.inference.frames import image_files, read_rgb
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector, mlsd_decode, mlsd_preprocess
+from stairloc.inference.parity import match_boxes, match_segments
 
 log = logging.getLogger(__name__)
 

@@ -11,6 +11,21 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("STAIRLOC_SHARED", REPO.parent / "shared"))
 
 
+@pytest.fixture(autouse=True)
+def _user_cache(tmp_path, monkeypatch):
+    """Every test its own user cache folder (checked labels, int8 self-check verdicts), never
+    the user's: a cached verdict or label list cannot leak from one test into another."""
+    monkeypatch.setenv("STAIRLOC_CACHE_DIR", str(tmp_path / "user-cache"))
+
+
+def pytest_configure(config):
+    """Session- and module-scoped fixtures run before the per-test folder is set: give them a
+    throw-away cache folder too."""
+    import tempfile
+
+    os.environ["STAIRLOC_CACHE_DIR"] = tempfile.mkdtemp(prefix="stairloc-test-cache-")
+
+
 def shared_path(*parts: str) -> Path:
     """A file under ../shared, or skip the test saying which file is missing."""
     path = SHARED.joinpath(*parts)

@@ -19,11 +19,6 @@ from yolo_helpers import STAIR_NAMES as NAMES  # noqa: E402
 from yolo_helpers import make_dataset, rigged_checkpoint  # noqa: E402
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("STAIRLOC_CACHE_DIR", str(tmp_path / "cache"))
-
-
 @pytest.fixture
 def rigged_ckpt(tmp_path):
     return rigged_checkpoint(tmp_path / "rigged.pt")

@@ -23,11 +23,6 @@ from stairloc.training.yolo_model import YoloV5, load_arch  # noqa: E402
 from yolo_helpers import fast_hyp, make_dataset  # noqa: E402
 
 
-@pytest.fixture(autouse=True)
-def _cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("STAIRLOC_CACHE_DIR", str(tmp_path / "cache"))
-
-
 def test_tiny_model_overfits_a_handful_of_images(tmp_path):
     torch.manual_seed(0)
     data = make_dataset(tmp_path / "ds", n=8, size=128)
@@ -111,7 +106,7 @@ def test_two_process_ddp_step_equals_one_process_on_the_whole_batch(tmp_path):
 @pytest.mark.slow
 def test_torchrun_trains_with_two_cpu_processes(tmp_path):
     data = make_dataset(tmp_path / "ds", n=4, size=64)
-    env = {**os.environ, "STAIRLOC_CACHE_DIR": str(tmp_path / "cache"), "OMP_NUM_THREADS": "1"}
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}  # the test's own cache folder (conftest)
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
            "--master_port", str(_free_port()), "-m", "stairloc", "train", "--data", str(data),
            "--img", "64", "--epochs", "1", "--batch", "4", "--workers", "0", "--out",

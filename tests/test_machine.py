@@ -1,7 +1,8 @@
 """The machine record every benchmark writes: CPU model and vector extensions, so that two
 tables from different CPUs are never mistaken for one another."""
 
-from stairloc.benchmarks.machine import _cpuinfo, machine_line, machine_record, vector_extensions
+from stairloc.benchmarks.machine import machine_line, machine_record
+from stairloc.inference.cpu import read_cpuinfo, vector_extensions
 
 XEON = """processor\t: 0
 vendor_id\t: GenuineIntel
@@ -30,9 +31,9 @@ def test_cpuinfo_gives_model_and_extensions(tmp_path):
             (GRAVITON, None, ["NEON", "NEON dot product", "SVE"])):
         path = tmp_path / "cpuinfo"
         path.write_text(text)
-        got_model, flags = _cpuinfo(path)
+        got_model, flags = read_cpuinfo(path)
         assert got_model == model and vector_extensions(flags) == ext
-    assert _cpuinfo(tmp_path / "none") == (None, set())
+    assert read_cpuinfo(tmp_path / "none") == (None, set())
 
 
 def test_machine_record_and_line():

@@ -13,15 +13,11 @@ import pytest
 
 from stairloc.data.label_import import import_coco, import_voc
 from stairloc.data.yolo_dataset import check_split, label_path, load_data_yaml, split_images
+from stairloc.inference.common.cache import cache_dir
 from stairloc.inference.common.errors import ConfigError, InputError
 
 from conftest import shared_path
 from yolo_helpers import make_dataset
-
-
-@pytest.fixture(autouse=True)
-def _cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("STAIRLOC_CACHE_DIR", str(tmp_path / "cache"))
 
 
 def test_roboflow_layout_resolves_beside_the_yaml(tmp_path):
@@ -107,7 +103,7 @@ def test_label_cache_is_json_in_the_cache_folder_and_follows_changes(tmp_path):
     data = make_dataset(tmp_path / "ds", n=3)
     spec = load_data_yaml(data)
     check_split(spec, "train")
-    caches = list((tmp_path / "cache" / "labels").glob("*.json"))
+    caches = list((cache_dir() / "labels").glob("*.json"))
     assert len(caches) == 1 and json.loads(caches[0].read_text())["version"] == 1
     assert not list((tmp_path / "ds").rglob("*.cache"))      # nothing written beside the data
     lab = tmp_path / "ds" / "train" / "labels" / "0.txt"
@@ -116,7 +112,7 @@ def test_label_cache_is_json_in_the_cache_folder_and_follows_changes(tmp_path):
     os.utime(lab)
     items2, _ = check_split(spec, "train")
     assert items2[0].boxes.tolist() == [[1, 0.5, 0.5, 0.1, 0.1]]
-    assert len(list((tmp_path / "cache" / "labels").glob("*.json"))) == 2
+    assert len(list((cache_dir() / "labels").glob("*.json"))) == 2
 
 
 class _Boom:
