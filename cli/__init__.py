@@ -15,12 +15,23 @@ import sys
 from collections.abc import Callable, Sequence
 
 from stairloc import __version__
-from stairloc.cli import bench, convert, demo, detect, export, localize, models, synth, train
+from stairloc.cli import (
+    bench,
+    bundle,
+    convert,
+    demo,
+    detect,
+    export,
+    localize,
+    models,
+    synth,
+    train,
+)
 from stairloc.inference.common.errors import StairlocError
 
 #: Command groups in the order ``stairloc --help`` lists them: the robot's commands first, then
 #: the renderer and benchmarks, then the detector's training and export.
-COMMAND_GROUPS = (localize, demo, synth, bench, train, detect, convert, export, models)
+COMMAND_GROUPS = (localize, demo, synth, bench, train, detect, convert, export, bundle, models)
 
 
 def build_parser() -> argparse.ArgumentParser:

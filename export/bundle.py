@@ -27,6 +27,16 @@ from stairloc.inference.detector import YoloOnnxDetector, letterbox, postprocess
 from stairloc.inference.frames import image_files, read_rgb
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector, mlsd_decode, mlsd_preprocess
 from stairloc.inference.parity import match_boxes, match_segments
+from stairloc.inference.self_check import (
+    SELF_CHECK_FILE,
+    check_detector,
+    check_lines,
+    kinds_in,
+    make_detector_references,
+    make_lines_references,
+    read_references,
+    references_bytes,
+)
 
 log = logging.getLogger(__name__)
 
@@ -89,6 +99,8 @@ class _DetectorPart:
     img: int
     dynamic: bool
     card: Path | None = None   # the source bundle's model card, when copied from one
+    #: The source bundle's detector self-check references, when copied from one.
+    self_check: dict[str, np.ndarray] | None = None
 
 
 def _detector_from_checkpoint(detector: str | Path, img: int | None, dynamic: bool, int8: bool,
@@ -190,8 +202,12 @@ def _detector_from_bundle(root: Path, img: int | None, dynamic: bool, half: bool
                           and not isinstance(ref, str) else {"error": got})
         section["int8_requantized"] = True
     card = root / "MODEL_CARD.md"
+    refs = None
+    if SELF_CHECK_FILE in manifest["files"] and not requantize:
+        refs = {k: v for k, v in read_references(root / SELF_CHECK_FILE).items()
+                if k.startswith("detector_")} or None
     return _DetectorPart(files, models, parity, section, int(section["imgsz"]),
-                         bool(section.get("dynamic")), card if card.is_file() else None)
+                         bool(section.get("dynamic")), card if card.is_file() else None, refs)
 
 
 def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None = None,
@@ -211,7 +227,8 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
     if int8 and not calib:
         raise InputError("--int8 needs --calib IMAGES_DIR (static quantisation is calibrated)")
     config_path = Path(config) if config else default_config_path()
-    conf = load_config(config_path).detector.conf_threshold  # a bad config fails first
+    pipeline_cfg = load_config(config_path)  # a bad config fails first
+    conf = pipeline_cfg.detector.conf_threshold
     images = read_calibration_images(calib) if calib else []
     if requantize and not (Path(detector).is_dir() and int8):
         raise InputError("--requantize: re-makes a bundle's int8 detector: give a bundle as "
@@ -251,11 +268,14 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
             got = _session_outputs(h, "image", line_inputs[:2]) if line_inputs else []
             parity["lines"]["fp16"] = ({"runs_on_cpu": False, "error": got}
                                        if isinstance(got, str) else {"runs_on_cpu": True})
+    self_check = _self_check(files, det, images, conf, pipeline_cfg.lines.mlsd, parity)
+    if self_check:
+        files[SELF_CHECK_FILE] = references_bytes(self_check)
     # Every model must load in this onnxruntime before the bundle is written.
     for name, blob in files.items():
         if name.startswith("detector"):
             YoloOnnxDetector(blob, input_size=None if det.dynamic else det.img)
-        else:
+        elif name.startswith("mlsd"):
             MLSDOnnxLineDetector(blob)
 
     import onnx
@@ -265,7 +285,7 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
     # The default precision: int8 where both models have it (LSD runs at any precision).
     both = set(models["detector"]) & (set(models["lines"]) if mlsd else set(models["detector"]))
     manifest = {
-        "format": FORMAT, "version": 1, "name": out.name,
+        "format": FORMAT, "version": 2, "name": out.name,
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "default_precision": "int8" if "int8" in both else "fp32",
         "models": models,
@@ -273,6 +293,8 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
         "lines": mlsd_meta or {"backend": "lsd (OpenCV LineSegmentDetector, no weights)"},
         "pipeline_config_file": "pipeline.yaml",
         "pipeline_config": _yaml_dict(config_path),
+        "self_check": ({"file": SELF_CHECK_FILE, "kinds": kinds_in(self_check)}
+                       if self_check else None),
         "versions": {"stairloc": __version__, "onnx_opset": 18, "onnx": onnx.__version__,
                      "onnxruntime": onnxruntime.__version__, "torch": torch.__version__,
                      "python": platform.python_version()},
@@ -282,6 +304,44 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
     if det.card is not None:
         extra.setdefault("MODEL_CARD.md", det.card)
     return _write_bundle(out, files, config_path, parity, manifest, extra)
+
+
+def _self_check(files: dict[str, bytes], det: _DetectorPart, images: list[np.ndarray],
+                conf: float, mlsd_cfg, parity: dict) -> dict[str, np.ndarray]:
+    """The int8 self-check references (:mod:`stairloc.inference.self_check`) for each model
+    with an int8 version: a copied detector's own (its fp32 model is the same), else made
+    from the fp32 model on the calibration images. The check itself runs here too, and
+    its result on the build machine goes into ``parity``."""
+    import onnxruntime as ort
+
+    def runner(blob: bytes):
+        s = ort.InferenceSession(blob, providers=["CPUExecutionProvider"])
+        name = s.get_inputs()[0].name
+        return lambda x: s.run(None, {name: x})[0]
+
+    arrays: dict[str, np.ndarray] = {}
+    if "detector.int8.onnx" in files:
+        if det.self_check:  # a copied detector keeps its references, as its files
+            arrays.update(det.self_check)
+        elif images:
+            arrays.update(make_detector_references(
+                runner(files["detector.onnx"]), [letterbox(im, det.img)[0] for im in images],
+                conf))
+    if "mlsd.int8.onnx" in files and images:
+        arrays.update(make_lines_references(runner(files["mlsd.onnx"]), images, 512, mlsd_cfg))
+    for kind in kinds_in(arrays):
+        model = "detector.int8.onnx" if kind == "detector" else "mlsd.int8.onnx"
+        check = check_detector if kind == "detector" else check_lines
+        result = check(runner(files[model]), arrays, "int8")
+        section = parity.setdefault(kind, {}).setdefault("int8", {})
+        section["self_check_on_build_machine"] = {
+            "reference": result.reference, "found": result.found, "recalled": result.recalled,
+            "confirmed": result.confirmed, "min_match": result.min_match,
+            "passed": result.passed}
+        if not result.passed:
+            log.warning("the int8 %s fails its own self-check on this machine (%s)", kind,
+                        result.summary())
+    return arrays
 
 
 def _yaml_dict(path: Path) -> dict:

@@ -7,21 +7,30 @@ Layout (written by ``stairloc export bundle``)::
     BUNDLE/detector.onnx      stair detector, fp32 (also detector.int8.onnx, detector.fp16.onnx)
     BUNDLE/mlsd.onnx          M-LSD lines (optional; without it the bundle uses LSD)
     BUNDLE/parity.json        torch vs onnxruntime (and int8 vs fp32) on the calibration images
+    BUNDLE/self_check.npz     a few calibration images with the fp32 models' outputs (version 2)
 
 Loading verifies every listed file's size and checksum and refuses a tampered, incomplete or
-mismatched bundle with a one-line error; the runtimes then check each model's kind.
+mismatched bundle with a one-line error; the runtimes then check each model's kind. Before a
+version-2 bundle's int8 models first run on a machine, they are checked against the fp32
+outputs in ``self_check.npz`` (:mod:`stairloc.inference.self_check`); where they disagree, the
+bundle runs at fp32 with one warning, or is refused when int8 was asked for by name.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
 from stairloc.inference.common.errors import ModelFormatError
 
+log = logging.getLogger(__name__)
+
 MANIFEST = "manifest.json"
+#: Manifest versions this package reads (2 adds the int8 self-check).
+MANIFEST_VERSIONS = (1, 2)
 FORMAT = "stairloc-bundle"
 PRECISIONS = ("fp32", "int8", "fp16")
 #: The ``stairloc_model`` metadata each model of a bundle must carry.
@@ -74,6 +83,10 @@ def read_manifest(root: str | Path) -> dict:
         raise _fail(root, f"{MANIFEST} is not valid JSON ({exc})") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise _fail(root, f"{MANIFEST} is not a {FORMAT} manifest")
+    version = manifest.get("version", 1)
+    if version not in MANIFEST_VERSIONS:
+        raise _fail(root, f"{MANIFEST} version {version!r}: this stairloc reads versions "
+                          f"{', '.join(map(str, MANIFEST_VERSIONS))} (a newer stairloc made it?)")
     if not isinstance(manifest.get("files"), dict) or not isinstance(manifest.get("models"), dict):
         raise _fail(root, f"{MANIFEST} lacks 'files' or 'models'")
     return manifest
@@ -94,12 +107,45 @@ def verify_files(root: Path, manifest: dict) -> None:
             raise _fail(root, f"{name}: checksum mismatch (the file was changed after export)")
 
 
-def load_bundle(root: str | Path, precision: str | None = None) -> Bundle:
-    """Verify a bundle and pick its models for ``precision`` (default: the bundle's own)."""
+def load_bundle(root: str | Path, precision: str | None = None, check_int8: bool = True
+                ) -> Bundle:
+    """Verify a bundle and pick its models for ``precision`` (default: the bundle's own).
+
+    With ``check_int8``, int8 models are self-checked on this CPU first (the verdict cached):
+    when they fail, the bundle's fp32 models are picked with a warning, or, when ``precision``
+    named int8, ModelFormatError is raised."""
     root = Path(root)
     manifest = read_manifest(root)
     verify_files(root, manifest)
-    precision = precision or manifest.get("default_precision", "fp32")
+    bundle = _pick(root, manifest, precision or manifest.get("default_precision", "fp32"))
+    if bundle.precision == "int8" and check_int8 and manifest.get("self_check"):
+        failed = [r for r in int8_parity(bundle) if not r.passed]
+        if failed:
+            why = "; ".join(r.summary() for r in failed)
+            if precision == "int8":
+                raise _fail(root, f"its int8 models disagree with fp32 on this CPU ({why}): "
+                                  "run it at fp32, or export its int8 models anew")
+            log.warning("bundle %s: int8 disagrees with fp32 on this CPU (%s): running fp32",
+                        root, why)
+            return _pick(root, manifest, "fp32")
+    return bundle
+
+
+def int8_parity(bundle: Bundle) -> list:
+    """The self-check of ``bundle``'s int8 models on this CPU (cached; see
+    :mod:`stairloc.inference.self_check`): one ModelParity per checked model."""
+    from stairloc.inference.self_check import SELF_CHECK_FILE, cached_verdict
+
+    if SELF_CHECK_FILE not in bundle.manifest["files"]:
+        raise _fail(bundle.root, f"{MANIFEST} has a self_check section but lists no "
+                                 f"{SELF_CHECK_FILE}")
+    int8 = _pick(bundle.root, bundle.manifest, "int8")
+    models = {"detector": int8.detector, "lines": None if int8.lines == "lsd" else Path(int8.lines)}
+    return cached_verdict(bundle.root, (bundle.root / MANIFEST).read_bytes(),
+                          {k: v for k, v in models.items() if v is not None})
+
+
+def _pick(root: Path, manifest: dict, precision: str) -> Bundle:
     if precision not in PRECISIONS:
         raise _fail(root, f"precision {precision!r}: expected one of {', '.join(PRECISIONS)}")
     models = manifest["models"]
@@ -124,6 +170,7 @@ def load_bundle(root: str | Path, precision: str | None = None) -> Bundle:
     lines = pick("lines")
     return Bundle(root, manifest, precision, pick("detector"),
                   "lsd" if lines is None else str(lines), root / config)
+
 
 
 def check_model_kind(session, kind: str, path: Path) -> None:

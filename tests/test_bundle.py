@@ -41,6 +41,8 @@ def bundle(tmp_path_factory):
 def test_manifest_lists_every_file_with_its_checksum(bundle):
     m = json.loads((bundle / "manifest.json").read_text())
     assert m["format"] == "stairloc-bundle" and m["default_precision"] == "int8"
+    assert m["version"] == 2 and m["self_check"] == {"file": "self_check.npz",
+                                                     "kinds": ["detector"]}
     assert m["models"]["detector"] == {"fp32": "detector.onnx", "int8": "detector.int8.onnx",
                                        "fp16": "detector.fp16.onnx"}
     assert m["models"]["lines"] == {"backend": "lsd"}
@@ -52,6 +54,7 @@ def test_manifest_lists_every_file_with_its_checksum(bundle):
     parity = json.loads((bundle / "parity.json").read_text())
     assert parity["detector"]["fp32"]["torch_vs_onnxruntime"]["max_abs_diff_scores"] < 1e-4
     assert parity["detector"]["int8"]["images"] == 3
+    assert parity["detector"]["int8"]["self_check_on_build_machine"]["passed"]
 
 
 @pytest.mark.parametrize("precision", ["fp32", "int8", None])
