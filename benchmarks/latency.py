@@ -12,7 +12,10 @@ shares are those of each frame's processing time (the sum of its stages). The
 stage times are medians of compute time per frame; ``latency_ms`` is the median time from a
 frame entering to its result (in a stream: including the wait behind the frames before it).
 ``--repeat N`` runs each N times (modes interleaved) and reports the run of median frames/s
-and the range over the N.
+and the range over the N. ``--reference MLSD.pth`` adds the reference pipeline
+(:mod:`stairloc.benchmarks.reference`: YOLOv5n 640 + M-LSD-tiny 512 in torch eager fp32, the same
+config and geometry) as precision ``reference``, timed in the same run, and a table of each
+run's frames/s over the reference's sequential frames/s at the same thread count.
 """
 
 from __future__ import annotations
@@ -108,19 +111,32 @@ def bundle_precisions(bundle: str | Path) -> list[str]:
     return [p for p in have if p != "fp16" or gpu]
 
 
+REFERENCE = "reference"
+
+
 def pipeline_factory(bundle: str | Path | None = None, detector: str | Path | None = None,
                      lines: str | None = None, config: str | Path | None = None,
-                     precisions: list[str] | None = None):
+                     precisions: list[str] | None = None, reference: str | Path | None = None,
+                     reference_detector: str | Path | None = None):
     """``(make_pipeline(precision, threads), precisions)`` for :func:`bench_latency`: the
     pipelines :meth:`Pipeline.open` gives (the default bundle where no model is named), and
-    the precisions to time (default: every one the bundle has; fp32 without a bundle)."""
+    the precisions to time (default: every one the bundle has; fp32 without a bundle).
+    ``reference``: M-LSD-tiny torch weights; adds :data:`REFERENCE`, the torch reference
+    pipeline with the same config (``reference_detector``: its YOLOv5n checkpoint)."""
     from stairloc.inference.pipeline import Pipeline, chosen_bundle
 
     bundle = chosen_bundle(bundle, detector, lines)
     if precisions is None:
         precisions = bundle_precisions(bundle) if bundle else ["fp32"]
+    if reference:
+        precisions = [*precisions, REFERENCE]
 
     def make(precision: str, threads: int):
+        if precision == REFERENCE:
+            from stairloc.benchmarks.reference import reference_pipeline
+
+            ours = make(precisions[0], threads)
+            return reference_pipeline(reference, ours.config, threads, reference_detector)
         return Pipeline.open(bundle=bundle, detector=detector, lines=lines, config=config,
                              precision=precision if bundle else None, threads=threads)
 
@@ -160,9 +176,32 @@ def bench_latency(make_pipeline, precisions: list[str], threads: list[int], fram
     record = {"runs": runs, "frames": frames, "repeat": repeat, "size": [640, 480],
               "machine": machine_record(), "stairloc": __version__}
     table = machine_line(record["machine"]) + "\n\n" + format_table(runs)
+    if any(r["precision"] == REFERENCE for r in runs):
+        record["speedup_vs_reference"] = speedups(runs)
+        table += "\n\n" + format_speedups(record["speedup_vs_reference"])
     if json_out:
         write_json_atomic(json_out, record)
     return record, table
+
+
+def speedups(runs: list[dict]) -> list[dict]:
+    """Each run's frames/s over the reference pipeline's sequential frames/s at the same
+    thread count (both from this one benchmark run)."""
+    base = {r["threads"]: r["fps"] for r in runs
+            if r["precision"] == REFERENCE and r["mode"] == "sequential"}
+    return [{"precision": r["precision"], "threads": r["threads"], "mode": r["mode"],
+             "fps": r["fps"], "reference_fps": base[r["threads"]],
+             "speedup": r["fps"] / base[r["threads"]]}
+            for r in runs if r["threads"] in base and base[r["threads"]] > 0]
+
+
+def format_speedups(rows: list[dict]) -> str:
+    lines = ["| precision | threads | mode | fps | reference fps (sequential) | speed-up |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['precision']} | {r['threads']} | {r['mode']} | {r['fps']:.1f} | "
+                     f"{r['reference_fps']:.1f} | {r['speedup']:.1f}x |")
+    return "\n".join(lines)
 
 
 def format_table(runs: list[dict]) -> str:

@@ -4,8 +4,15 @@ JSON; the measuring is in :mod:`stairloc.benchmarks`, this module only reads the
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from stairloc.cli.args import add_bundle_args, pipeline_from_args, positive, precision_list
+from stairloc.cli.args import (
+    add_bundle_args,
+    needs_torch,
+    pipeline_from_args,
+    positive,
+    precision_list,
+)
 from stairloc.inference.common.errors import InputError
 
 
@@ -47,6 +54,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--repeat", type=int, default=1,
                    help="run each N times; report the median frames/s and the range")
     q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--reference", default=None, metavar="MLSD.pth",
+                   help="also time the torch eager fp32 reference (YOLOv5n 640 + M-LSD-tiny "
+                        "512 from these weights; needs torch) and print the speed-ups")
+    q.add_argument("--reference-detector", default=None, metavar="CKPT.pt",
+                   help="the reference's YOLOv5n weights (default: initialised; the cost is "
+                        "the same)")
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_latency)
 
@@ -115,9 +128,17 @@ def cmd_bench_latency(args: argparse.Namespace) -> int:
         raise InputError(f"--threads {args.threads}: expected numbers like 1,2") from None
     if any(t <= 0 for t in threads):
         raise InputError(f"--threads {args.threads}: expected positive thread counts")
+    if args.reference_detector and not args.reference:
+        raise InputError("--reference-detector: needs --reference MLSD.pth")
+    if args.reference:
+        needs_torch()
+        if not Path(args.reference).is_file():
+            raise InputError(f"--reference {args.reference}: no such file (expected the "
+                             "M-LSD-tiny .pth weights)")
     make, precisions = pipeline_factory(
         args.bundle, args.detector, args.lines, args.config,
-        precision_list(args.precision) if args.precision else None)
+        precision_list(args.precision) if args.precision else None, args.reference,
+        args.reference_detector)
     _, table = bench_latency(make, precisions, threads, args.frames, args.seed,
                              json_out=args.json, repeat=args.repeat, spin=not args.no_spin)
     print(table)
