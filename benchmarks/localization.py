@@ -58,6 +58,27 @@ class FrameScore:
     run_err: float | None
     width_err: float | None
     ms: float
+    miss: str | None = None        # why a frame with a staircase was not detected (a stage)
+
+
+#: A pipeline reason's start -> the stage it names, for the tally of misses.
+MISS_STAGES = (
+    ("the detector found no staircase, and the floor edge", "brink proposal not confirmed"),
+    ("the detector found no staircase", "detector: no box"),
+    ("no line segments", "lines: none found"),
+    ("no parallel segments", "lines: no parallel set"),
+    ("no segment gave a horizontal 3D line", "depth: no horizontal 3D line"),
+    ("only ", "step model: too few nosings"),
+)
+OFF_TARGET = f"estimate off target (> {MATCH_RADIUS_M} m)"
+
+
+def miss_stage(reason: str | None) -> str:
+    """The stage a pipeline's no-stair reason names (the reason itself when none matches)."""
+    for start, stage in MISS_STAGES:
+        if (reason or "").startswith(start):
+            return stage
+    return reason or "unknown"
 
 
 def _wrap_deg(a: float) -> float:
@@ -82,10 +103,11 @@ def score_frame(pipeline: Pipeline, frame: Frame, gt_roi: bool) -> FrameScore:
     truth = frame.truth["stair"]
     e = res.estimate
     if truth is None or e is None:
-        return FrameScore(False, e is not None, None, None, None, None, None, None, None, ms)
+        return FrameScore(False, e is not None, None, None, None, None, None, None, None, ms,
+                          miss_stage(res.reason) if truth is not None else None)
     first_err = np.asarray(e.first_step_m) - np.asarray(truth["first_step_m"])
     if np.linalg.norm(first_err) > MATCH_RADIUS_M:
-        return FrameScore(False, True, None, None, None, None, None, None, None, ms)
+        return FrameScore(False, True, None, None, None, None, None, None, None, ms, OFF_TARGET)
     mean_err = (np.asarray(e.position_m) - np.asarray(truth["position_m"])
                 if truth["position_m"] is not None else None)
     two = truth["n_visible_nosings"] >= 2
@@ -132,7 +154,17 @@ def summarize(name: str, scene: str, direction: str, camera: str,
         "width_err_mean_m": _mean([s.width_err for s in det]),
         "n_rise_run": sum(s.rise_err is not None for s in det),
         "ms_per_frame": float(np.mean([s.ms for s in scores])) if scores else None,
+        "misses": misses(scores),
     }
+
+
+def misses(scores: list[FrameScore]) -> dict[str, int]:
+    """Frames with a staircase that were not detected, by the stage that lost them."""
+    out: dict[str, int] = {}
+    for sc in scores:
+        if not sc.detected and sc.miss:
+            out[sc.miss] = out.get(sc.miss, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
 
 @dataclass(frozen=True)
@@ -208,7 +240,8 @@ def overall(scores: list[FrameScore]) -> dict[str, Any]:
                                    if det else None),
             "first_step_err_median_cm": pct(first, 50), "first_step_err_p90_cm": pct(first, 90),
             "yaw_abs_err_median_deg": pct(yaw, 50), "yaw_abs_err_p90_deg": pct(yaw, 90),
-            "ms_per_frame": float(np.mean([s.ms for s in scores])) if scores else None}
+            "ms_per_frame": float(np.mean([s.ms for s in scores])) if scores else None,
+            "misses": misses(scores)}
 
 
 def run_benchmark(variants: list[Variant], spec: BenchSpec,
@@ -287,6 +320,10 @@ def markdown_table(record: dict[str, Any]) -> str:
     fpr = record["false_positive_rate"]
     lines.append("")
     lines.append("Overall: " + _overall_text(record["overall"]) + ".")
+    lost = record["overall"].get("misses") or {}
+    if lost:
+        lines.append("Misses by the stage that lost them: "
+                     + "; ".join(f"{k} {v}" for k, v in lost.items()) + ".")
     lines.append(f"False positives on {record['no_stair_frames']} stair-free frames: "
                  f"{'-' if fpr is None else f'{100 * fpr:.0f}%'}; line backend "
                  f"{record['models'].get('lines')}; gt-roi {record['gt_roi']}.")

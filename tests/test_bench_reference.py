@@ -9,9 +9,9 @@ import pytest
 
 pytest.importorskip("torch")
 
-from stairloc.cli import main  # noqa: E402
+from stairloc.cli import main
 
-from conftest import one_line_error, shared_path  # noqa: E402
+from conftest import one_line_error, shared_path
 
 
 def test_reference_rows_and_speedups_come_from_the_same_run(tmp_path, capsys):

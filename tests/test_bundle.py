@@ -305,8 +305,13 @@ def test_bench_localization_compares_precisions_of_a_bundle(bundle, tmp_path, ca
     args = ["bench", "localization", "--quick", "--frames", "1", "--bundle", str(bundle),
             "--lines", "bundle", "--precision", "fp32,int8", "--json", str(out)]
     assert main(args) == 0
-    labels = [v["label"] for v in json.loads(out.read_text())["variants"]]
+    variants = json.loads(out.read_text())["variants"]
+    labels = [v["label"] for v in variants]
     assert labels == ["lsd, detector fp32", "lsd, detector int8"]
+    for v in variants:  # every frame with a staircase is detected or lost at a named stage
+        o = v["overall"]
+        assert sum(o["misses"].values()) == o["frames"] - o["detected"]
+        assert sum(sum(c["misses"].values()) for c in v["configs"]) == sum(o["misses"].values())
     assert "| lsd, detector int8 | lsd |" in capsys.readouterr().out
     # With the true box the detector is not used: one run, not two identical ones.
     assert main(args + ["--gt-roi"]) == 0

@@ -1,0 +1,29 @@
+"""The localization benchmark names the stage that lost each missed frame."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stairloc.benchmarks.localization import OFF_TARGET, FrameScore, miss_stage, misses
+
+
+def test_pipeline_reasons_map_to_their_stage():
+    assert miss_stage("the detector found no staircase") == "detector: no box"
+    assert miss_stage("the detector found no staircase, and the floor edge that depth shows "
+                      "was not confirmed as a descending flight's brink") == \
+        "brink proposal not confirmed"
+    assert miss_stage("only 2 nosing(s) with a consistent rise and run (need 3) and no brink "
+                      "with a drop behind it") == "step model: too few nosings"
+    assert miss_stage("no segment gave a horizontal 3D line (3 depth)") == \
+        "depth: no horizontal 3D line"
+    assert miss_stage("something new") == "something new" and miss_stage(None) == "unknown"
+
+
+def test_misses_are_tallied_most_frequent_first():
+    def score(detected, miss):
+        return FrameScore(detected, detected, None, None, np.zeros(3) if detected else None,
+                          None, None, None, None, 1.0, miss)
+
+    tally = misses([score(True, None), score(False, "detector: no box"),
+                    score(False, OFF_TARGET), score(False, OFF_TARGET)])
+    assert list(tally.items()) == [(OFF_TARGET, 2), ("detector: no box", 1)]
