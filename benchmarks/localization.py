@@ -175,6 +175,7 @@ class BenchSpec:
     no_stair_frames: int | None = None
     seed: int = 1000
     placements: tuple[str, ...] | None = None
+    sensor: str | None = None            # the renderer's depth sensor model (None: configs')
 
 
 @dataclass
@@ -287,7 +288,8 @@ def run_benchmark(variants: list[Variant], spec: BenchSpec,
     machine = machine_record()
     return [{"label": v.label, "configs": configs[k], "overall": overall(every[k]),
              "no_stair_frames": n_free, "false_positive_rate": fp[k] / n_free if n_free else None,
-             "gt_roi": spec.gt_roi, "models": v.models, "wall_s": wall, "machine": machine,
+             "gt_roi": spec.gt_roi, "sensor": spec.sensor or "analytic", "models": v.models,
+             "wall_s": wall, "machine": machine,
              "version": __version__} for k, v in enumerate(variants)]
 
 
@@ -326,7 +328,8 @@ def markdown_table(record: dict[str, Any]) -> str:
                      + "; ".join(f"{k} {v}" for k, v in lost.items()) + ".")
     lines.append(f"False positives on {record['no_stair_frames']} stair-free frames: "
                  f"{'-' if fpr is None else f'{100 * fpr:.0f}%'}; line backend "
-                 f"{record['models'].get('lines')}; gt-roi {record['gt_roi']}.")
+                 f"{record['models'].get('lines')}; gt-roi {record['gt_roi']}; depth sensor "
+                 f"{record.get('sensor', 'analytic')}.")
     return "\n".join(lines)
 
 
@@ -414,8 +417,7 @@ def bench_localization(variants: list[Variant], spec: BenchSpec,
 
     One variant: the record is that variant's. Several: ``{"variants": [record, ...]}`` and
     the markdown starts with a comparison table (same frames for all)."""
-    scene_configs = {"indoor": load_synth_config("indoor"),
-                     "outdoor": load_synth_config("outdoor")}
+    scene_configs = {name: load_synth_config(name, spec.sensor) for name in ("indoor", "outdoor")}
     records = run_benchmark(variants, spec, scene_configs)
     tables = [markdown_table(r) for r in records]
     if len(records) == 1:

@@ -17,11 +17,13 @@ from stairloc.inference.common.atomic import write_json_atomic
 
 
 def bench_render(configs: tuple[str, ...], frames: int, seed: int = 0,
-                 json_out: str | Path | None = None) -> tuple[dict[str, Any], str]:
-    """Render ``frames`` scenes per config (after one warm-up frame); times per stage."""
+                 json_out: str | Path | None = None, sensor: str | None = None
+                 ) -> tuple[dict[str, Any], str]:
+    """Render ``frames`` scenes per config (after one warm-up frame); times per stage.
+    ``sensor``: the depth sensor model instead of the configs' own."""
     runs = []
     for name in configs:
-        cfg = load_synth_config(name)
+        cfg = load_synth_config(name, sensor)
         render_scene(sample_scene(cfg, seed + frames))                # warm-up (imports, caches)
         draw, render = [], []
         for k in range(frames):
@@ -34,7 +36,8 @@ def bench_render(configs: tuple[str, ...], frames: int, seed: int = 0,
             render.append(t2 - t1)
         total = np.add(draw, render)
         i = cfg.camera_intrinsics
-        runs.append({"config": name, "frames": frames, "size": [i.width, i.height],
+        runs.append({"config": name, "sensor": cfg.sensor.model, "frames": frames,
+                     "size": [i.width, i.height],
                      "ms_draw": 1e3 * float(np.mean(draw)),
                      "ms_render": 1e3 * float(np.mean(render)),
                      "ms_per_frame": 1e3 * float(np.mean(total)),
@@ -43,10 +46,11 @@ def bench_render(configs: tuple[str, ...], frames: int, seed: int = 0,
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     record = {"runs": runs, "cores_allowed": affinity, "version": __version__,
               "machine": machine_record()}
-    lines = ["| config | size | frames | draw ms | render ms | ms/frame | p90 ms | frames/s |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| config | sensor | size | frames | draw ms | render ms | ms/frame | p90 ms | "
+             "frames/s |", "|---|---|---|---|---|---|---|---|---|"]
     for r in runs:
-        lines.append(f"| {r['config']} | {r['size'][0]}x{r['size'][1]} | {r['frames']} | "
+        lines.append(f"| {r['config']} | {r['sensor']} | {r['size'][0]}x{r['size'][1]} | "
+                     f"{r['frames']} | "
                      f"{r['ms_draw']:.1f} | {r['ms_render']:.0f} | {r['ms_per_frame']:.0f} | "
                      f"{r['ms_p90']:.0f} | {r['fps']:.2f} |")
     lines.append(f"\nCores allowed to this process: {affinity}.")

@@ -109,3 +109,11 @@ def needs_torch() -> None:
         found = False
     if not found:
         raise StairlocError("this command needs torch: pip install 'stairloc[train]'")
+
+
+def add_sensor_arg(p: argparse.ArgumentParser) -> None:
+    """--sensor: the synthetic depth sensor (the renderer's ``sensor.model``)."""
+    p.add_argument("--sensor", default=None, choices=["analytic", "stereo"],
+                   help="depth sensor model: analytic noise on exact depth, or active stereo "
+                        "(two IR views with the emitter's dots, semi-global matching; slower); "
+                        "default: the synth config's")

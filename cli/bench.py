@@ -1,4 +1,4 @@
-"""``stairloc bench localization | latency | real | synth``: each prints a table and writes
+"""``stairloc bench localization | latency | real | depth | synth``: each prints a table and writes
 JSON; the measuring is in :mod:`stairloc.benchmarks`, this module only reads the flags."""
 
 from __future__ import annotations
@@ -8,6 +8,7 @@ from pathlib import Path
 
 from stairloc.cli.args import (
     add_bundle_args,
+    add_sensor_arg,
     needs_torch,
     pipeline_from_args,
     positive,
@@ -34,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--config", default=None, help="pipeline YAML")
     q.add_argument("--threads", type=int, default=None)
     q.add_argument("--seed", type=int, default=1000)
+    add_sensor_arg(q)
     q.add_argument("--json", default=None, metavar="OUT.json",
                    help="write the record here (and OUT.md, OUT.png beside it)")
     q.set_defaults(func=cmd_bench_localization)
@@ -84,10 +86,24 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write the record here (and OUT.md beside it)")
     q.set_defaults(func=cmd_bench_real)
 
+    q = bench.add_parser("depth", help="hole share, tread roughness and edge width of real "
+                                       "and rendered depth, measured alike")
+    q.add_argument("--data", action="append", default=[], metavar="DIR",
+                   help="a real folder (NNNN_rgb.png, NNNN_depth.png in mm, intrinsics.yaml, "
+                        "optional NNNN_gravity.txt); repeatable")
+    q.add_argument("--sensors", default="analytic,stereo", metavar="NAME,...",
+                   help="sensor models to render (default analytic,stereo; '' for none)")
+    q.add_argument("--configs", default="indoor,outdoor", metavar="NAME,...")
+    q.add_argument("--frames", type=int, default=10, help="renders per config and sensor")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--json", default=None, metavar="OUT.json")
+    q.set_defaults(func=cmd_bench_depth)
+
     q = bench.add_parser("synth", help="renderer speed (frames/s at the configs' size)")
     q.add_argument("--configs", default="indoor,outdoor", metavar="NAME,...")
     q.add_argument("--frames", type=int, default=20)
     q.add_argument("--seed", type=int, default=0)
+    add_sensor_arg(q)
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_synth)
 
@@ -108,7 +124,7 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
                               threads=args.threads, gt_roi=args.gt_roi)
     frames = 2 if args.quick and args.frames == 10 else args.frames
     spec = BenchSpec(frames=frames, quick=args.quick, gt_roi=args.gt_roi, seed=args.seed,
-                     placements=placements)
+                     placements=placements, sensor=args.sensor)
     record, table = bench_localization(variants, spec, args.json)
     print(table)
     if args.json:
@@ -159,10 +175,44 @@ def cmd_bench_real(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench_depth(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.depth_stats import (
+        real_frames_stats,
+        rendered_stats,
+        summary,
+        table,
+    )
+    from stairloc.benchmarks.machine import machine_record
+    from stairloc.inference.common.atomic import check_output_path, write_json_atomic
+
+    positive(args.frames, "--frames")
+    sensors = [x for x in args.sensors.split(",") if x]
+    bad = [x for x in sensors if x not in ("analytic", "stereo")]
+    if bad:
+        raise InputError(f"--sensors: unknown {', '.join(bad)} (expected analytic, stereo)")
+    if args.json:
+        check_output_path(args.json)
+    rows = []
+    for folder in args.data:
+        rows += real_frames_stats(folder)
+    for k, sensor in enumerate(sensors):
+        for config in [c for c in args.configs.split(",") if c]:
+            rows += rendered_stats(config, sensor, args.frames, args.seed, exact=k == 0)
+    if not rows:
+        raise InputError("nothing to measure: give --data DIR and/or --sensors")
+    summaries = summary(rows)
+    print(table(summaries))
+    if args.json:
+        write_json_atomic(args.json, {"summary": summaries, "frames": rows,
+                                      "machine": machine_record()})
+    return 0
+
+
 def cmd_bench_synth(args: argparse.Namespace) -> int:
     from stairloc.benchmarks.render import bench_render
 
     positive(args.frames, "--frames")
-    _, table = bench_render(tuple(args.configs.split(",")), args.frames, args.seed, args.json)
+    _, table = bench_render(tuple(args.configs.split(",")), args.frames, args.seed, args.json,
+                            args.sensor)
     print(table)
     return 0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from stairloc.cli.args import positive
+from stairloc.cli.args import add_sensor_arg, positive
 from stairloc.inference.common.errors import InputError
 
 
@@ -19,6 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--val-fraction", type=float, default=0.1,
                    help="share of frames in the YOLO dataset's val split (default 0.1)")
     p.add_argument("--no-pcd", action="store_true", help="do not write point clouds")
+    add_sensor_arg(p)
     p.set_defaults(func=cmd_synth)
 
 
@@ -34,7 +35,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
     positive(args.n, "--n")
     if not 0 <= args.val_fraction < 1:
         raise InputError(f"--val-fraction: expected a fraction in [0, 1), got {args.val_fraction}")
-    cfg = load_synth_config(args.config)
+    cfg = load_synth_config(args.config, args.sensor)
     # Draw (and so validate) the first scene before anything is written.
     first = sample_scene(cfg, args.seed)
     writer = DatasetWriter(args.out, args.val_fraction, pcd=not args.no_pcd)
@@ -42,7 +43,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
         scene = first if k == 0 else sample_scene(cfg, args.seed + k)
         writer.write(k, render_scene(scene), args.seed + k)
     writer.close({"config_file": str(find_synth_config(args.config)), "seed": args.seed,
-                  "n": args.n, "synth": _jsonable(dataclasses.asdict(cfg))})
+                  "n": args.n, "sensor": cfg.sensor.model,
+                  "synth": _jsonable(dataclasses.asdict(cfg))})
     print(f"{args.n} frame(s) -> {args.out} (rgb/ depth/ gt/ lines/ yolo/"
           f"{'' if args.no_pcd else ' pcd/'})")
     return 0

@@ -73,9 +73,9 @@ def _sun_cull(points: np.ndarray, sun: np.ndarray):
     return candidates
 
 
-def _shade(scene: Scene, hits, light: Light, dirs_w: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Linear radiance (H, W, 3), surface radiance (H, W), |cos view| (H, W), shiny (H, W)."""
-    h, w = hits.depth.shape
+def surface_albedo(scene: Scene, hits) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel of a cast: the hit surface's textured albedo (H*W, 3) and whether it is shiny
+    (H*W,); zero where nothing was hit. The colour render and the IR views share it."""
     ids = hits.box_id.reshape(-1)
     pts = hits.point.reshape(-1, 3)
     nrm = hits.normal.reshape(-1, 3)
@@ -97,6 +97,16 @@ def _shade(scene: Scene, hits, light: Light, dirs_w: np.ndarray) -> tuple[np.nda
         mat = MATERIALS[name]
         albedo[m] = shade_albedo(mat, pts[m], nrm[m], scene.seed * 31 + k, dirt=scene.dirt)
         shiny[m] = mat.shiny
+    return albedo, shiny
+
+
+def _shade(scene: Scene, hits, light: Light, dirs_w: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Linear radiance (H, W, 3), surface radiance (H, W), |cos view| (H, W), shiny (H, W)."""
+    h, w = hits.depth.shape
+    ids = hits.box_id.reshape(-1)
+    pts = hits.point.reshape(-1, 3)
+    nrm = hits.normal.reshape(-1, 3)
+    albedo, shiny = surface_albedo(scene, hits)
     view = -dirs_w / np.linalg.norm(dirs_w, axis=1, keepdims=True)
     cos_view = np.abs(np.sum(view * nrm, axis=1))
     irradiance = np.full(len(ids), light.ambient)
@@ -150,7 +160,13 @@ def render_scene(scene: Scene, clean: bool = False) -> Frame:
     else:
         rgb = colour_camera(linear, scene.light.exposure, scene.blur_sigma_px, scene.noise_sigma,
                             scene.vignetting, rng)
-        depth = depth_sensor(hits.depth, surf_rad, cos_view, shiny, intr.fx, scene.sensor, rng)
+        if scene.sensor.model == "stereo":
+            from stairloc.data.synth.stereo import stereo_depth
+
+            depth = stereo_depth(scene)
+        else:
+            depth = depth_sensor(hits.depth, surf_rad, cos_view, shiny, intr.fx, scene.sensor,
+                                 rng)
 
     boxes = all_boxes(list(scene.groups))
     parts = np.array([PARTS.index(b.part) for _, b in boxes] + [PARTS.index("floor"), 0])

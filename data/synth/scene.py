@@ -27,10 +27,17 @@ from stairloc.inference.geometry.camera import Intrinsics
 Range = tuple[float, float]
 
 
+SENSOR_MODELS = ("analytic", "stereo")
+
+
 @dataclass(frozen=True)
 class SensorConfig:
-    """A D455-like depth camera and colour-camera effects."""
+    """A D455-like depth camera and colour-camera effects. ``model``: ``analytic`` perturbs the
+    exact depth (:mod:`stairloc.data.synth.sensor`); ``stereo`` matches two rendered IR views
+    with the emitter's dots (:mod:`stairloc.data.synth.stereo`; the ``rgb_offset_m``,
+    ``emitter_*`` and ``ir_noise`` fields are its)."""
 
+    model: str = "analytic"
     baseline_m: float = 0.095
     disparity_noise_px: float = 0.08
     max_range_m: float = 8.0
@@ -42,6 +49,11 @@ class SensorConfig:
     blur_sigma_px: Range = (0.0, 1.0)
     noise_sigma: Range = (0.005, 0.02)
     vignetting: Range = (0.0, 0.35)
+    rgb_offset_m: float = 0.015          # colour camera to the right of the left IR imager
+    ir_hfov_deg: float = 87.0            # the IR imagers' horizontal field (D4xx: 87)
+    emitter_dot_spacing_px: float = 6.0  # one projected dot per spacing² pixels on average
+    emitter_power: float = 2.0           # dot irradiance at 1 m, relative to ambient light 1
+    ir_noise: float = 0.01               # IR read noise, fraction of full scale
 
 
 @dataclass(frozen=True)
@@ -278,6 +290,16 @@ def _validate(cfg: SynthConfig, source: str) -> None:
         raise bad("intrinsics", f"principal point ({i.cx}, {i.cy}) is outside the "
                                 f"{i.width}x{i.height} image")
     s = cfg.sensor
+    if s.model not in SENSOR_MODELS:
+        raise bad("sensor.model", f"expected 'analytic' or 'stereo', got {s.model!r}")
+    if not 0 < s.ir_hfov_deg < 170:
+        raise bad("sensor.ir_hfov_deg", f"expected a field of view in (0, 170), got "
+                                        f"{s.ir_hfov_deg}")
+    for name in ("emitter_dot_spacing_px", "emitter_power"):
+        if not getattr(s, name) > 0:
+            raise bad(f"sensor.{name}", f"expected a positive number, got {getattr(s, name)}")
+    if not s.ir_noise >= 0:
+        raise bad("sensor.ir_noise", f"expected a non-negative number, got {s.ir_noise}")
     for name in ("baseline_m", "max_range_m"):
         if not getattr(s, name) > 0:
             raise bad(f"sensor.{name}", f"expected a positive number, got {getattr(s, name)}")
@@ -299,10 +321,16 @@ def find_synth_config(spec: str | Path) -> Path:
     return path
 
 
-def load_synth_config(path: str | Path) -> SynthConfig:
-    """Read and validate a synth YAML (a path, or a packaged name: 'indoor', 'outdoor')."""
+def load_synth_config(path: str | Path, sensor: str | None = None) -> SynthConfig:
+    """Read and validate a synth YAML (a path, or a packaged name: 'indoor', 'outdoor');
+    ``sensor`` ('analytic' or 'stereo') replaces its ``sensor.model``."""
     path = find_synth_config(path)
-    return config_from_dict(read_yaml_mapping(path, "a synth config", ConfigError), str(path))
+    cfg = config_from_dict(read_yaml_mapping(path, "a synth config", ConfigError), str(path))
+    if sensor is not None:
+        if sensor not in SENSOR_MODELS:
+            raise ConfigError(f"--sensor {sensor}: expected {' or '.join(SENSOR_MODELS)}")
+        cfg = dataclasses.replace(cfg, sensor=dataclasses.replace(cfg.sensor, model=sensor))
+    return cfg
 
 
 # --------------------------------------------------------------------------------- drawing

@@ -1,0 +1,125 @@
+"""The active-stereo depth simulation (sensor.model: stereo) and the depth statistics that
+compare it with real sensors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stairloc.benchmarks.depth_stats import (
+    edge_widths_px,
+    hole_fraction,
+    transition_width,
+    tread_roughness_mm,
+)
+from stairloc.cli import main
+from stairloc.data.synth.render import render_scene
+from stairloc.data.synth.scene import load_synth_config, sample_scene
+from stairloc.data.synth.stereo import align_to_colour, ir_intrinsics, match
+from stairloc.inference.common.errors import ConfigError
+from stairloc.inference.geometry.camera import Intrinsics
+
+from conftest import one_line_error
+
+COLOUR = Intrinsics(382.0, 382.0, 319.5, 239.5, 640, 480)
+
+
+def test_the_matcher_finds_a_known_shift_with_subpixel_precision():
+    rng = np.random.default_rng(0)
+    scene = rng.integers(0, 255, (120, 260), dtype=np.uint8)
+    scene = np.repeat(np.repeat(scene, 2, axis=0), 2, axis=1)      # 2 px texture
+    left = np.ascontiguousarray(scene[:, 40:360])
+    right = np.ascontiguousarray(scene[:, 52:372])                  # 12 px disparity
+    disp = match(left, right, 32)
+    inner = disp[20:-20, 60:-20]
+    assert np.median(inner) == pytest.approx(12.0, abs=0.1)
+    assert (np.abs(inner - 12.0) < 0.5).mean() > 0.95
+    assert (disp[:, :20] == 0).all()      # the left band where the search has no candidates
+
+
+def test_alignment_moves_depth_by_the_offset_and_opens_holes_behind_edges():
+    ir = ir_intrinsics(COLOUR, 87.0)
+    h, w = 480, 640
+    plane = np.full((h, w), 2.0, np.float32)
+    out = align_to_colour(plane, ir, COLOUR, 0.05)
+    assert np.allclose(out[out > 0], 2.0)
+    # A fronto-parallel plane covers the colour image but for the strip the IR view misses.
+    assert (out[:, 10:-30] > 0).all()
+    # A box at 1 m in front of a wall at 3 m: the colour camera, 5 cm to the right, sees the
+    # wall beside the box's right edge where the IR camera saw the box: a hole that wide.
+    scene = np.full((h, w), 3.0, np.float32)
+    scene[180:300, 250:350] = 1.0
+    out = align_to_colour(scene, ir, COLOUR, 0.05)
+    row = out[240]
+    box = np.flatnonzero(np.isclose(row, 1.0))
+    holes = np.flatnonzero(row[box[-1] + 1:box[-1] + 40] == 0)
+    expected = COLOUR.fx * 0.05 * (1.0 / 1.0 - 1.0 / 3.0)          # 12.7 px
+    assert abs(len(holes) - expected) <= 2
+
+
+@pytest.fixture(scope="module")
+def stereo_frame():
+    cfg = load_synth_config("indoor", "stereo")
+    return render_scene(sample_scene(cfg, 1, direction="up", distance_m=1.5, pitch_deg=10.0,
+                                     with_stairs=True))
+
+
+def test_stereo_depth_is_accurate_where_it_is_and_smears_edges(stereo_frame):
+    f = stereo_frame
+    ok = (f.depth > 0) & (f.depth_exact > 0)
+    rel = np.abs(f.depth[ok] - f.depth_exact[ok]) / f.depth_exact[ok]
+    assert np.median(rel) < 0.01 and ok.mean() > 0.6
+    assert 0.1 < hole_fraction(f.depth) < 0.5
+    segs = np.stack(f.visible_segments).reshape(-1, 4)
+    smeared = np.median(edge_widths_px(f.depth, segs))
+    sharp = np.median(edge_widths_px(f.depth_exact, segs))
+    assert sharp < 1.0 and smeared > 2.0
+    rough, n = tread_roughness_mm(f.depth, f.intrinsics, f.gravity_camera, f.part == 2)
+    exact, _ = tread_roughness_mm(f.depth_exact, f.intrinsics, f.gravity_camera, f.part == 2)
+    assert n > 200 and exact < 0.5 < 2.0 < rough < 15.0
+
+
+def test_a_stereo_render_is_fixed_by_its_seed(stereo_frame):
+    cfg = load_synth_config("indoor", "stereo")
+    again = render_scene(sample_scene(cfg, 1, direction="up", distance_m=1.5, pitch_deg=10.0,
+                                      with_stairs=True))
+    assert np.array_equal(again.depth, stereo_frame.depth)
+
+
+def test_transition_width_of_steps_ramps_and_noise():
+    step = np.r_[np.zeros(10), np.ones(10)]
+    assert transition_width(step) == pytest.approx(0.8)
+    ramp = np.r_[np.zeros(8), np.linspace(0, 1, 6), np.ones(8)]   # 0 -> 1 over 5 px
+    assert transition_width(ramp) == pytest.approx(4.0)
+    noisy = step.copy()
+    noisy[2] = 0.3                        # noise far from the edge does not widen it
+    assert transition_width(noisy) == pytest.approx(0.8)
+    assert transition_width(np.zeros(10)) is None
+
+
+def test_tread_roughness_of_a_noisy_floor_is_its_noise():
+    rng = np.random.default_rng(0)
+    intr = Intrinsics(300.0, 300.0, 160.0, 120.0, 320, 240)
+    v = np.arange(240, dtype=np.float64)[:, None] + np.zeros((1, 320))
+    # A floor 0.7 m below a camera pitched down: z from the ray's slope; 3 mm noise along z.
+    ray_y = (v - intr.cy) / intr.fy
+    with np.errstate(divide="ignore"):
+        z = np.where(ray_y > 0.05, 0.7 / ray_y, 0.0)
+    noisy = np.where(z > 0, z + rng.normal(0, 0.003, z.shape), 0.0)
+    rough, n = tread_roughness_mm(noisy, intr, np.array([0.0, 1.0, 0.0]),
+                                  np.ones(z.shape, bool))
+    assert n > 1000 and rough == pytest.approx(3.0 * 0.7 / 2.0, rel=0.35)
+
+
+def test_sensor_model_is_checked(tmp_path, capsys):
+    with pytest.raises(ConfigError, match="--sensor lidar: expected analytic or stereo"):
+        load_synth_config("indoor", "lidar")
+    bad = tmp_path / "s.yaml"
+    bad.write_text("sensor: {model: sonar}\n")
+    with pytest.raises(ConfigError, match=r"sensor\.model"):
+        load_synth_config(bad)
+    with pytest.raises(SystemExit) as exc:   # argparse's own choice check
+        main(["synth", "--config", "indoor", "--sensor", "sonar", "--out", str(tmp_path / "o")])
+    assert exc.value.code == 2 and "--sensor: invalid choice: 'sonar'" in capsys.readouterr().err
+    assert main(["bench", "depth", "--sensors", "sonar"]) == 2
+    assert "--sensors: unknown sonar" in one_line_error(capsys)
