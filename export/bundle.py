@@ -19,7 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from stairloc import __version__
-from stairloc.inference.bundle import FORMAT, MANIFEST, sha256_file
+from stairloc.inference.bundle import (
+    DIGEST_FIELD,
+    FORMAT,
+    MANIFEST,
+    manifest_digest,
+    sha256_file,
+)
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.config import default_config_path, load_config
@@ -364,6 +370,7 @@ def _write_bundle(out: Path, files: dict[str, bytes], config_path: Path, parity:
         for path in sorted(tmp.iterdir()):
             manifest["files"][path.name] = {"sha256": sha256_file(path),
                                             "bytes": path.stat().st_size}
+        manifest[DIGEST_FIELD] = manifest_digest(manifest)
         write_json_atomic(tmp / MANIFEST, manifest)
         umask = os.umask(0)
         os.umask(umask)

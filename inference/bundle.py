@@ -9,7 +9,8 @@ Layout (written by ``stairloc export bundle``)::
     BUNDLE/parity.json        torch vs onnxruntime (and int8 vs fp32) on the calibration images
     BUNDLE/self_check.npz     a few calibration images with the fp32 models' outputs (version 2)
 
-Loading verifies every listed file's size and checksum and refuses a tampered, incomplete or
+Loading verifies the manifest's own digest (version 2), every listed file's size and checksum,
+that no file leads outside the bundle (symlinks included), and refuses a tampered, incomplete or
 mismatched bundle with a one-line error; the runtimes then check each model's kind. Before a
 version-2 bundle's int8 models first run on a machine, they are checked against the fp32
 outputs in ``self_check.npz`` (:mod:`stairloc.inference.self_check`); where they disagree, the
@@ -29,8 +30,9 @@ from stairloc.inference.common.errors import ModelFormatError
 log = logging.getLogger(__name__)
 
 MANIFEST = "manifest.json"
-#: Manifest versions this package reads (2 adds the int8 self-check).
+#: Manifest versions this package reads (2 adds the int8 self-check and the manifest's digest).
 MANIFEST_VERSIONS = (1, 2)
+DIGEST_FIELD = "manifest_sha256"
 FORMAT = "stairloc-bundle"
 PRECISIONS = ("fp32", "int8", "fp16")
 #: The ``stairloc_model`` metadata each model of a bundle must carry.
@@ -89,17 +91,57 @@ def read_manifest(root: str | Path) -> dict:
                           f"{', '.join(map(str, MANIFEST_VERSIONS))} (a newer stairloc made it?)")
     if not isinstance(manifest.get("files"), dict) or not isinstance(manifest.get("models"), dict):
         raise _fail(root, f"{MANIFEST} lacks 'files' or 'models'")
+    if version >= 2:
+        recorded = manifest.get(DIGEST_FIELD)
+        if recorded is None:
+            raise _fail(root, f"{MANIFEST} (version {version}) lacks its {DIGEST_FIELD}: it was "
+                              "edited by hand or cut short")
+        if recorded != manifest_digest(manifest):
+            raise _fail(root, f"{MANIFEST} does not match its own {DIGEST_FIELD}: it was "
+                              "changed after export")
+    _check_shapes(root, manifest)
     return manifest
+
+
+def manifest_digest(manifest: dict) -> str:
+    """sha256 of the manifest's canonical JSON (sorted keys, no spaces) without the digest
+    field. It catches a manifest edited by hand, truncated or mixed up with another bundle's;
+    not a determined attacker, who can recompute it (a signature would be needed for that)."""
+    body = {k: v for k, v in manifest.items() if k != DIGEST_FIELD}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
+                      allow_nan=False)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
+def _check_shapes(root: Path, manifest: dict) -> None:
+    """Types of the fields the loader uses, and that a bundle built with a detector lists it."""
+    for name, entry in manifest["files"].items():
+        if not (isinstance(name, str) and name and isinstance(entry, dict)
+                and isinstance(entry.get("sha256"), str) and isinstance(entry.get("bytes"), int)):
+            raise _fail(root, f"{MANIFEST}: files.{name}: expected {{\"sha256\": text, \"bytes\": "
+                              "integer}")
+    for kind, entry in manifest["models"].items():
+        if not isinstance(entry, dict) or not all(isinstance(v, (str, int)) or v is None
+                                                  for v in entry.values()):
+            raise _fail(root, f"{MANIFEST}: models.{kind}: expected a mapping of precision to "
+                              "file name")
+    if isinstance(manifest.get("detector"), dict) and not manifest["models"].get("detector"):
+        raise _fail(root, f"{MANIFEST} describes a detector but lists no detector model: the "
+                          "bundle lost a model it was built with")
 
 
 def verify_files(root: Path, manifest: dict) -> None:
     """Every file the manifest lists exists with its size and sha256."""
+    real_root = root.resolve()
     for name, entry in manifest["files"].items():
         path = root / name
         if Path(name).is_absolute() or ".." in Path(name).parts:
             raise _fail(root, f"{MANIFEST} lists a path outside the bundle: {name}")
         if not path.is_file():
             raise _fail(root, f"missing {name} (listed in {MANIFEST}): the bundle is incomplete")
+        # Names are checked as text above; a symlink inside the bundle could still lead out.
+        if not path.resolve().is_relative_to(real_root):
+            raise _fail(root, f"{name} is a link to {path.resolve()}, outside the bundle")
         if path.stat().st_size != entry.get("bytes"):
             raise _fail(root, f"{name} has {path.stat().st_size} bytes, the manifest says "
                               f"{entry.get('bytes')}: the file was changed or cut short")

@@ -94,16 +94,74 @@ def test_tampered_incomplete_and_mismatched_bundles_are_refused(bundle, tmp_path
     with pytest.raises(ModelFormatError, match=r"no manifest\.json"):
         load_bundle(b)
     shutil.rmtree(b)
+    # the manifest edited (int8 remapped to the fp32 file): its own digest no longer matches
+    b = _copy(bundle, tmp_path)
+    m = json.loads((b / "manifest.json").read_text())
+    m["models"]["detector"]["int8"] = "detector.onnx"
+    (b / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ModelFormatError, match="does not match its own manifest_sha256"):
+        load_bundle(b)
+    del m["manifest_sha256"]
+    (b / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ModelFormatError, match="lacks its manifest_sha256"):
+        load_bundle(b)
+    # the detector's entry deleted, digest made consistent: the bundle lost a model it had
+    del m["models"]["detector"]
+    _seal(b, m)
+    with pytest.raises(ModelFormatError, match="describes a detector but lists no detector"):
+        load_bundle(b)
+    shutil.rmtree(b)
+    # wrong types where the loader reads names and sizes
+    for bad in ({"x.onnx": "abc"}, {"x.onnx": {"sha256": "0", "bytes": "7"}}):
+        b = _copy(bundle, tmp_path)
+        m = json.loads((b / "manifest.json").read_text())
+        m["files"] = bad
+        _seal(b, m)
+        with pytest.raises(ModelFormatError, match=r"files\.x\.onnx: expected"):
+            load_bundle(b)
+        shutil.rmtree(b)
+    b = _copy(bundle, tmp_path)
+    m = json.loads((b / "manifest.json").read_text())
+    m["models"]["detector"] = "detector.onnx"
+    _seal(b, m)
+    with pytest.raises(ModelFormatError, match=r"models\.detector: expected a mapping"):
+        load_bundle(b)
+    shutil.rmtree(b)
+    # a file of the bundle that is a link out of it, its checksum put in the manifest
+    b = _copy(bundle, tmp_path)
+    outside = tmp_path / "outside.onnx"
+    shutil.copyfile(b / "detector.int8.onnx", outside)
+    (b / "detector.int8.onnx").unlink()
+    (b / "detector.int8.onnx").symlink_to(outside)
+    _seal(b, json.loads((b / "manifest.json").read_text()))
+    with pytest.raises(ModelFormatError, match=r"is a link to .*outside the bundle"):
+        load_bundle(b)
+    shutil.rmtree(b)
     # a model of the wrong kind, checksums made consistent: the runtime's kind check refuses it
     b = _copy(bundle, tmp_path)
     m = json.loads((b / "manifest.json").read_text())
     m["models"]["lines"] = {"backend": "mlsd", "fp32": "detector.onnx",
                             "int8": "detector.int8.onnx"}
-    (b / "manifest.json").write_text(json.dumps(m))
+    _seal(b, m)
     with pytest.raises(ModelFormatError, match=r"not an M-LSD model|lists it as the lines"):
-        Pipeline.from_bundle(b)
+        Pipeline.from_bundle(b, "fp32")
     with pytest.raises(ModelFormatError, match="no fp16 lines model"):
         load_bundle(b, "fp16")
+
+
+def _seal(root, manifest):
+    """Write ``manifest`` with checksums and digest made consistent, as a determined edit
+    would (the digest catches accidents, not that)."""
+    from stairloc.inference.bundle import DIGEST_FIELD, manifest_digest
+
+    for name in manifest["files"]:
+        if (root / name).is_file() and isinstance(manifest["files"][name], dict) \
+                and "sha256" in manifest["files"][name]:
+            manifest["files"][name] = {"sha256": sha256_file(root / name),
+                                       "bytes": (root / name).stat().st_size}
+    manifest.pop(DIGEST_FIELD, None)
+    manifest[DIGEST_FIELD] = manifest_digest(manifest)
+    (root / "manifest.json").write_text(json.dumps(manifest))
 
 
 def test_cli_localize_with_bundle_and_one_line_errors(bundle, tmp_path, capsys):

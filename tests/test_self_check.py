@@ -14,7 +14,14 @@ from hypothesis import strategies as st
 
 from stairloc.cli import main
 from stairloc.inference import self_check
-from stairloc.inference.bundle import default_bundle, int8_parity, load_bundle, sha256_file
+from stairloc.inference.bundle import (
+    DIGEST_FIELD,
+    default_bundle,
+    int8_parity,
+    load_bundle,
+    manifest_digest,
+    sha256_file,
+)
 from stairloc.inference.common.errors import ModelFormatError
 from stairloc.inference.parity import line_coverage
 from stairloc.inference.pipeline import Pipeline
@@ -74,6 +81,8 @@ def _reseal(root):
     for name in m["files"]:
         m["files"][name] = {"sha256": sha256_file(root / name),
                             "bytes": (root / name).stat().st_size}
+    m.pop(DIGEST_FIELD)
+    m[DIGEST_FIELD] = manifest_digest(m)
     (root / "manifest.json").write_text(json.dumps(m))
 
 
