@@ -378,6 +378,7 @@ class Trainer:
         args = self.args
         if self.rank == 0:
             self.out.mkdir(parents=True, exist_ok=True)
+            remove_stale_temporaries(self.out)
         nb = math.ceil(len(self.dataset) / args.batch)
         nw = round(self.cfg.warmup_epochs * nb)
         tb = self._tensorboard() if self.rank == 0 else None
@@ -449,11 +450,15 @@ class Trainer:
         improved = fitness > self.best_fitness
         if improved:
             self.best_fitness = fitness
-        save_checkpoint(self.out / "last.pt", self._payload(epoch, metrics, full=True))
+        # best.pt before last.pt: a run killed between the two resumes from the previous
+        # last.pt, redoes this epoch and writes best.pt again. The other order would leave a
+        # last.pt that records this best fitness without the best.pt that has it, and the
+        # resumed run would never write best.pt.
         if improved:
             save_checkpoint(self.out / "best.pt", self._payload(epoch, metrics, full=False))
-            if metrics:
-                plot_results(m, self.spec.names, self.out)
+        save_checkpoint(self.out / "last.pt", self._payload(epoch, metrics, full=True))
+        if improved and metrics:
+            plot_results(m, self.spec.names, self.out)
         self._write_logs(tb, row)
         log.info("epoch %d/%d: loss box %.4f obj %.4f cls %.4f%s, %.1f images/s", epoch + 1,
                  self.args.epochs, *losses,
@@ -520,6 +525,18 @@ def plot_history(history: list[dict], path: Path) -> None:
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
     write_bytes_atomic(path, buf.getvalue())
+
+
+def remove_stale_temporaries(out: Path) -> int:
+    """Delete the partial checkpoint files (``.last.pt.*.tmp``, ``.best.pt.*.tmp``) that an
+    atomic write leaves when the process is killed mid-write; returns how many."""
+    stale = [p for name in ("last.pt", "best.pt") for p in out.glob(f".{name}.*.tmp")]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    if stale:
+        log.info("%s: removed %d partial checkpoint file(s) of an interrupted run", out,
+                 len(stale))
+    return len(stale)
 
 
 def train_resumable(args: TrainArgs) -> list[dict]:
