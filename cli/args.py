@@ -15,8 +15,9 @@ from stairloc.inference.common.errors import InputError, StairlocError
 def add_bundle_args(p: argparse.ArgumentParser, several: bool = False) -> None:
     """--bundle and --precision; ``several``: --precision takes a comma-separated list
     (checked by :func:`precision_list`)."""
-    p.add_argument("--bundle", default=None, metavar="DIR",
-                   help="a bundle from 'stairloc export bundle' (models + config, verified)")
+    p.add_argument("--bundle", default=None, metavar="DIR|default",
+                   help="a bundle from 'stairloc export bundle' (models + config, verified); "
+                        "default: the packaged one")
     if several:
         p.add_argument("--precision", default=None, metavar="fp32|int8|fp16[,...]",
                        help="which of the bundle's models; several are compared")
@@ -94,8 +95,9 @@ def pipeline_from_args(args: argparse.Namespace, detector: bool = True):
     if args.threads is not None and args.threads <= 0:
         raise InputError(f"--threads: expected a positive number of threads, got {args.threads}")
     bundle, det = getattr(args, "bundle", None), getattr(args, "detector", None)
-    if bundle and det and detector:
-        raise InputError("--bundle and --detector both give a detector: give one")
+    if bundle and det and detector and det != "none":
+        raise InputError("--bundle and --detector both give a detector: give one (--detector "
+                         "none: no detector)")
     return Pipeline.open(bundle=bundle, detector=det if detector else None, lines=args.lines,
                          config=args.config, precision=args.precision, threads=args.threads)
 

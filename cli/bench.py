@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--configs", default=None, metavar="NAME,...",
                    help="only these placements (1m-front, 3m-left, ...)")
     q.add_argument("--gt-roi", action="store_true", help="use the true box instead of a detector")
-    q.add_argument("--detector", default=None, metavar="DET.onnx")
+    q.add_argument("--detector", default=None, metavar="DET.onnx|none")
     q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd[,...]",
                    help="line backend ('bundle': the bundle's own); several, comma-separated, "
                         "are compared on the same frames")
@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="default: the default bundle, unless --detector or --lines is given")
     q.add_argument("--precision", default=None, metavar="fp32,int8,...",
                    help="default: every precision the bundle has (fp16 only with a GPU)")
-    q.add_argument("--detector", default=None, metavar="DET.onnx")
+    q.add_argument("--detector", default=None, metavar="DET.onnx|none")
     q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
     q.add_argument("--config", default=None)
     q.add_argument("--threads", default="1,2", metavar="N,...",
@@ -70,7 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--data", required=True, metavar="DIR",
                    help="NNNN_rgb.png, NNNN_depth.png, intrinsics.yaml; optional "
                         "NNNN_gravity.txt, truth.json")
-    q.add_argument("--detector", default=None, metavar="DET.onnx")
+    q.add_argument("--detector", default=None, metavar="DET.onnx|none")
     q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
     add_bundle_args(q)
     q.add_argument("--config", default=None, help="pipeline YAML")

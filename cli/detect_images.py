@@ -24,7 +24,13 @@ from stairloc.inference.visualize import draw_boxes
 
 def open_detector(weights: str | Path, img: int | None, conf: float, iou: float,
                   device: str = "cpu"):
-    """A detector with ``detect(rgb) -> Detections``, ``names`` and ``input_size``."""
+    """A detector with ``detect(rgb) -> Detections``, ``names`` and ``input_size``;
+    ``weights='default'``: the packaged default bundle's detector (its default precision)."""
+    if str(weights) == "default":
+        from stairloc.inference.bundle import load_bundle
+        from stairloc.inference.pipeline import resolve_bundle_name
+
+        weights = load_bundle(resolve_bundle_name("default")).detector
     path = Path(weights)
     if not path.is_file():
         raise InputError(f"{path}: no such model file")

@@ -68,14 +68,37 @@ def box_to_roi(xyxy, margin: float, width: int, height: int
 
 def chosen_bundle(bundle: str | Path | None, detector: str | Path | None = None,
                   lines: str | None = None) -> str | Path | None:
-    """The bundle an inference command runs: ``bundle`` if given; the packaged default bundle
-    when no model at all is named (None in a checkout without one: ``make models``); else
-    none (the named model files run)."""
+    """The bundle an inference command runs: ``bundle`` if given (``'default'``: the packaged
+    one); none when a detector model file is named (the named files run); else the packaged
+    default bundle (None in a checkout without one: ``make models``), whose line model a
+    given ``lines`` replaces and whose detector ``detector='none'`` leaves out."""
     from stairloc.inference.bundle import default_bundle
 
-    if bundle or detector or lines:
-        return bundle
+    if bundle:
+        return resolve_bundle_name(bundle)
+    if detector and str(detector) != NO_DETECTOR:
+        return None
     return default_bundle()
+
+
+#: ``detector`` value that runs no detector (the line model over the whole image).
+NO_DETECTOR = "none"
+#: ``bundle`` value that names the packaged default bundle.
+DEFAULT_BUNDLE_NAME = "default"
+
+
+def resolve_bundle_name(bundle: str | Path) -> str | Path:
+    """``'default'`` -> the packaged default bundle's folder (InputError in an install without
+    one); any other value as it is."""
+    from stairloc.inference.bundle import default_bundle
+
+    if str(bundle) != DEFAULT_BUNDLE_NAME:
+        return bundle
+    found = default_bundle()
+    if found is None:
+        raise InputError("bundle 'default': this install has no default bundle (make models "
+                         "builds one)")
+    return found
 
 
 def merge_segments(segments: Segments, cfg: LinesConfig) -> Segments:
@@ -252,16 +275,23 @@ class Pipeline:
     def open(cls, bundle: str | Path | None = None, detector: str | Path | None = None,
              lines: str | None = None, config: str | Path | None = None,
              precision: str | None = None, threads: int | None = None) -> Pipeline:
-        """The pipeline an inference command runs: ``bundle`` if given; else the given
-        ``detector`` / ``lines`` / ``config`` files; and when no model at all is named, the
-        packaged default bundle (:func:`stairloc.inference.bundle.default_bundle`), so every
-        command agrees on what runs by default."""
-        if bundle and detector:
+        """The pipeline an inference command runs (:func:`chosen_bundle`): ``bundle`` if given
+        (``'default'``: the packaged one); else the given ``detector`` file with the given
+        ``lines`` / ``config``; else the packaged default bundle
+        (:func:`stairloc.inference.bundle.default_bundle`) with ``lines`` / ``config`` in place
+        of its own where given, so that every command agrees on what runs by default and
+        ``lines`` changes the lines only. ``detector='none'``: no detector (lines over the
+        whole image)."""
+        no_detector = detector is not None and str(detector) == NO_DETECTOR
+        if bundle and detector and not no_detector:
             raise InputError("a bundle and a detector model both give the detector: give one")
         bundle = chosen_bundle(bundle, detector, lines)
         if bundle:
-            return cls.from_bundle(bundle, precision, threads, config, lines)
-        return cls.from_files(config, lines, detector, threads)
+            pipeline = cls.from_bundle(bundle, precision, threads, config, lines)
+            if no_detector:
+                pipeline.detector = None
+            return pipeline
+        return cls.from_files(config, lines, None if no_detector else detector, threads)
 
     def models_record(self) -> dict[str, Any]:
         """Which models ran, for a result's ``models`` field: the line backend's name, the
