@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import tempfile
 from collections.abc import Sequence
@@ -76,13 +77,41 @@ def quantize_int8(model: bytes, input_name: str, calibration: Sequence[np.ndarra
     with tempfile.TemporaryDirectory() as tmp:
         src, dst = Path(tmp) / "fp32.onnx", Path(tmp) / "int8.onnx"
         src.write_bytes(model)
-        quantize_static(str(src), str(dst), _Reader(), quant_format=QuantFormat.QDQ,
-                        per_channel=True, reduce_range=True, activation_type=QuantType.QUInt8,
-                        weight_type=QuantType.QInt8, nodes_to_exclude=exclude or None,
-                        extra_options={"ActivationSymmetric": False})
+        with _quiet_preprocessing_advice():
+            quantize_static(str(src), str(dst), _Reader(), quant_format=QuantFormat.QDQ,
+                            per_channel=True, reduce_range=True,
+                            activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+                            nodes_to_exclude=exclude or None,
+                            extra_options={"ActivationSymmetric": False})
         out = dst.read_bytes()
     return _with_precision(_keep_metadata(model, out), "int8",
                            {"int8_weights": "s8 per channel, 7-bit range (reduce_range)"})
+
+
+class _DropAdvice(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "consider" not in record.getMessage().lower() or \
+            "pre-processing" not in record.getMessage().lower()
+
+
+@contextlib.contextmanager
+def _quiet_preprocessing_advice():
+    """onnxruntime's quantiser logs "Please consider to run pre-processing before quantization"
+    on the root logger, twice per model, as advice on every call. Here the int8 model's parity
+    with fp32 is measured and reported instead, so the advice is dropped while the quantiser
+    runs; every other record is kept."""
+    root = logging.getLogger()
+    flt = _DropAdvice()
+    root.addFilter(flt)
+    handlers = list(root.handlers)
+    for h in handlers:
+        h.addFilter(flt)
+    try:
+        yield
+    finally:
+        root.removeFilter(flt)
+        for h in handlers:
+            h.removeFilter(flt)
 
 
 def to_fp16(model: bytes) -> bytes:

@@ -164,3 +164,16 @@ def test_a_manifest_of_a_newer_version_is_refused(default, tmp_path):
     (root / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(ModelFormatError, match="version 3: this stairloc reads versions 1, 2"):
         load_bundle(root)
+
+
+def test_quantising_logs_no_preprocessing_advice(caplog):
+    pytest.importorskip("onnx")
+    from stairloc.export.precision import quantize_int8
+
+    fp32 = (default_bundle() / "detector.onnx").read_bytes()
+    with caplog.at_level(logging.INFO):
+        logging.getLogger("other").warning("kept")
+        quantize_int8(fp32, "images", [np.full((1, 3, 320, 320), 0.5, np.float32)], 3)
+    messages = [r.getMessage() for r in caplog.records]
+    assert "kept" in messages
+    assert not [m for m in messages if "pre-processing" in m]
