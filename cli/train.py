@@ -20,9 +20,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="start from these weights (official YOLOv5 or stairloc); '' = scratch")
     p.add_argument("--img", type=int, default=416, help="training image size (default 416)")
     p.add_argument("--epochs", type=int, default=30)
-    p.add_argument("--batch", type=int, default=16, help="total batch over all processes")
-    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
-    p.add_argument("--out", default="runs/train/exp", help="run folder (default runs/train/exp)")
+    p.add_argument("--batch", "--batch-size", dest="batch", type=int, default=16,
+                   help="total batch over all processes")
+    p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or N (= cuda:N)")
+    p.add_argument("--out", default="runs/train/exp",
+                   help="run folder (default runs/train/exp); an existing one becomes exp2, "
+                        "exp3, ... unless --exist-ok")
+    p.add_argument("--exist-ok", action="store_true",
+                   help="write into --out even if it exists (its checkpoints are replaced)")
     p.add_argument("--hyp", default=None, metavar="TRAIN.yaml",
                    help="training config (default configs/train.yaml)")
     p.add_argument("--seed", type=int, default=0)
@@ -41,8 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", required=True, metavar="CKPT.pt")
     p.add_argument("--split", default="val", choices=["train", "val", "test"])
     p.add_argument("--img", type=int, default=None, help="default: the training size")
-    p.add_argument("--batch", type=int, default=16)
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--batch", "--batch-size", dest="batch", type=int, default=16)
+    p.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N or N (= cuda:N)")
     p.add_argument("--json", default=None, metavar="OUT.json")
     p.add_argument("--plots", default=None, metavar="DIR",
                    help="write pr_curve.png and confusion_matrix.png here")
@@ -61,10 +66,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def cmd_train(args: argparse.Namespace) -> int:
     needs_torch()
-    from stairloc.training.trainer import TrainArgs, train
+    from stairloc.training.trainer import TrainArgs, increment_run_folder, train
 
     if args.resume is not None and args.resume is True:
         args.resume = str(Path(args.out) / "last.pt")
+    if not args.resume:
+        out = increment_run_folder(args.out, args.exist_ok)
+        if str(out) != str(args.out):
+            print(f"{args.out} exists: this run writes to {out} (--exist-ok reuses {args.out})")
+        args.out = str(out)
     targs = TrainArgs(data=args.data, cfg=args.cfg, weights=args.weights, img=args.img,
                       epochs=args.epochs, batch=args.batch, device=args.device, out=args.out,
                       hyp=args.hyp, seed=args.seed, workers=args.workers, sync_bn=args.sync_bn,

@@ -100,7 +100,12 @@ def read_checkpoint(path: str | Path) -> dict:
     """The checkpoint's top-level dict, read without running anything from the file."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"{path}: no such checkpoint")
+        hint = ""
+        if path.name.startswith("yolov5") and path.suffix == ".pt":
+            hint = (" (the official YOLOv5 weights are released at "
+                    "https://github.com/ultralytics/yolov5/releases, AGPL-3.0; --weights '' "
+                    "trains from scratch)")
+        raise InputError(f"{path}: no such checkpoint{hint}")
     try:
         obj = torch.load(path, map_location="cpu", pickle_module=_restricted_pickle,
                          weights_only=False)

@@ -83,8 +83,28 @@ def _world() -> int:
     return dist.get_world_size() if dist.is_available() and dist.is_initialized() else 1
 
 
+def normalise_device(device: str) -> str:
+    """``--device`` as torch names it: a bare GPU index (``0``, as YOLOv5 users type it) is
+    ``cuda:0``; anything else as given."""
+    text = str(device).strip()
+    return f"cuda:{text}" if text.isdigit() else text
+
+
+def increment_run_folder(out: str | Path, exist_ok: bool = False) -> Path:
+    """The run folder to write: ``out`` if it does not exist yet (or ``exist_ok``), else the
+    first free ``out2``, ``out3``, ... (YOLOv5's convention: runs are never overwritten)."""
+    out = Path(out)
+    if exist_ok or not out.exists():
+        return out
+    n = 2
+    while out.with_name(f"{out.name}{n}").exists():
+        n += 1
+    return out.with_name(f"{out.name}{n}")
+
+
 def setup_distributed(device: str) -> torch.device:
     """Join the process group when started by torchrun; the device of this process."""
+    device = normalise_device(device)
     if int(os.environ.get("WORLD_SIZE", "1")) > 1 and not dist.is_initialized():
         local = int(os.environ.get("LOCAL_RANK", "0"))
         if device.startswith("cuda"):
@@ -311,6 +331,15 @@ class Trainer:
             payload["model"] = payload["ema"]
         return payload
 
+    def _write_args(self) -> None:
+        """``args.yaml`` beside the weights: the resolved arguments and training config."""
+        import yaml
+
+        doc = {"args": dataclasses.asdict(self.args), "train_config": dataclasses.asdict(self.cfg),
+               "stairloc_version": __version__}
+        write_bytes_atomic(self.out / "args.yaml",
+                           yaml.safe_dump(_plain(doc), sort_keys=False).encode())
+
     # -- training --------------------------------------------------------------------------
     def _loader(self, epoch: int) -> torch.utils.data.DataLoader:
         mosaic = epoch < self.args.epochs - self.cfg.close_mosaic
@@ -379,6 +408,7 @@ class Trainer:
         if self.rank == 0:
             self.out.mkdir(parents=True, exist_ok=True)
             remove_stale_temporaries(self.out)
+            self._write_args()
         nb = math.ceil(len(self.dataset) / args.batch)
         nw = round(self.cfg.warmup_epochs * nb)
         tb = self._tensorboard() if self.rank == 0 else None
@@ -525,6 +555,15 @@ def plot_history(history: list[dict], path: Path) -> None:
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
     write_bytes_atomic(path, buf.getvalue())
+
+
+def _plain(obj):
+    """Tuples as lists, recursively (YAML without Python tags)."""
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    return obj
 
 
 def remove_stale_temporaries(out: Path) -> int:

@@ -30,7 +30,14 @@ def validate_checkpoint(data: str | Path, weights: str | Path, split: str = "val
     size = int(img or info.get("img") or 640)
     if size % 32:
         raise InputError(f"--img {size}: expected a multiple of 32")
-    dev = torch.device(device)
+    from stairloc.training.trainer import normalise_device
+
+    try:
+        dev = torch.device(normalise_device(device))
+    except RuntimeError:
+        raise InputError(f"--device {device}: expected cpu, cuda, cuda:N or N") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise InputError(f"--device {device}: CUDA is not available here (use --device cpu)")
     m = evaluate(model.to(dev), items, size, dev, batch_size=batch)
     if plots:
         plot_results(m, spec.names, plots)
