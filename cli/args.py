@@ -81,8 +81,9 @@ def frame_from_args(args: argparse.Namespace):
             frame = ground_frame_from_gravity(frame.gravity, args.camera_height, "extrinsics")
         return frame
     if args.gravity:
-        return ground_frame_from_gravity(parse_vector(args.gravity, 3, "--gravity"),
-                                         args.camera_height)
+        g = parse_vector(args.gravity, 3, "--gravity")
+        warn_if_along_optical_axis(g)
+        return ground_frame_from_gravity(g, args.camera_height)
     return assumed_ground_frame(args.camera_height)  # the pipeline looks at the scene
 
 
@@ -119,3 +120,28 @@ def add_sensor_arg(p: argparse.ArgumentParser) -> None:
                    help="depth sensor model: analytic noise on exact depth, or active stereo "
                         "(two IR views with the emitter's dots, semi-global matching; slower); "
                         "default: the synth config's")
+
+
+#: A given gravity closer than this to the optical axis is flagged (degrees).
+ALONG_AXIS_DEG = 8.0
+
+
+def warn_if_along_optical_axis(gravity) -> bool:
+    """Warn (one line) when a given gravity (camera frame) lies within :data:`ALONG_AXIS_DEG`
+    of the optical axis: the camera would be looking straight down or up, which is rare on a
+    robot and the usual sign of a vector given in another frame. Returns whether it warned."""
+    import logging
+    import math
+
+    x, y, z = (float(v) for v in gravity)
+    n = math.sqrt(x * x + y * y + z * z)
+    if n == 0:
+        return False
+    angle = math.degrees(math.acos(min(1.0, abs(z) / n)))
+    if angle >= ALONG_AXIS_DEG:
+        return False
+    logging.getLogger("stairloc").warning(
+        "--gravity %s is %.1f deg from the optical axis: the camera would look straight %s; "
+        "if it does not, the vector is in another frame than the camera's (x right, y down, "
+        "z forward)", ",".join(f"{v:g}" for v in (x, y, z)), angle, "down" if z > 0 else "up")
+    return True

@@ -96,9 +96,18 @@ def check_image_file(path: Path) -> None:
 def read_rgb(path: str | Path) -> np.ndarray:
     """An image file as RGB uint8 (H, W, 3)."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: a folder (expected one RGB image file)")
     if not path.is_file():
         raise InputError(f"{path}: no such file (expected an RGB image)")
     check_image_file(path)
+    with open(path, "rb") as fh:
+        head = fh.read(32)
+    # A 16-bit greyscale PNG is what depth cameras write: most likely the depth image given as
+    # colour (it would decode to a dark grey picture with no lines in it).
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and len(head) >= 26 and head[24] == 16 and head[25] == 0:
+        raise InputError(f"{path}: a 16-bit greyscale PNG (a depth image?); expected an 8-bit "
+                         "colour image")
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
         raise InputError(f"{path}: cannot be read as an image")
