@@ -51,10 +51,45 @@ def draw_overlay(rgb: np.ndarray, result, intr: Intrinsics) -> np.ndarray:
     else:
         text, text2 = "no stair", result.reason or ""
     for row, line in enumerate((text, text2)):
-        y = 22 + 22 * row
-        cv2.putText(img, line, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(img, line, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 255), 1,
-                    cv2.LINE_AA)
+        draw_text(img, line, (8, 22 + 22 * row), 0.55)
+    return img
+
+
+def draw_text(img: np.ndarray, text: str, org: tuple[int, int], scale: float = 0.5,
+              colour: tuple[int, int, int] = (255, 255, 255),
+              outline: tuple[int, int, int] | None = (0, 0, 0), thickness: int = 1
+              ) -> np.ndarray:
+    """Legible text on any background, in place on a BGR uint8 image; returns it. ``org`` is
+    the baseline's left end (pixels), as for ``cv2.putText``.
+
+    The glyphs are drawn once, into a mask, and the outline is that mask grown by two pixels:
+    it surrounds every glyph on every side whatever OpenCV version draws them (drawing the
+    outline as thicker text does not: OpenCV 5 sizes and places text differently by
+    thickness, and the two drawings drift apart along the line)."""
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    (w, h), base = cv2.getTextSize(text, font, scale, thickness)
+    pad = 3 + thickness
+    x, y = int(org[0]), int(org[1])
+    bx0, by0 = x - pad, y - h - pad
+    mask = np.zeros((h + base + 2 * pad, w + 2 * pad), np.uint8)
+    cv2.putText(mask, text, (pad, pad + h), font, scale, 255, thickness, cv2.LINE_AA)
+    # The part of the text's box inside the image.
+    ih, iw = img.shape[:2]
+    cx0, cy0 = max(bx0, 0), max(by0, 0)
+    cx1, cy1 = min(bx0 + mask.shape[1], iw), min(by0 + mask.shape[0], ih)
+    if cx0 >= cx1 or cy0 >= cy1:
+        return img
+    sub = (slice(cy0 - by0, cy1 - by0), slice(cx0 - bx0, cx1 - bx0))
+    roi = img[cy0:cy1, cx0:cx1].astype(np.float32)
+    if outline is not None:
+        # Opaque wherever a glyph pixel (however faint its anti-aliasing) is within 2 px.
+        ring = cv2.dilate((mask > 0).astype(np.uint8), np.ones((3, 3), np.uint8),
+                          iterations=2)[sub]
+        a = ring.astype(np.float32)[..., None]
+        roi = roi * (1.0 - a) + np.asarray(outline, np.float32) * a
+    a = mask[sub].astype(np.float32)[..., None] / 255.0
+    roi = roi * (1.0 - a) + np.asarray(colour, np.float32) * a
+    img[cy0:cy1, cx0:cx1] = np.clip(roi + 0.5, 0, 255).astype(np.uint8)
     return img
 
 
@@ -77,6 +112,5 @@ def draw_boxes(bgr: np.ndarray, xyxy, cls, names: list[str], conf=None) -> np.nd
         x0, y0, x1, y1 = (int(round(float(v))) for v in box)
         cv2.rectangle(bgr, (x0, y0), (x1, y1), colour, 2)
         label = names[int(c)] + ("" if conf is None else f" {float(conf[k]):.2f}")
-        cv2.putText(bgr, label, (x0 + 2, max(12, y0 - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                    colour, 1, cv2.LINE_AA)
+        draw_text(bgr, label, (x0 + 2, max(12, y0 - 4)), 0.45, colour)
     return bgr
