@@ -237,8 +237,16 @@ class Pipeline:
     @classmethod
     def from_files(cls, config: str | Path | None = None, lines: str | None = None,
                    detector: str | Path | None = None, threads: int | None = None) -> Pipeline:
-        """Build from a config YAML (default: the packaged one), a line backend ('lsd' or an
-        M-LSD ONNX path; default: the config's) and an optional detector ONNX."""
+        """What the CLI runs for these files (:meth:`open`): with no ``detector`` the default
+        bundle's detector and config, ``lines`` and ``config`` in place of its own where given;
+        ``detector`` an ONNX file (then ``config`` defaults to the packaged one) or 'none'."""
+        return cls.open(detector=detector, lines=lines, config=config, threads=threads)
+
+    @classmethod
+    def _from_files(cls, config: str | Path | None = None, lines: str | None = None,
+                    detector: str | Path | None = None, threads: int | None = None) -> Pipeline:
+        """Exactly the named files: a config YAML (default: the packaged one), a line backend
+        ('lsd' or an M-LSD ONNX path; default: the config's) and an optional detector ONNX."""
         cfg = load_config(config)
         line_det = make_line_detector(lines or cfg.lines.backend, cfg, threads)
         det = None
@@ -291,7 +299,7 @@ class Pipeline:
             if no_detector:
                 pipeline.detector = None
             return pipeline
-        return cls.from_files(config, lines, None if no_detector else detector, threads)
+        return cls._from_files(config, lines, None if no_detector else detector, threads)
 
     def models_record(self) -> dict[str, Any]:
         """Which models ran, for a result's ``models`` field: the line backend's name, the
