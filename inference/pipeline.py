@@ -163,9 +163,7 @@ class LocalizationResult:
             "timings_ms": self.timings_ms,
         }
         if self.detection is not None:
-            out["detection"] = self.detection
-            if "direction_from_image" in self.detection:
-                out["direction_from_image"] = self.detection["direction_from_image"]
+            out["detection"] = self.detection   # with the class's direction_from_image
         out.update(self.extra)
         out["stairloc_version"] = __version__
         return _finite(out)

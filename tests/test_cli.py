@@ -2,6 +2,7 @@
 
 import functools
 import json
+import shutil
 import subprocess
 import sys
 
@@ -127,11 +128,19 @@ def test_no_stair_is_a_result_not_an_error(frame_files, tmp_path):
 def test_lines_command_writes_every_segment(frame_files, tmp_path):
     folder, _ = frame_files
     out = tmp_path / "lines.json"
-    code, stdout, _ = _run("lines", "--source", str(folder), "--json", str(out))
+    # The frame's folder holds its 16-bit depth PNG too: refused by name, nothing written.
+    code, _, stderr = _run("lines", "--source", str(folder), "--json", str(out))
+    assert code == 2 and "depth.png: a 16-bit greyscale PNG (a depth image?)" in stderr
+    assert not out.exists()
+    colour = tmp_path / "colour"
+    colour.mkdir()
+    shutil.copyfile(folder / "rgb.png", colour / "rgb.png")
+    cv2.imwrite(str(colour / "grey.png"), cv2.imread(str(folder / "rgb.png"), 0))
+    code, stdout, _ = _run("lines", "--source", str(colour), "--json", str(out))
     assert code == 0, stdout
     rec = json.loads(out.read_text())
     names = [i["file"] for i in rec["images"]]
-    assert names == ["depth.png", "rgb.png"] and rec["line_backend"] == "lsd"
+    assert names == ["grey.png", "rgb.png"] and rec["line_backend"] == "lsd"
     rgb = rec["images"][1]
     assert len(rgb["segments_xyxy"]) == len(rgb["scores"]) > 5
 

@@ -112,7 +112,8 @@ def test_pipeline_uses_the_detector_box_and_its_direction_class(tmp_path):
     seg = res.segments.xyxy
     assert (seg[:, [0, 2]] >= x0 - 1).all() and (seg[:, [1, 3]] <= y1 + 1).all()
     record = res.to_json()
-    assert record["direction_from_image"] == "up" and record["direction"] == "up"
+    assert record["detection"]["direction_from_image"] == "up" and record["direction"] == "up"
+    assert "direction_from_image" not in record          # once, inside detection
     assert record["detection"]["class"] == "stair_up"
 
 
