@@ -99,7 +99,8 @@ def test_sigkill_then_resume_finishes_the_run(tmp_path, fraction):
     finished = (run / "last.pt").is_file() and int(
         torch.load(run / "last.pt", weights_only=True)["epoch"]) == 3
     if not finished:   # killed before the last epoch's last.pt: resume (or start) the run
-        resume = cmd(run, "--resume") if (run / "last.pt").is_file() else cmd(run)
+        # (killed before its first last.pt: the run starts again in its own folder)
+        resume = cmd(run, "--resume") if (run / "last.pt").is_file() else cmd(run, "--exist-ok")
         done = subprocess.run(resume, env=env, capture_output=True, text=True)
         assert done.returncode == 0, done.stderr
     last = torch.load(run / "last.pt", weights_only=True)
