@@ -17,10 +17,9 @@ from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.writers import depth_to_png_mm
 from stairloc.inference.visualize import encode_png
 
-from conftest import one_line_error
+from conftest import SHARED, one_line_error
 
-KINECT = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "real-rgbd" / \
-    "kinect2-lab-stairs"
+KINECT = SHARED / "datasets" / "real-rgbd" / "kinect2-lab-stairs"
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,8 +21,9 @@ from stairloc.inference.geometry.scene_gravity import SceneGravityConfig, estima
 from stairloc.inference.pipeline import Pipeline
 
 INTR = Intrinsics(380.0, 380.0, 319.5, 239.5, 640, 480)
-KINECT = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "real-rgbd" / \
-    "kinect2-lab-stairs"
+from conftest import SHARED  # noqa: E402
+
+KINECT = SHARED / "datasets" / "real-rgbd" / "kinect2-lab-stairs"
 
 
 def tilted_gravity(pitch_down_deg: float, roll_deg: float) -> np.ndarray:
