@@ -20,9 +20,9 @@ from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 from stairloc.inference.geometry.scene_gravity import SceneGravityConfig, estimate_scene_gravity
 from stairloc.inference.pipeline import Pipeline
 
-INTR = Intrinsics(380.0, 380.0, 319.5, 239.5, 640, 480)
-from conftest import SHARED  # noqa: E402
+from conftest import SHARED
 
+INTR = Intrinsics(380.0, 380.0, 319.5, 239.5, 640, 480)
 KINECT = SHARED / "datasets" / "real-rgbd" / "kinect2-lab-stairs"
 
 
