@@ -29,6 +29,7 @@ from stairloc.data.synth.render import Frame, render_scene
 from stairloc.data.synth.scene import SynthConfig, load_synth_config, sample_scene
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.common.errors import InputError
+from stairloc.inference.geometry.fitting import wrap_axial_deg
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 from stairloc.inference.pipeline import Pipeline, box_to_roi
 from stairloc.inference.visualize import encode_png
@@ -81,11 +82,6 @@ def miss_stage(reason: str | None) -> str:
     return reason or "unknown"
 
 
-def _wrap_deg(a: float) -> float:
-    w = (a + 90.0) % 180.0 - 90.0
-    return 90.0 if w == -90.0 else w
-
-
 def _roi_from_truth(frame: Frame, margin: float = 0.05) -> tuple[int, int, int, int] | None:
     s = frame.truth["stair"]
     if not s or not s["bbox_xyxy"]:
@@ -113,7 +109,7 @@ def score_frame(pipeline: Pipeline, frame: Frame, gt_roi: bool) -> FrameScore:
     two = truth["n_visible_nosings"] >= 2
     return FrameScore(
         True, True, e.direction == truth["direction"], mean_err, first_err,
-        _wrap_deg(e.yaw_deg - truth["yaw_deg"]),
+        wrap_axial_deg(e.yaw_deg - truth["yaw_deg"]),
         (e.rise_m - truth["rise_m"]) if two and e.rise_m is not None else None,
         (e.run_m - truth["run_m"]) if two and e.run_m is not None else None,
         (e.width_m - truth["width_m"]) if e.width_m is not None else None, ms)

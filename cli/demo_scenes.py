@@ -20,6 +20,7 @@ from stairloc.data.synth.render import CameraSpec, Frame, render
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.writers import depth_to_png_mm
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.geometry.fitting import wrap_axial_deg
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 from stairloc.inference.pipeline import Pipeline
 from stairloc.inference.visualize import draw_overlay, encode_png
@@ -50,7 +51,7 @@ DEMO_SCENES = (
 def _truth(scene: DemoScene, frame: Frame) -> dict:
     first = frame.nosings_camera[0].mean(axis=0)
     # The scene's own yaw: stair yaw less camera yaw (both about world z; the demo has no roll).
-    yaw = (math.degrees(scene.stair.yaw_rad) - scene.camera.yaw_deg + 90.0) % 180.0 - 90.0
+    yaw = wrap_axial_deg(math.degrees(scene.stair.yaw_rad) - scene.camera.yaw_deg)
     return {"first_step_m": first.tolist(), "yaw_deg": yaw, "direction": scene.stair.direction,
             "rise_m": scene.stair.rise, "run_m": scene.stair.run, "width_m": scene.stair.width}
 
@@ -139,7 +140,7 @@ def format_table(rows: list[dict]) -> str:
         e, t = r["estimate"], r["truth"]
         if e["detected"]:
             err = np.subtract(e["first_step_m"], t["first_step_m"]) * 100
-            dyaw = (e["yaw_deg"] - t["yaw_deg"] + 90.0) % 180.0 - 90.0
+            dyaw = wrap_axial_deg(e["yaw_deg"] - t["yaw_deg"])
             rr = (f"{e['rise_m'] * 100:.1f} / {e['run_m'] * 100:.1f}" if e["rise_m"] is not None
                   else "- / -")
             lines.append(f"| {r['scene']} | yes | {e['direction']} ({t['direction']}) | "

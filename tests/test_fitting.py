@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -65,3 +66,17 @@ def test_robust_line_ignores_gross_outliers():
     fit, keep = fit_line_robust(pts, 0.02)
     assert keep.sum() == 45
     assert fit.rms < 1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-1e4, 1e4, allow_nan=False), st.integers(-50, 50))
+def test_wrap_axial_deg_is_the_same_axis_in_minus_90_to_90(angle, turns):
+    from stairloc.inference.geometry.fitting import wrap_axial, wrap_axial_deg
+
+    w = wrap_axial_deg(angle)
+    assert -90.0 < w <= 90.0
+    assert abs(((w - angle) / 180.0) - round((w - angle) / 180.0)) < 1e-9
+    assert wrap_axial_deg(w + 180.0 * turns) == pytest.approx(w, abs=1e-6) or abs(w) > 89.999
+    assert math.degrees(wrap_axial(math.radians(angle))) == pytest.approx(w, abs=1e-6) or \
+        abs(w) > 89.999
+    assert wrap_axial_deg(-90.0) == 90.0 and wrap_axial_deg(270.0) == 90.0

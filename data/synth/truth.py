@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from stairloc.data.synth.visibility import visible_part
+from stairloc.inference.geometry.fitting import wrap_axial_deg
 
 #: Class ids of ../shared/datasets/stairs-rf (and of the YOLO datasets written here).
 CLASS_NAMES = ("stair_down", "stair_up")
@@ -81,7 +82,7 @@ def frame_truth(scene, exact_depth: np.ndarray, stair_pixels: np.ndarray
     x_h /= np.linalg.norm(x_h)
     z_h = np.cross(x_h, np.array([0.0, 0.0, -1.0]))          # x_G x gravity: forward
     yaw = math.degrees(math.atan2(d_w @ z_h, d_w @ x_h))
-    yaw = (yaw + 90.0) % 180.0 - 90.0
+    yaw = wrap_axial_deg(yaw)
     if yaw == -90.0:
         yaw = 90.0
     x_c = R_wc.T @ d_w

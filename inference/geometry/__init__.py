@@ -10,7 +10,13 @@ from stairloc.inference.geometry.depth import (
     sample_segment_depth,
     valid_depth_mask,
 )
-from stairloc.inference.geometry.fitting import LineFit, axial_mean, fit_line, wrap_axial
+from stairloc.inference.geometry.fitting import (
+    LineFit,
+    axial_mean,
+    fit_line,
+    wrap_axial,
+    wrap_axial_deg,
+)
 from stairloc.inference.geometry.gravity import (
     GroundFrame,
     ground_frame_from_extrinsics,
@@ -61,4 +67,5 @@ __all__ = [
     "unproject",
     "valid_depth_mask",
     "wrap_axial",
+    "wrap_axial_deg",
 ]

@@ -185,10 +185,21 @@ def axial_mean(angles: np.ndarray, weights: np.ndarray | None = None) -> tuple[f
     return wrap_axial(mean), float(abs(m))
 
 
+def _wrap_half(angle: float | np.ndarray, half: float) -> float | np.ndarray:
+    """``angle`` modulo ``2 * half``, into (-half, half]."""
+    w = half - np.mod(half - np.asarray(angle, dtype=np.float64), 2.0 * half)
+    return float(w) if np.ndim(w) == 0 else w
+
+
 def wrap_axial(angle: float | np.ndarray) -> float | np.ndarray:
     """Wrap an axial angle (radians) into (-pi/2, pi/2]."""
-    w = np.pi / 2 - np.mod(np.pi / 2 - np.asarray(angle, dtype=np.float64), np.pi)
-    return float(w) if np.ndim(w) == 0 else w
+    return _wrap_half(angle, np.pi / 2)
+
+
+def wrap_axial_deg(angle_deg: float | np.ndarray) -> float | np.ndarray:
+    """Wrap an axial angle (degrees: a yaw, or a difference of yaws) into (-90, 90], the range
+    every yaw stairloc reports lies in."""
+    return _wrap_half(angle_deg, 90.0)
 
 
 def ransac_axial(angles: np.ndarray, weights: np.ndarray, tolerance_rad: float | np.ndarray
