@@ -29,16 +29,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def resolve_bundle(arg: str | None) -> Path:
-    """``--bundle``: a folder, or 'default' / nothing for the packaged default bundle."""
-    from stairloc.inference.bundle import default_bundle
+    """``--bundle``: a folder, or 'default' / nothing for the packaged default bundle (the
+    pipeline's own rule for that name)."""
+    from stairloc.inference.pipeline import DEFAULT_BUNDLE_NAME, resolve_bundle_name
 
-    if arg in (None, "default"):
-        found = default_bundle()
-        if found is None:
-            raise InputError("--bundle: this install has no default bundle (make models "
-                             "builds one); give a bundle folder")
-        return found
-    return Path(arg)
+    return Path(resolve_bundle_name(arg or DEFAULT_BUNDLE_NAME))
 
 
 def cmd_bundle_check(args: argparse.Namespace) -> int:

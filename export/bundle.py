@@ -37,6 +37,7 @@ from stairloc.inference.self_check import (
     SELF_CHECK_FILE,
     check_detector,
     check_lines,
+    detector_input,
     kinds_in,
     make_detector_references,
     make_lines_references,
@@ -90,8 +91,7 @@ def _compare_lines(ref: list[np.ndarray], got: list[np.ndarray], size: int) -> d
 def _detector_inputs(images: list[np.ndarray], size: int) -> list[np.ndarray]:
     """The detector's inputs (1, 3, size, size) float32 of RGB images, as the runtime makes
     them (letterbox, /255): for calibration and parity."""
-    return [(letterbox(im, size)[0].transpose(2, 0, 1)[None] / 255.0).astype(np.float32)
-            for im in images]
+    return [detector_input(letterbox(im, size)[0]) for im in images]
 
 
 @dataclass

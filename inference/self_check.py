@@ -39,6 +39,7 @@ from stairloc.inference.cpu import cpu_signature
 from stairloc.inference.detector import postprocess
 from stairloc.inference.lines.mlsd import MLSDDecodeConfig, mlsd_decode, mlsd_preprocess
 from stairloc.inference.parity import line_coverage, match_boxes
+from stairloc.inference.tensor import nchw_from_uint8
 
 log = logging.getLogger(__name__)
 
@@ -105,8 +106,9 @@ def _unpng(buf: np.ndarray) -> np.ndarray:
 
 
 def detector_input(image: np.ndarray) -> np.ndarray:
-    """(1, 3, S, S) float32 in [0, 1] of a letterboxed RGB image (S, S, 3) uint8."""
-    return (image.transpose(2, 0, 1)[None] / np.float32(255.0)).astype(np.float32)
+    """(1, 3, S, S) float32 in [0, 1] of a letterboxed RGB image (S, S, 3) uint8, exactly as
+    the detector runtime makes it."""
+    return nchw_from_uint8(image, 1.0 / 255.0, 0.0)
 
 
 def _boxes(raw: np.ndarray, conf: float) -> np.ndarray:

@@ -49,6 +49,23 @@ def reference_error(out, ref) -> float:
     return float(np.abs(np.asarray(out, dtype=np.float64) - ref).max() / np.abs(ref).max())
 
 
+def write_frame_files(folder: Path, frame) -> list[str]:
+    """A rendered frame as the files ``stairloc localize`` reads: ``rgb.png``, ``depth.png``
+    (uint16 mm) and ``cam.yaml`` in ``folder``; returns their ``--rgb/--depth/--intrinsics``
+    arguments."""
+    import cv2
+    import numpy as np
+    import yaml
+
+    cv2.imwrite(str(folder / "rgb.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(folder / "depth.png"), np.round(frame.depth * 1000).astype(np.uint16))
+    i = frame.intrinsics
+    (folder / "cam.yaml").write_text(yaml.safe_dump(
+        {"fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy, "width": i.width, "height": i.height}))
+    return ["--rgb", str(folder / "rgb.png"), "--depth", str(folder / "depth.png"),
+            "--intrinsics", str(folder / "cam.yaml")]
+
+
 def one_line_error(capsys, code: int = 2) -> str:
     """The CLI's user-error contract: exit 2, one ``stairloc: error: ...`` line, no traceback;
     returns the line."""

@@ -15,6 +15,8 @@ from stairloc.cli import main
 from stairloc.data.synth.render import CameraSpec, render
 from stairloc.data.synth.staircase import StairSpec
 
+from conftest import write_frame_files
+
 FIELDS = {"detected", "reason", "roi", "line_backend", "position_m", "first_step_m", "yaw_deg",
           "quaternion_xyzw", "direction", "height_m", "rise_m", "run_m", "width_m", "n_steps",
           "std", "gravity_camera", "gravity_source", "n_segments", "timings_ms"}
@@ -253,11 +255,7 @@ def test_pitched_camera_with_gravity_or_extrinsics(tmp_path):
     # The same pitched frame, with gravity given as a vector and as a base_T_camera transform.
     cam = CameraSpec(pitch_down_deg=15.0, height_m=0.6)
     f = render(StairSpec("up", origin_xy=(0.0, 2.5)), cam)
-    cv2.imwrite(str(tmp_path / "rgb.png"), f.rgb[:, :, ::-1])
-    cv2.imwrite(str(tmp_path / "depth.png"), np.round(f.depth * 1000).astype(np.uint16))
-    i = f.intrinsics
-    (tmp_path / "cam.yaml").write_text(yaml.safe_dump(
-        {"fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy, "width": i.width, "height": i.height}))
+    write_frame_files(tmp_path, f)
     # Base frame: x forward, y left, z up, origin on the floor below the camera.
     from stairloc.inference.geometry.gravity import matrix_to_quaternion
     world_to_base = np.array([[0, 1, 0], [-1, 0, 0], [0, 0, 1]], dtype=float)

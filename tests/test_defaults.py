@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 from stairloc.cli import main
 from stairloc.inference.bundle import default_bundle
 from stairloc.inference.pipeline import Pipeline
 
-from conftest import one_line_error
+from conftest import one_line_error, write_frame_files
 
 
 @pytest.fixture
@@ -20,17 +19,7 @@ def frame(tmp_path):
     from stairloc.data.synth.render import render
     from stairloc.data.synth.staircase import StairSpec
 
-    f = render(StairSpec(direction="up"))
-    import cv2
-    import yaml
-
-    cv2.imwrite(str(tmp_path / "rgb.png"), cv2.cvtColor(f.rgb, cv2.COLOR_RGB2BGR))
-    cv2.imwrite(str(tmp_path / "depth.png"), (f.depth * 1000).astype(np.uint16))
-    i = f.intrinsics
-    (tmp_path / "cam.yaml").write_text(yaml.safe_dump(
-        {"fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy, "width": i.width, "height": i.height}))
-    return ["localize", "--rgb", str(tmp_path / "rgb.png"), "--depth", str(tmp_path / "depth.png"),
-            "--intrinsics", str(tmp_path / "cam.yaml")]
+    return ["localize", *write_frame_files(tmp_path, render(StairSpec(direction="up")))]
 
 
 def _models(capsys, code):
