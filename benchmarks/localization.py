@@ -69,6 +69,7 @@ MISS_STAGES = (
     ("no line segments", "lines: none found"),
     ("no parallel segments", "lines: no parallel set"),
     ("no segment gave a horizontal 3D line", "depth: no horizontal 3D line"),
+    ("only a brink, and its yaw is uncertain", "brink: yaw uncertain"),
     ("only ", "step model: too few nosings"),
 )
 OFF_TARGET = f"estimate off target (> {MATCH_RADIUS_M} m)"

@@ -63,6 +63,9 @@ class StairGeometryConfig:
     brink_drop_min_m: float = 0.10
     brink_band_px: tuple[int, int] = (4, 24)
     brink_min_fraction: float = 0.25
+    #: A brink alone (no step model) is reported only with a yaw this certain (1 sigma, deg):
+    #: one short edge far away is as likely the side of an opening or the end of the depth.
+    brink_max_yaw_std_deg: float = 2.0
     #: Pixel uncertainty of a segment end, for the errors of widths and midpoints.
     endpoint_sigma_px: float = 1.5
     #: How far (metres) a nosing may be grown past its detected ends where depth still shows it.
@@ -277,8 +280,15 @@ def _complete_flight(chain: list[Nosing], model: StepModel, depth: np.ndarray,
     last = int(model.index[-1])
     out = dict(by_index)
     # Every predicted nosing's samples, judged in one edge_support call (the loop below then
-    # stops where the sequential search would).
-    wanted = [k for k in range(1, last + cfg.complete_max_steps + 1) if k not in out]
+    # stops where the sequential search would): gaps and onwards past the last, then back
+    # towards the camera from the first, down to the floor (the line detector often misses the
+    # lowest steps, seen against the floor, or behind something in front of them).
+    onward = [k for k in range(1, last + cfg.complete_max_steps + 1) if k not in out]
+    # Backwards only with a known floor: a step predicted at floor level is no edge in depth,
+    # but a floor crease or clutter there can look like one.
+    back = (list(range(-1, -cfg.complete_max_steps - 1, -1))
+            if frame.camera_height_m is not None else [])
+    wanted = onward + back
     if not wanted:
         return chain, model.index.tolist()
     t = np.linspace(t_mid - half, t_mid + half, 64)
@@ -291,10 +301,19 @@ def _complete_flight(chain: list[Nosing], model: StepModel, depth: np.ndarray,
                           _line_tolerance(pts_all[:, 2], cfg, depth_cfg),
                           depth_cfg).reshape(len(wanted), len(t))
     pts_all = pts_all.reshape(len(wanted), len(t), 3)
+    stopped = {"onward": False, "back": False}
     for k, pts, ok in zip(wanted, pts_all, ok_all, strict=True):
+        way = "back" if k < 0 else "onward"
+        if stopped[way]:
+            continue
+        if k < 0 and frame.camera_height_m is not None and (
+                frame.camera_height_m + model.h0 + k * model.rise_m
+                < 0.5 * abs(model.rise_m)):
+            stopped[way] = True        # a nosing there would lie at or below the floor
+            continue
         if ok.mean() < cfg.complete_min_support:
-            if k > last:
-                break
+            if k > last or k < 0:
+                stopped[way] = True
             continue
         seen = pts[ok]
         seg = project(seen[[0, -1]], intr).reshape(-1)
@@ -417,6 +436,26 @@ def _direction(height_first: float | None, height_next: float | None, trend_rise
     return from_height or from_trend or "ambiguous", from_height, from_trend
 
 
+def _centred_on(nosing: Nosing, widest: Nosing, frame: GroundFrame,
+                nosing_dir_g: np.ndarray) -> np.ndarray:
+    """The point of ``nosing``'s line (camera frame, metres) level with the middle of the
+    flight's widest nosing along the nosing direction.
+
+    A flight's nosings share their ends; the lowest is the one most often cut short (by
+    something standing in front of it, or where the line detector lost it against the floor),
+    and its own midpoint then lies off the flight's centre line.
+    """
+    line = nosing.line
+    if nosing is widest:
+        return line.midpoint
+    along = float(frame.to_ground(line.direction[None])[0] @ nosing_dir_g)
+    if abs(along) < 0.5:          # not along the flight's nosing direction: keep its own
+        return line.midpoint
+    target = float(frame.to_ground(widest.line.midpoint[None])[0] @ nosing_dir_g)
+    here = float(frame.to_ground(line.centroid[None])[0] @ nosing_dir_g)
+    return line.centroid + ((target - here) / along) * line.direction
+
+
 def _first_step_se(nosing: Nosing, intr: Intrinsics, cfg: StairGeometryConfig) -> np.ndarray:
     """Per-axis 1-sigma error (camera frame, metres) of a nosing's midpoint."""
     z = float(nosing.line.midpoint[2])
@@ -526,6 +565,11 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
         spread = np.sqrt(np.average(wrap_axial(angles - yaw) ** 2, weights=weights))
         yaw_se_between = float(spread) / math.sqrt(len(lines) - 1)
     yaw_se = max(yaw_se_within, yaw_se_between)
+    if kind == "brink" and math.degrees(yaw_se) > cfg.brink_max_yaw_std_deg:
+        counts["step_model"] = len(chain)
+        return _no_stair(f"only a brink, and its yaw is uncertain (std "
+                         f"{math.degrees(yaw_se):.1f} deg > {cfg.brink_max_yaw_std_deg:g})",
+                         counts)
 
     x_cam = frame.to_camera(nosing_dir_g[None])[0]
     y_cam = frame.gravity
@@ -545,10 +589,11 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     widths = [n.line.length for n in chain]
     w_idx = int(np.argmax(widths))
     width_se = cfg.endpoint_sigma_px * float(chain[w_idx].line.midpoint[2]) / intr.fx
+    first_step = _centred_on(first, chain[w_idx], frame, nosing_dir_g)
 
     estimate = StairEstimate(
         position_m=position.tolist(),
-        first_step_m=first.line.midpoint.tolist(),
+        first_step_m=first_step.tolist(),
         yaw_deg=math.degrees(yaw),
         quaternion_xyzw=quat.tolist(),
         direction=direction,
