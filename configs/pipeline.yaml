@@ -23,6 +23,15 @@ lines:
     score_threshold: 0.10
     length_threshold: 20.0  # output-map pixels (a 256 grid at 512 input)
     top_k: 200
+  depth_edges:              # segments of the depth image's level surfaces (treads vs risers)
+    mode: fallback          # only where the image's segments give no stair; or always, never
+    window_px: 7            # plane fitted per pixel over this square (inverse depth)
+    min_support: 0.5        # share of the window that needs a depth
+    min_contrast: 0.4       # levelness differs by this across a kept segment (0..1) ...
+    contrast_offset_px: 3.0 # ... this far to either side
+    max_side_px: 320        # larger regions are sampled every n-th pixel
+    snap_px: 6              # each half moved up to this far onto the depth profile's break
+    lsd_scale: 0.5          # LSD's own scale on the levelness image
 
 parallel:                   # RANSAC of the parallel majority of segments (the nosings)
   method: vanishing_point   # or 'angle' (the paper's slope RANSAC)
@@ -49,6 +58,7 @@ geometry:
   brink_drop_min_m: 0.10    # a brink needs the surface beyond it this much lower
   brink_band_px: [4, 24]    # pixels beyond the brink looked at
   brink_min_fraction: 0.25  # of those that need a depth (or, below, count as unseen)
+  brink_max_yaw_std_deg: 2.0  # a brink alone is reported only with a yaw this certain (1 sigma)
   brink_unseen_is_drop: true  # no depth within range beyond a brink bounds the drop from below
   endpoint_sigma_px: 1.5    # 1-sigma pixel error of a segment end (for width errors)
   max_extension_m: 1.0      # a nosing grows past its detected ends while depth shows it ...

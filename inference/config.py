@@ -19,13 +19,15 @@ from stairloc.inference.geometry.brink import BrinkProposalConfig
 from stairloc.inference.geometry.depth import DepthSamplingConfig
 from stairloc.inference.geometry.scene_gravity import SceneGravityConfig
 from stairloc.inference.geometry.stair import StairGeometryConfig
+from stairloc.inference.lines.depth_edges import DepthEdgesConfig
 from stairloc.inference.lines.mlsd import MLSDDecodeConfig
 
 
 @dataclass(frozen=True)
 class LinesConfig:
-    """Line stage: the backend ('lsd' or an M-LSD ONNX path), the joining of collinear pieces,
-    and the shortest segment kept (after joining)."""
+    """Line stage: the backend ('lsd' or an M-LSD ONNX path), the segments found in depth
+    beside it, the joining of collinear pieces, and the shortest segment kept (after
+    joining)."""
 
     backend: str = "lsd"
     min_length_px: float = 15.0
@@ -34,6 +36,7 @@ class LinesConfig:
     merge_distance_px: float = 2.0
     merge_gap_px: float = 25.0
     mlsd: MLSDDecodeConfig = field(default_factory=MLSDDecodeConfig)
+    depth_edges: DepthEdgesConfig = field(default_factory=DepthEdgesConfig)
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,12 @@ class PipelineConfig:
                                 ("max_rival_ratio", g.max_rival_ratio, 1.0)):
             if value > hi:
                 raise ConfigError(f"gravity.{name}: expected at most {hi}, got {value}")
+        if self.lines.depth_edges.mode not in ("never", "fallback", "always"):
+            raise ConfigError("lines.depth_edges.mode: expected 'never', 'fallback' or "
+                              f"'always', got {self.lines.depth_edges.mode!r}")
+        if not 0 < self.lines.depth_edges.min_support <= 1:
+            raise ConfigError(f"lines.depth_edges.min_support: expected a fraction in (0, 1], "
+                              f"got {self.lines.depth_edges.min_support}")
         if not 0 < self.brink.min_columns <= 1:
             raise ConfigError(f"brink.min_columns: expected a fraction in (0, 1], got "
                               f"{self.brink.min_columns}")
@@ -100,7 +109,8 @@ class PipelineConfig:
 
 
 #: Fields that may be zero or negative (everything else numeric must be positive).
-_MAY_BE_ZERO = {"seed", "roi_margin", "conf_threshold", "iou_threshold", "min_depth_fraction",
+_MAY_BE_ZERO = {"seed", "min_contrast",
+                "roi_margin", "conf_threshold", "iou_threshold", "min_depth_fraction",
                 "brink_min_fraction", "score_threshold", "min_length_px", "length_threshold",
                 "min_range_m", "max_extension_m", "complete_max_steps", "snap_px",
                 "systematic_deg", "min_vertical_patches"}

@@ -35,6 +35,7 @@ from stairloc.inference.geometry.parallel import merge_collinear, select_paralle
 from stairloc.inference.geometry.scene_gravity import estimate_scene_gravity
 from stairloc.inference.geometry.stair import StairEstimate, estimate_stair
 from stairloc.inference.lines.base import LineDetector, Segments, crop_roi, detect_in_roi
+from stairloc.inference.lines.depth_edges import DepthEdgeDetector
 from stairloc.inference.lines.lsd import LSDLineDetector
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector
 
@@ -212,6 +213,8 @@ class FrameWork:
     lines_raw: np.ndarray | None = None
     #: The depth brink proposal that gave the region, where the detector found nothing.
     brink: BrinkProposal | None = None
+    #: Segments the depth image added (before joining).
+    depth_segments: int = 0
 
 
 #: The stages of :attr:`LocalizationResult.timings_ms` (ms); "total" is their sum.
@@ -230,6 +233,7 @@ class Pipeline:
         self.config = config or PipelineConfig()
         self.lines = lines or LSDLineDetector(self.config.lines.min_length_px)
         self.detector = detector
+        self.depth_edges = DepthEdgeDetector()
         self.bundle = None  # set by from_bundle
 
     @classmethod
@@ -477,9 +481,25 @@ class Pipeline:
                                       self.lines.name, None, Segments.empty(), np.zeros(0, int),
                                       np.zeros(0, bool), timings, work.detection,
                                       net_ms=work.net_ms, frame=work.frame)
-        work.segments = merge_segments(work.segments, self.config.lines)
+        # Depth's segments only inside a region (the detector's box, the brink proposal's, or
+        # the one given): over a whole image, stacked boxes and shelves make steps in depth too.
+        mode = self.config.lines.depth_edges.mode if work.roi is not None else "never"
+        image_segments = work.segments
+        work.segments = merge_segments(
+            self._with_depth_edges(work) if mode == "always" else image_segments,
+            self.config.lines)
         estimate, reason, kept, parallel, counts = self._geometry(
             work.segments, work.depth, work.intrinsics, work.frame, work.roi)
+        if estimate is None and mode == "fallback":
+            # The image's lines gave no staircase: try again with the depth image's beside them.
+            work.segments = image_segments
+            more = self._with_depth_edges(work)
+            if work.depth_segments:
+                work.segments = merge_segments(more, self.config.lines)
+                estimate, reason, kept, parallel, counts = self._geometry(
+                    work.segments, work.depth, work.intrinsics, work.frame, work.roi)
+            else:
+                work.segments = merge_segments(image_segments, self.config.lines)
         if estimate is not None and not work.gravity_trusted:
             estimate = dataclasses.replace(estimate, direction="ambiguous",
                                            direction_from_height=None, direction_from_trend=None)
@@ -495,8 +515,24 @@ class Pipeline:
         return LocalizationResult(estimate is not None, reason, work.roi, self.lines.name,
                                   estimate, work.segments, kept, parallel, timings,
                                   work.detection,
-                                  {"diagnostics": {"segments": len(work.segments), **counts}},
+                                  {"diagnostics": {"segments": len(work.segments),
+                                                   "depth_segments": work.depth_segments,
+                                                   **counts}},
                                   work.net_ms, work.frame)
+
+    def _with_depth_edges(self, work: FrameWork) -> Segments:
+        """The line model's segments and those of the depth image's level surfaces in the same
+        region (:mod:`stairloc.inference.lines.depth_edges`); their count in
+        ``work.depth_segments``."""
+        lines_cfg, depth_cfg = self.config.lines, self.config.depth
+        found = self.depth_edges.detect(work.depth, work.intrinsics, work.frame.gravity,
+                                        work.roi, lines_cfg.depth_edges, lines_cfg.min_length_px,
+                                        depth_cfg.min_range_m, depth_cfg.max_range_m)
+        work.depth_segments = len(found)
+        if not len(found):
+            return work.segments
+        return Segments(np.concatenate([work.segments.xyxy, found.xyxy]),
+                        np.concatenate([work.segments.scores, found.scores]))
 
     def _any_valid_depth(self, depth: np.ndarray) -> bool:
         """Whether any depth (metres) is in the configured range: a sparse look first, the
