@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from stairloc import __version__
 from stairloc.benchmarks.machine import machine_record
+from stairloc.data.synth.lookalikes import LOOKALIKE_KINDS
 from stairloc.data.synth.render import Frame, render_scene
 from stairloc.data.synth.scene import SynthConfig, load_synth_config, sample_scene
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
@@ -170,6 +171,8 @@ class BenchSpec:
     quick: bool = False
     gt_roi: bool = False
     no_stair_frames: int | None = None
+    #: Stair-free frames per look-alike kind (None: 3 per scene kind, 1 with ``quick``).
+    lookalike_frames: int | None = None
     seed: int = 1000
     placements: tuple[str, ...] | None = None
     sensor: str | None = None            # the renderer's depth sensor model (None: configs')
@@ -272,19 +275,34 @@ def run_benchmark(variants: list[Variant], spec: BenchSpec,
             configs[k].append(summarize(name, scene_name, direction, cam_name, scores[k]))
             every[k].extend(scores[k])
     bar.close()
-    n_free = spec.no_stair_frames if spec.no_stair_frames is not None else (
+    n_plain = spec.no_stair_frames if spec.no_stair_frames is not None else (
         2 if spec.quick else 2 * spec.frames * len(scenes))
-    fp = [0] * len(variants)
-    for i in range(n_free):
+    n_each = spec.lookalike_frames if spec.lookalike_frames is not None else (
+        1 if spec.quick else 3 * len(scenes))
+    free = ([(None, i) for i in range(n_plain)]
+            + [(kind, i) for kind in LOOKALIKE_KINDS for i in range(n_each)])
+    fp: list[dict[str, list[int]]] = [{} for _ in variants]
+    for kind, i in tqdm(free, desc="stair-free", unit="frame", disable=None):
         scene_name = scenes[i % len(scenes)]
-        frame = render_scene(sample_scene(scene_configs[scene_name], seed, with_stairs=False))
+        cfg = scene_configs[scene_name]
+        if kind is not None:      # level and pitched cameras in turn, as the staircases
+            pitch = cameras[(i // len(scenes)) % len(cameras)][1]
+            cfg = replace(cfg, pitch_deg=(pitch, pitch))
+        frame = render_scene(sample_scene(cfg, seed, with_stairs=False, lookalike=kind))
         seed += 1
         for k, v in enumerate(variants):
-            fp[k] += score_frame(v.pipeline, frame, False).reported
+            tally = fp[k].setdefault(kind or "plain", [0, 0])
+            tally[0] += score_frame(v.pipeline, frame, False).reported
+            tally[1] += 1
     wall = time.perf_counter() - t0
     machine = machine_record()
+    n_free = len(free)
     return [{"label": v.label, "configs": configs[k], "overall": overall(every[k]),
-             "no_stair_frames": n_free, "false_positive_rate": fp[k] / n_free if n_free else None,
+             "no_stair_frames": n_free,
+             "false_positive_rate": (sum(t[0] for t in fp[k].values()) / n_free
+                                     if n_free else None),
+             "false_positives": {kind: {"reported": t[0], "frames": t[1]}
+                                 for kind, t in fp[k].items()},
              "gt_roi": spec.gt_roi, "sensor": spec.sensor or "analytic", "models": v.models,
              "wall_s": wall, "machine": machine,
              "version": __version__} for k, v in enumerate(variants)]
@@ -323,8 +341,11 @@ def markdown_table(record: dict[str, Any]) -> str:
     if lost:
         lines.append("Misses by the stage that lost them: "
                      + "; ".join(f"{k} {v}" for k, v in lost.items()) + ".")
+    kinds = record.get("false_positives") or {}
+    per_kind = (" (" + ", ".join(f"{k} {t['reported']}/{t['frames']}" for k, t in kinds.items())
+                + ")") if kinds else ""
     lines.append(f"False positives on {record['no_stair_frames']} stair-free frames: "
-                 f"{'-' if fpr is None else f'{100 * fpr:.0f}%'}; line backend "
+                 f"{'-' if fpr is None else f'{100 * fpr:.0f}%'}{per_kind}; line backend "
                  f"{record['models'].get('lines')}; gt-roi {record['gt_roi']}; depth sensor "
                  f"{record.get('sensor', 'analytic')}.")
     return "\n".join(lines)

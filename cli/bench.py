@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--configs", default=None, metavar="NAME,...",
                    help="only these placements (1m-front, 3m-left, ...)")
     q.add_argument("--gt-roi", action="store_true", help="use the true box instead of a detector")
+    q.add_argument("--lookalike-frames", type=int, default=None, metavar="N",
+                   help="stair-free frames per look-alike kind (stripes, shelf, bench, kerb, "
+                        "single_step, ramp, railing; default 3 per scene kind, 1 with --quick)")
     q.add_argument("--detector", default=None, metavar="DET.onnx|none")
     q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd[,...]",
                    help="line backend ('bundle': the bundle's own); several, comma-separated, "
@@ -117,6 +120,9 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
     )
 
     positive(args.frames, "--frames")
+    if args.lookalike_frames is not None and args.lookalike_frames < 0:
+        raise InputError(f"--lookalike-frames: expected a whole number >= 0, got "
+                         f"{args.lookalike_frames}")
     placements = check_placements(tuple(args.configs.split(","))) if args.configs else None
     variants = build_variants(args.lines.split(",") if args.lines else [None],
                               precision_list(args.precision) if args.precision else [None],
@@ -124,7 +130,8 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
                               threads=args.threads, gt_roi=args.gt_roi)
     frames = 2 if args.quick and args.frames == 10 else args.frames
     spec = BenchSpec(frames=frames, quick=args.quick, gt_roi=args.gt_roi, seed=args.seed,
-                     placements=placements, sensor=args.sensor)
+                     placements=placements, sensor=args.sensor,
+                     lookalike_frames=args.lookalike_frames)
     record, table = bench_localization(variants, spec, args.json)
     print(table)
     if args.json:

@@ -161,7 +161,7 @@ def test_quick_benchmark_json_has_every_field(tmp_path):
     out = tmp_path / "bench.json"
     _record, table = bench_localization(
         [Variant("lsd", Pipeline(), {"lines": "lsd"})],
-        BenchSpec(frames=1, quick=True, gt_roi=True, no_stair_frames=1), out)
+        BenchSpec(frames=1, quick=True, gt_roi=True, no_stair_frames=1, lookalike_frames=1), out)
     data = json.loads(out.read_text())
     assert len(data["configs"]) == 4 and {c["name"] for c in data["configs"]} == {"3m-front",
                                                                                 "5m-left"}
@@ -174,6 +174,14 @@ def test_quick_benchmark_json_has_every_field(tmp_path):
         assert set(c["mean_point"]) == {"err_mean_m", "err_std_m"}
         assert 0.0 <= c["detection_rate"] <= 1.0 and c["frames"] == 1
     assert {"false_positive_rate", "models", "version", "overall"} <= set(data)
+    # The stair-free set: one plain frame and one of each look-alike, each kind tallied.
+    from stairloc.data.synth.lookalikes import LOOKALIKE_KINDS
+    assert data["no_stair_frames"] == 1 + len(LOOKALIKE_KINDS)
+    assert set(data["false_positives"]) == {"plain", *LOOKALIKE_KINDS}
+    assert all(t["frames"] == 1 and t["reported"] in (0, 1)
+               for t in data["false_positives"].values())
+    reported = sum(t["reported"] for t in data["false_positives"].values())
+    assert data["false_positive_rate"] == reported / data["no_stair_frames"]
     o = data["overall"]
     assert o["frames"] == 4 and o["detected"] == sum(c["detected"] for c in data["configs"])
     assert out.with_suffix(".png").is_file() and out.with_suffix(".md").is_file()
@@ -193,7 +201,7 @@ def test_benchmark_compares_variants_on_the_same_frames(tmp_path, monkeypatch):
     out = tmp_path / "cmp.json"
     record, table = bench_localization(
         [Variant("a", Pipeline(), {"lines": "lsd"}), Variant("b", Pipeline(), {"lines": "lsd"})],
-        BenchSpec(frames=1, quick=True, gt_roi=True, no_stair_frames=1), out)
+        BenchSpec(frames=1, quick=True, gt_roi=True, no_stair_frames=1, lookalike_frames=0), out)
     assert len(rendered) == 4 + 1
     a, b = record["variants"]
     assert a["overall"]["frames"] == 4

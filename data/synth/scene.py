@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from stairloc.data.synth.lookalikes import lookalike_groups
 from stairloc.data.synth.raycast import Box, BoxGroup, all_boxes, box_corners
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.textures import MATERIALS
@@ -162,6 +163,7 @@ class Scene:
     noise_sigma: float
     vignetting: float
     kind: str                            # 'indoor' or 'outdoor'
+    lookalike: str | None = None         # a stair-free look-alike's kind (lookalikes.py)
 
     def describe(self) -> dict[str, Any]:
         """A JSON-ready summary of what was drawn."""
@@ -173,6 +175,7 @@ class Scene:
                 "n_steps": s.n_steps, "lip_m": s.lip, "landing_m": s.landing,
                 "origin_xy_m": list(s.origin_xy), "yaw_deg": math.degrees(s.yaw_rad),
                 "tread": s.tread_surface, "riser": s.riser_surface},
+            "lookalike": self.lookalike,
             "n_boxes": sum(len(g.boxes) for g in self.groups),
             "light": {"sun": self.light.sun_dir_w is not None, "ambient": self.light.ambient,
                       "exposure": self.light.exposure},
@@ -438,12 +441,17 @@ def _inside_any(point: np.ndarray, groups: list[BoxGroup], margin: float = 0.05)
 
 def sample_scene(cfg: SynthConfig, seed: int, direction: str | None = None,
                  distance_m: float | None = None, lateral_m: float | None = None,
-                 pitch_deg: float | None = None, with_stairs: bool | None = None) -> Scene:
+                 pitch_deg: float | None = None, with_stairs: bool | None = None,
+                 lookalike: str | None = None) -> Scene:
     """Draw one scene from ``cfg``; the keyword arguments pin what a benchmark controls.
 
     ``distance_m`` is the first nosing's distance along the camera's z, ``lateral_m`` the
-    staircase centre's offset along the camera's x (metres).
+    staircase centre's offset along the camera's x (metres). ``lookalike`` (a stair-free scene
+    only) adds one of :data:`~stairloc.data.synth.lookalikes.LOOKALIKE_KINDS` there instead,
+    drawn from its own random stream (the rest of the scene is the one the seed gives anyway).
     """
+    if lookalike is not None and with_stairs:
+        raise ConfigError("lookalike: only in a scene without stairs")
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"seed: expected a non-negative whole number, got {seed!r}")
     rng = np.random.default_rng(seed)
@@ -451,6 +459,7 @@ def sample_scene(cfg: SynthConfig, seed: int, direction: str | None = None,
     pitch = _u(rng, cfg.pitch_deg) if pitch_deg is None else pitch_deg
     camera = Camera(cfg.camera_height_m, pitch, _u(rng, cfg.roll_deg), 0.0, 0.0, intr)
     has_stairs = (rng.random() < cfg.stairs_probability) if with_stairs is None else with_stairs
+    has_stairs = has_stairs and lookalike is None
     stair_surf = str(rng.choice(cfg.stair_materials))
     riser_surf = stair_surf if rng.random() < 0.7 else str(rng.choice(cfg.stair_materials))
     floor_surf = str(rng.choice(cfg.floor_materials)) if cfg.scene == "indoor" else str(
@@ -488,6 +497,10 @@ def sample_scene(cfg: SynthConfig, seed: int, direction: str | None = None,
             Box((-6.2, -30, -10), (-6.0, 30, top), wall_surf, "wall"),
             Box((6.0, -30, -10), (6.2, 30, top), wall_surf, "wall"))))
     groups += _distractors(cfg, rng, stair, near_y)
+    if lookalike is not None:
+        own = np.random.default_rng([int(seed), 11])
+        side = _u(own, cfg.lateral_m) if lateral_m is None else lateral_m
+        groups += lookalike_groups(lookalike, own, near_y, side, floor_surf)
     if _inside_any(camera.position, groups):
         raise ConfigError(f"camera: at {camera.position.round(3).tolist()} it is inside the "
                           "scene geometry (check distance_m, lateral_m and camera_height_m)")
@@ -504,7 +517,7 @@ def sample_scene(cfg: SynthConfig, seed: int, direction: str | None = None,
     s = cfg.sensor
     return Scene(stair, tuple(groups), floor_plane, floor_surf, light, camera, s,
                  _u(rng, cfg.dirt), int(seed), _u(rng, s.blur_sigma_px), _u(rng, s.noise_sigma),
-                 _u(rng, s.vignetting), cfg.scene)
+                 _u(rng, s.vignetting), cfg.scene, lookalike)
 
 
 def _blocks_camera(grp: BoxGroup, camera: Camera) -> bool:
