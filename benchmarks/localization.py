@@ -71,6 +71,7 @@ MISS_STAGES = (
     ("no parallel segments", "lines: no parallel set"),
     ("no segment gave a horizontal 3D line", "depth: no horizontal 3D line"),
     ("only a brink, and its yaw is uncertain", "brink: yaw uncertain"),
+    ("nosings spaced like steps that do not overlap", "step model: nosings not side by side"),
     ("only ", "step model: too few nosings"),
 )
 OFF_TARGET = f"estimate off target (> {MATCH_RADIUS_M} m)"

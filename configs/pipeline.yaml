@@ -65,6 +65,7 @@ geometry:
   extension_max_gap_px: 8   # ... bridging gaps up to this many pixels (a railing post)
   complete_max_steps: 20    # nosings the step model predicts beyond the last one, sought in depth
   complete_min_support: 0.5 # share of a predicted nosing's samples that must show an edge
+  min_nosing_overlap: 0.3   # consecutive nosings share this much of the shorter one's extent
 
 detector:
   conf_threshold: 0.25

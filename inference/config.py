@@ -109,7 +109,7 @@ class PipelineConfig:
 
 
 #: Fields that may be zero or negative (everything else numeric must be positive).
-_MAY_BE_ZERO = {"seed", "min_contrast",
+_MAY_BE_ZERO = {"seed", "min_contrast", "min_nosing_overlap",
                 "roi_margin", "conf_threshold", "iou_threshold", "min_depth_fraction",
                 "brink_min_fraction", "score_threshold", "min_length_px", "length_threshold",
                 "min_range_m", "max_extension_m", "complete_max_steps", "snap_px",

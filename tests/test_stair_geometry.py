@@ -5,6 +5,7 @@ image segments given to the geometry are the truly visible parts of the nosings,
 tests judge the geometry alone (the line detectors have their own tests).
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -16,7 +17,7 @@ from stairloc.data.synth.render import CameraSpec, render
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
-from stairloc.inference.geometry.stair import estimate_stair
+from stairloc.inference.geometry.stair import StairGeometryConfig, estimate_stair
 
 SMALL = Intrinsics(191.0, 191.0, 159.5, 119.5, 320, 240)
 
@@ -155,3 +156,87 @@ def test_property_upstairs_pose_and_steps(rise, run, width, yaw_deg, dist, later
     assert abs(e.yaw_deg - yaw_deg) < 1.0
     assert abs(e.rise_m - rise) < 0.01 and abs(e.run_m - run) < 0.01
     np.testing.assert_allclose(e.first_step_m, frame.nosings_camera[0].mean(axis=0), atol=0.05)
+
+
+def test_lowest_nosings_missed_by_the_lines_are_found_in_depth_down_to_the_floor():
+    # The line detector missed the two lowest nosings (against the floor, or behind clutter):
+    # with a camera height the flight is completed back to the floor, without one it is not
+    # (a step predicted at floor level is no edge, but a floor crease could look like one).
+    stair = StairSpec("up", origin_xy=(0.0, 2.0), n_steps=7)
+    camera = CameraSpec(pitch_down_deg=10.0)
+    frame = render(stair, camera)
+    segs = np.array(frame.visible_segments[2:])
+    first = frame.nosings_camera[0].mean(axis=0)
+    third = frame.nosings_camera[2].mean(axis=0)
+    with_height = estimate_stair(segs, frame.depth, frame.intrinsics,
+                                 ground_frame_from_gravity(frame.gravity_camera, 0.7)).estimate
+    np.testing.assert_allclose(with_height.first_step_m, first, atol=0.02)
+    assert with_height.n_steps == len(frame.visible_segments)
+    assert abs(with_height.height_m - stair.rise) < 0.01
+    without = estimate_stair(segs, frame.depth, frame.intrinsics,
+                             ground_frame_from_gravity(frame.gravity_camera, None)).estimate
+    np.testing.assert_allclose(without.first_step_m, third, atol=0.02)
+
+
+def test_first_step_is_the_middle_of_the_flight_when_its_nosing_is_cut_short():
+    # Something in front hides the left 60 % of the lowest nosing's segment (and the depth
+    # there); the first step is still the middle of the flight, from the other nosings.
+    stair = StairSpec("up", origin_xy=(0.0, 2.5), n_steps=6, width=1.6)
+    camera = CameraSpec(pitch_down_deg=10.0)
+    frame = render(stair, camera)
+    segs = np.array(frame.visible_segments, dtype=np.float64)
+    u0, v0, u1, v1 = segs[0]
+    lo, hi = sorted((u0, u1))
+    cut = lo + 0.6 * (hi - lo)
+    segs[0] = [cut, v0, hi, v1]
+    depth = frame.depth.copy()
+    v_first = int(round(v0))
+    depth[v_first - 40:v_first + 40, :int(cut) - 3] = 0.0     # the occluder leaves a hole
+    res = estimate_stair(segs, depth, frame.intrinsics,
+                         ground_frame_from_gravity(frame.gravity_camera, 0.7))
+    e = res.estimate
+    assert e is not None, res.reason
+    np.testing.assert_allclose(e.first_step_m, frame.nosings_camera[0].mean(axis=0), atol=0.03)
+
+
+def test_a_lone_brink_with_an_uncertain_yaw_is_not_reported():
+    stair = StairSpec("down", origin_xy=(0.0, 3.0))
+    frame = render(stair, CameraSpec())
+    gframe = ground_frame_from_gravity(frame.gravity_camera, 0.7)
+    seg = np.asarray(frame.visible_segments[0], dtype=np.float64)
+    mid = 0.5 * (seg[:2] + seg[2:])
+    short = np.concatenate([mid - [8.0, 0.0], mid + [8.0, 0.0]])[None]   # 16 px of the brink
+    noisy = _corrupt(frame.depth)                                        # a real sensor's noise
+    res = estimate_stair(short, noisy, frame.intrinsics, gframe)
+    assert res.estimate is None
+    assert res.reason.startswith("only a brink, and its yaw is uncertain")
+    full = estimate_stair(seg[None], noisy, frame.intrinsics, gframe).estimate
+    assert full is not None and full.kind == "brink" and full.std["yaw_deg"] <= 2.0
+
+
+def test_step_spaced_edges_that_do_not_overlap_are_not_a_staircase():
+    # Three boxes 0.17 m apart in height and 0.28 m in depth, like steps, but side by side
+    # across the view instead of over one another: the tops of clutter, not a flight.
+    from stairloc.data.synth.raycast import Box, BoxGroup, cast
+
+    camera = CameraSpec(pitch_down_deg=15.0)
+    boxes = tuple(Box((x0, 2.0 + 0.28 * i, 0.0), (x0 + 0.5, 2.0 + 0.28 * i + 0.6, 0.17 * (i + 1)),
+                      "wood", "distractor")
+                  for i, x0 in enumerate((-1.4, -0.25, 0.9)))
+    intr = camera.intrinsics
+    hits = cast(intr.K, intr.width, intr.height, camera.world_R_camera, camera.position,
+                [BoxGroup(np.eye(3), np.zeros(3), boxes)], floor_z=0.0)
+    depth = hits.depth.astype(np.float32)
+    edges_w = [np.array([[b.lo[0], b.lo[1], b.hi[2]], [b.hi[0], b.lo[1], b.hi[2]]])
+               for b in boxes]
+    from stairloc.inference.geometry.camera import project
+
+    segs = np.array([project(camera.to_camera(e), intr).reshape(-1) for e in edges_w])
+    gframe = ground_frame_from_gravity(camera.gravity_camera, camera.height_m)
+    res = estimate_stair(segs, depth, intr, gframe)
+    assert res.estimate is None
+    assert res.reason.startswith("nosings spaced like steps that do not overlap")
+    # The same edges with the check off: a (false) staircase of three steps.
+    loose = estimate_stair(segs, depth, intr, gframe,
+                           dataclasses.replace(StairGeometryConfig(), min_nosing_overlap=0.0))
+    assert loose.estimate is not None and loose.estimate.n_steps == 3

@@ -16,6 +16,7 @@ inside, degrees in :class:`StairEstimate`.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -78,6 +79,9 @@ class StairGeometryConfig:
     complete_max_steps: int = 20
     #: Share of a predicted nosing's samples that must show an edge for it to be added.
     complete_min_support: float = 0.5
+    #: Consecutive nosings of a flight share at least this much of the shorter one's extent
+    #: along the nosings (0: not checked).
+    min_nosing_overlap: float = 0.3
 
 
 @dataclass
@@ -436,6 +440,26 @@ def _direction(height_first: float | None, height_next: float | None, trend_rise
     return from_height or from_trend or "ambiguous", from_height, from_trend
 
 
+def _overlapping(chain: list[Nosing], frame: GroundFrame, nosing_dir_g: np.ndarray,
+                 min_share: float) -> bool:
+    """Whether consecutive nosings share at least ``min_share`` of the shorter one's extent
+    along the nosing direction (ground frame). A flight's nosings run side by side over its
+    width; edges that only happen to be spaced like steps (the tops of scattered boxes, texture
+    lines far apart across the ground) do not."""
+    if min_share <= 0 or len(chain) < 2:
+        return True
+    spans = []
+    for n in chain:
+        ends = n.line.centroid + np.outer(n.line.extent, n.line.direction)
+        t = frame.to_ground(ends) @ nosing_dir_g
+        spans.append((float(t.min()), float(t.max())))
+    for (a0, a1), (b0, b1) in itertools.pairwise(spans):
+        shorter = max(min(a1 - a0, b1 - b0), 1e-6)
+        if min(a1, b1) - max(a0, b0) < min_share * shorter:
+            return False
+    return True
+
+
 def _centred_on(nosing: Nosing, widest: Nosing, frame: GroundFrame,
                 nosing_dir_g: np.ndarray) -> np.ndarray:
     """The point of ``nosing``'s line (camera frame, metres) level with the middle of the
@@ -544,6 +568,11 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
         counts["completed"] = len(chain)
         n_steps = indices[-1] - indices[0] + 1
     chain = _extend_by_depth(chain, depth, intr, cfg, depth_cfg)
+    if kind == "steps" and not _overlapping(chain, frame, nosing_dir_g,
+                                            cfg.min_nosing_overlap):
+        counts["step_model"] = len(chain)
+        return _no_stair(f"nosings spaced like steps that do not overlap along the flight "
+                         f"({len(chain)}; not one staircase)", counts)
     first = chain[0]
     pts = np.concatenate([n.points for n in chain])
     position, _ = _per_pixel_mean(chain, intr)
