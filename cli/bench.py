@@ -89,6 +89,21 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write the record here (and OUT.md beside it)")
     q.set_defaults(func=cmd_bench_real)
 
+    q = bench.add_parser("soak", help="memory and latency over many frames (a long run)")
+    q.add_argument("--frames", type=int, default=10000)
+    q.add_argument("--distinct", type=int, default=8,
+                   help="distinct synthetic frames, cycled (default 8)")
+    q.add_argument("--window", type=int, default=1000,
+                   help="frames of the first and last windows compared (default 1000)")
+    q.add_argument("--detector", default=None, metavar="DET.onnx|none")
+    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    add_bundle_args(q)
+    q.add_argument("--config", default=None, help="pipeline YAML")
+    q.add_argument("--threads", type=int, default=None)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--json", default=None, metavar="OUT.json")
+    q.set_defaults(func=cmd_bench_soak)
+
     q = bench.add_parser("depth", help="hole share, tread roughness and edge width of real "
                                        "and rendered depth, measured alike")
     q.add_argument("--data", action="append", default=[], metavar="DIR",
@@ -164,6 +179,21 @@ def cmd_bench_latency(args: argparse.Namespace) -> int:
         args.reference_detector)
     _, table = bench_latency(make, precisions, threads, args.frames, args.seed,
                              json_out=args.json, repeat=args.repeat, spin=not args.no_spin)
+    print(table)
+    return 0
+
+
+def cmd_bench_soak(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.soak import bench_soak
+    from stairloc.inference.common.atomic import check_output_path
+
+    positive(args.frames, "--frames")
+    positive(args.distinct, "--distinct")
+    positive(args.window, "--window")
+    if args.json:
+        check_output_path(args.json)
+    _, table = bench_soak(pipeline_from_args(args), args.frames, args.distinct, args.seed,
+                          args.window, json_out=args.json)
     print(table)
     return 0
 
