@@ -213,3 +213,19 @@ def test_config_checks_the_mode(tmp_path):
     path.write_text("lines:\n  depth_edges:\n    window_px: 0\n")
     with pytest.raises(ConfigError, match=r"lines\.depth_edges\.window_px"):
         load_config(path)
+
+
+def test_a_surface_facing_down_is_not_level():
+    # A ceiling 1.5 m above a camera pitched 10 degrees up: level, but facing down (a shelf
+    # board's underside seen from below is the same): no tread, so levelness 0.
+    gravity = tilted_gravity(-10.0, 0.0)
+    depth = plane_depth(-gravity, 1.5)               # the plane (-g).X = 1.5: above the camera
+    level, good = levelness(depth, INTR, -gravity, (0, 0, INTR.width, INTR.height), CFG,
+                            0.1, 10.0)
+    inside = good & np.isfinite(depth)
+    assert inside.mean() > 0.2
+    assert np.max(level[inside]) < 1e-3
+    floor = plane_depth(gravity, 1.5)                # the same plane below: level 1
+    level, good = levelness(floor, INTR, -gravity, (0, 0, INTR.width, INTR.height), CFG, 0.1,
+                            10.0)
+    assert np.median(level[good & np.isfinite(floor)]) > 0.999

@@ -5,12 +5,16 @@ it is low in contrast (a dim stairwell, a distant flight), or behind clutter, th
 it. In an image of how *level* each surface is, treads are bright, risers and depth jumps are dark
 and every nosing and riser foot is a sharp, straight boundary, whatever the paint or the light.
 
-How: the local plane of every pixel comes from the gradient of the smoothed inverse depth (a
-plane seen through a pinhole has an inverse depth linear in the pixel, so the gradient is the
-plane): 1/z = A (u - cx) + B (v - cy) + C gives the normal (A fx, B fy, C) in the camera frame
-(OpenCV optical: x right, y down, z forward). Levelness is |n . up| in [0, 1]. Holes are filled
-from their surroundings at growing scales (a hole's border would otherwise be an edge), and
-OpenCV's LSD finds the segments in the 8-bit levelness image of the region.
+How: every pixel gets the least-squares plane of its ``window_px`` neighbourhood, fitted in
+inverse depth (a plane seen through a pinhole has an inverse depth linear in the pixel):
+1/z = A (u - cx) + B (v - cy) + C, normal (A fx, B fy, C) in the camera frame (OpenCV optical:
+x right, y down, z forward), turned to face the camera. Levelness is that normal's component
+along up, clipped at 0, in [0, 1]: a tread or floor seen from above is 1; a riser, a wall or a
+window straddling a depth jump is near 0, and so is a surface facing down (a shelf board's
+underside, a ceiling), which is no tread. Holes are filled from their surroundings at growing
+scales (a hole's border would otherwise be an edge), OpenCV's LSD finds the segments in the 8-bit
+levelness image of the region, those with too little levelness contrast across them are
+dropped, and each is snapped onto the break of the depth profile across it.
 
 Pixels (u, v) = (column, row); depth in metres, holes 0, NaN or out of range.
 """
@@ -64,7 +68,8 @@ class DepthEdgesConfig:
 def levelness(depth: np.ndarray, intr: Intrinsics, up: np.ndarray,
               roi: tuple[int, int, int, int], cfg: DepthEdgesConfig,
               min_range_m: float, max_range_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """|n . up| (float32, 0 = upright or a depth jump, 1 = level) of the region ``roi`` =
+    """max(0, n . up) with n facing the camera (float32, 0 = upright, a depth jump or facing
+    down, 1 = level and facing up) of the region ``roi`` =
     (x0, y0, x1, y1) of ``depth``, and where it is defined. ``up``: unit vector, camera frame.
 
     n is the normal of the least-squares plane 1/z = A u + B v + C over the valid pixels of a
@@ -112,7 +117,10 @@ def levelness(depth: np.ndarray, intr: Intrinsics, up: np.ndarray,
     norm = np.sqrt(nx * nx + ny * ny + nz * nz)
     good &= norm > 0
     up = np.asarray(up, dtype=np.float32)
-    level = np.abs(nx * up[0] + ny * up[1] + nz * up[2])
+    # (nx, ny, nz) . X = 1 on the plane: it points away from the camera. Facing the camera and
+    # up is a tread or a floor seen from above; facing down (a board's underside seen from
+    # below, a ceiling) is no tread, and counts as upright.
+    level = np.maximum(-(nx * up[0] + ny * up[1] + nz * up[2]), 0.0)
     level = np.divide(level, norm, out=np.zeros_like(level), where=good)
     return level, good
 
