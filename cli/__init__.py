@@ -13,6 +13,7 @@ import argparse
 import logging
 import sys
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 from stairloc import __version__
 from stairloc.cli import (
@@ -34,8 +35,16 @@ from stairloc.inference.common.errors import StairlocError
 COMMAND_GROUPS = (localize, demo, synth, bench, train, detect, convert, export, bundle, models)
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage mistake is one line (naming the argument, pointing to --help),
+    like every other user error, instead of the usage block and then the error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"stairloc: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="stairloc", description="Staircase localization from one RGB-D camera.")
     parser.add_argument("--version", action="version", version=f"stairloc {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress (INFO)")
@@ -47,7 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:        # --help, --version, or a usage error (already printed)
+        return exc.code if isinstance(exc.code, int) else 2
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     for noisy in ("onnx_ir", "onnxscript", "torch.onnx"):

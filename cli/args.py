@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 
 from stairloc.inference.common.errors import InputError, StairlocError
 
@@ -69,21 +70,35 @@ def frame_from_args(args: argparse.Namespace):
     )
 
     given = [n for n, v in (("--gravity", args.gravity), ("--extrinsics", args.extrinsics),
-                            ("--imu", args.imu)) if v]
+                            ("--imu", args.imu)) if v is not None]
     if len(given) > 1:
         raise InputError(f"{' and '.join(given)} all set the gravity: give one")
-    if args.imu:
-        return ground_frame_from_imu(parse_vector(args.imu, 4, "--imu"), args.camera_height)
-    if args.extrinsics:
-        T, base_height = read_extrinsics(args.extrinsics)
-        frame = ground_frame_from_extrinsics(T, base_height)
-        if args.camera_height is not None:
-            frame = ground_frame_from_gravity(frame.gravity, args.camera_height, "extrinsics")
-        return frame
-    if args.gravity:
-        g = parse_vector(args.gravity, 3, "--gravity")
-        warn_if_along_optical_axis(g)
-        return ground_frame_from_gravity(g, args.camera_height)
+    height = args.camera_height
+    if height is not None and not (math.isfinite(height) and height > 0):
+        raise InputError(f"--camera-height: expected a positive number of metres, got {height}")
+    # The library's errors say what is wrong; here they are prefixed with the flag that gave it.
+    try:
+        if args.imu is not None:
+            return ground_frame_from_imu(parse_vector(args.imu, 4, "--imu"), height)
+        if args.extrinsics is not None:
+            T, base_height = read_extrinsics(args.extrinsics)
+            frame = ground_frame_from_extrinsics(T, base_height)
+            if height is not None:
+                frame = ground_frame_from_gravity(frame.gravity, height, "extrinsics")
+            return frame
+        if args.gravity is not None:
+            g = parse_vector(args.gravity, 3, "--gravity")
+            warn_if_along_optical_axis(g)
+            return ground_frame_from_gravity(g, height)
+    except InputError as exc:
+        flag = given[0]
+        text = str(exc)
+        if text.startswith(flag):
+            raise
+        value = args.extrinsics if flag == "--extrinsics" else getattr(args, flag[2:])
+        if flag == "--extrinsics" and text.startswith(str(value)):
+            raise
+        raise InputError(f"{flag} {value}: {text}") from None
     return assumed_ground_frame(args.camera_height)  # the pipeline looks at the scene
 
 

@@ -89,6 +89,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write the record here (and OUT.md beside it)")
     q.set_defaults(func=cmd_bench_real)
 
+    q = bench.add_parser("fuzz", help="generated valid and invalid inputs through localize, "
+                                      "judged by an oracle")
+    q.add_argument("--cases", type=int, default=10000)
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--timeout", type=float, default=20.0,
+                   help="seconds a case may take before it counts as a hang (default 20)")
+    q.add_argument("--json", default=None, metavar="OUT.json")
+    q.set_defaults(func=cmd_bench_fuzz)
+
     q = bench.add_parser("soak", help="memory and latency over many frames (a long run)")
     q.add_argument("--frames", type=int, default=10000)
     q.add_argument("--distinct", type=int, default=8,
@@ -181,6 +190,27 @@ def cmd_bench_latency(args: argparse.Namespace) -> int:
                              json_out=args.json, repeat=args.repeat, spin=not args.no_spin)
     print(table)
     return 0
+
+
+def cmd_bench_fuzz(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.fuzz import GOOD, format_fuzz, fuzz
+    from stairloc.benchmarks.machine import machine_record
+    from stairloc.inference.common.atomic import check_output_path, write_json_atomic
+
+    positive(args.cases, "--cases")
+    if not args.timeout > 0:
+        raise InputError(f"--timeout: expected a positive number of seconds, got {args.timeout}")
+    if args.json:
+        check_output_path(args.json)
+    from stairloc.cli import main
+
+    record = fuzz(main, args.cases, args.seed, args.timeout)
+    record["machine"] = machine_record()
+    if args.json:
+        write_json_atomic(args.json, record)
+    print(format_fuzz(record))
+    bad = sum(v for k, v in record["outcomes"].items() if k not in GOOD)
+    return 1 if bad else 0
 
 
 def cmd_bench_soak(args: argparse.Namespace) -> int:

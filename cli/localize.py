@@ -61,7 +61,12 @@ def cmd_localize(args: argparse.Namespace) -> int:
         write_bytes_atomic,
         write_json_atomic,
     )
-    from stairloc.inference.frames import parse_roi, read_depth_and_intrinsics, read_rgb
+    from stairloc.inference.frames import (
+        check_frame,
+        parse_roi,
+        read_depth_and_intrinsics,
+        read_rgb,
+    )
     from stairloc.inference.visualize import draw_overlay, encode_png
 
     for out in (args.json, args.vis):  # both checked before any work: nothing written half
@@ -69,6 +74,9 @@ def cmd_localize(args: argparse.Namespace) -> int:
             check_output_path(out)
     rgb = read_rgb(args.rgb)
     depth, intr = read_depth_and_intrinsics(args.depth, args.intrinsics, args.depth_scale)
+    check_frame(rgb, depth, intr, (f"--rgb {args.rgb}", f"--depth {args.depth}",
+                                   f"--intrinsics {args.intrinsics}" if args.intrinsics
+                                   else f"the intrinsics fitted to --depth {args.depth}"))
     roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi is not None else None
     frame = frame_from_args(args)
     pipeline = pipeline_from_args(args)

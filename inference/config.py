@@ -168,7 +168,7 @@ def _convert(default: Any, value: Any, name: str) -> Any:
             if not isinstance(value, str):
                 raise TypeError
             return value
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ConfigError(f"{name}: expected {type(default).__name__} like {default!r}, "
                           f"got {value!r}") from None
     return value

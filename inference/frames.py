@@ -250,9 +250,20 @@ def read_extrinsics(path: str | Path) -> tuple[np.ndarray, float]:
     data = _load_yaml(path, "extrinsics")
     if "matrix" in data:
         m = data["matrix"]
-        flat = _numbers(path, "matrix", [v for row in m for v in row] if m and isinstance(
-            m[0], list) else m, 16)
-        T = np.asarray(flat).reshape(4, 4)
+        if isinstance(m, list) and m and all(isinstance(row, list) for row in m):
+            if len(m) != 4 or any(len(row) != 4 for row in m):
+                raise InputError(f"{path}: field matrix: expected 4 rows of 4 numbers, got "
+                                 f"rows of {[len(row) for row in m]}")
+            m = [v for row in m for v in row]
+        if isinstance(m, dict) and "data" in m:       # ROS style: {rows, cols, data}
+            m = m["data"]
+        if not isinstance(m, list):
+            raise InputError(f"{path}: field matrix: expected a 4x4 list of numbers (or 16 in "
+                             f"a row), got {type(m).__name__}")
+        T = np.asarray(_numbers(path, "matrix", m, 16)).reshape(4, 4)
+        if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-6):
+            raise InputError(f"{path}: field matrix: the bottom row is {T[3].tolist()}, "
+                             "expected 0 0 0 1 (a rigid transform)")
     elif "translation" in data and ("rotation_xyzw" in data or "quaternion_xyzw" in data):
         t = _numbers(path, "translation", data["translation"], 3)
         q = _numbers(path, "rotation_xyzw", data.get("rotation_xyzw",
@@ -271,7 +282,8 @@ def read_extrinsics(path: str | Path) -> tuple[np.ndarray, float]:
 
 def check_frame(rgb: np.ndarray, depth: np.ndarray, intr: Intrinsics,
                 names: tuple[str, str, str] = ("rgb", "depth", "intrinsics")) -> None:
-    """RGB, depth and intrinsics must agree in size; depth must be float metres."""
+    """RGB, depth and intrinsics must agree in size; depth must be float metres. ``names``:
+    what to call the three inputs in an error (a command names its flags and files)."""
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise InputError(f"{names[0]}: expected an RGB uint8 image (H, W, 3), found "
                          f"{rgb.dtype} {rgb.shape}")
@@ -279,11 +291,12 @@ def check_frame(rgb: np.ndarray, depth: np.ndarray, intr: Intrinsics,
         raise InputError(f"{names[1]}: expected float depth in metres (H, W), found "
                          f"{depth.dtype} {depth.shape}")
     if rgb.shape[:2] != depth.shape:
-        raise InputError(f"{names[1]}: size {depth.shape[1]}x{depth.shape[0]} differs from the "
-                         f"RGB image's {rgb.shape[1]}x{rgb.shape[0]} (depth must be aligned)")
+        raise InputError(f"{names[1]}: size {depth.shape[1]}x{depth.shape[0]} differs from "
+                         f"{names[0]}'s {rgb.shape[1]}x{rgb.shape[0]} (depth must be aligned "
+                         "to the colour image)")
     if (intr.width, intr.height) != (rgb.shape[1], rgb.shape[0]):
-        raise InputError(f"{names[2]}: size {intr.width}x{intr.height} differs from the image's "
-                         f"{rgb.shape[1]}x{rgb.shape[0]}")
+        raise InputError(f"{names[2]}: size {intr.width}x{intr.height} differs from "
+                         f"{names[0]}'s {rgb.shape[1]}x{rgb.shape[0]}")
 
 
 def parse_roi(text: str, width: int, height: int) -> tuple[int, int, int, int]:

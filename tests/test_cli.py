@@ -179,10 +179,10 @@ def _bad(args, folder):
 @pytest.mark.parametrize("change,message", [
     ({"--rgb": "missing.png"}, "missing.png: no such file"),
     ({"--depth": "BAD8"}, "expected a single-channel 16-bit depth PNG"),
-    ({"--depth": "SMALL"}, "differs from the RGB image"),
+    ({"--depth": "SMALL"}, "small.png: size 320x240 differs from --rgb"),
     ({"--depth": "ZEROS"}, "no pixel has a valid depth"),
     ({"--intrinsics": "NEGF"}, "fx: expected a positive focal length"),
-    ({"--intrinsics": "WRONGSIZE"}, "differs from the image"),
+    ({"--intrinsics": "WRONGSIZE"}, "wrongsize.yaml: size 1280x720 differs from --rgb"),
     ({"--intrinsics": "NOTYAML"}, "not valid YAML"),
     ({"--roi": "600,10,700,50"}, "--roi: 600,10,700,50 is empty or outside"),
     ({"--roi": "10,10,10,50"}, "is empty or outside"),

@@ -118,8 +118,8 @@ def test_sensor_model_is_checked(tmp_path, capsys):
     bad.write_text("sensor: {model: sonar}\n")
     with pytest.raises(ConfigError, match=r"sensor\.model"):
         load_synth_config(bad)
-    with pytest.raises(SystemExit) as exc:   # argparse's own choice check
-        main(["synth", "--config", "indoor", "--sensor", "sonar", "--out", str(tmp_path / "o")])
-    assert exc.value.code == 2 and "--sensor: invalid choice: 'sonar'" in capsys.readouterr().err
+    code = main(["synth", "--config", "indoor", "--sensor", "sonar", "--out",
+                 str(tmp_path / "o")])                 # argparse's own choice check
+    assert "--sensor: invalid choice: 'sonar'" in one_line_error(capsys, code)
     assert main(["bench", "depth", "--sensors", "sonar"]) == 2
     assert "--sensors: unknown sonar" in one_line_error(capsys)

@@ -146,8 +146,12 @@ def ground_frame_from_extrinsics(base_T_camera: np.ndarray,
     (0 for ``base_footprint``). Gravity is base -z; the camera height is base z of the camera.
     """
     T = np.asarray(base_T_camera, dtype=np.float64)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise InputError(f"extrinsics: expected a finite 4x4 transform, got shape {T.shape}")
+    if T.shape != (4, 4):
+        raise InputError(f"extrinsics: expected a 4x4 transform, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise InputError("extrinsics: expected finite numbers, got NaN or infinity")
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-6):
+        raise InputError(f"extrinsics: the bottom row is {T[3].tolist()}, expected 0 0 0 1")
     R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-3) or np.linalg.det(R) < 0:
         raise InputError("extrinsics: the rotation part is not a rotation matrix")
