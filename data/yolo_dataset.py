@@ -56,10 +56,13 @@ class DataSpec:
 def _names_from(data: dict, source: str) -> list[str]:
     names = data.get("names")
     nc = data.get("nc")
+    if nc is not None and (isinstance(nc, bool) or not isinstance(nc, int) or nc < 1):
+        raise ConfigError(f"{source}: nc: expected a positive whole number of classes, got "
+                          f"{nc!r}")
     if names is None:
         if nc is None:
             raise ConfigError(f"{source}: missing 'names' (the class names) and 'nc'")
-        names = [f"class{i}" for i in range(int(nc))]
+        names = [f"class{i}" for i in range(nc)]
     if isinstance(names, dict):
         try:
             keys = sorted(int(k) for k in names)
@@ -81,7 +84,11 @@ def load_data_yaml(path: str | Path) -> DataSpec:
     data = read_yaml_mapping(yaml_path, "a dataset", ConfigError)
     source = str(yaml_path)
     names = _names_from(data, source)
-    root = Path(data.get("path") or ".")
+    path_value = data.get("path")
+    if path_value is not None and not isinstance(path_value, str):
+        raise ConfigError(f"{source}: path: expected the dataset's root folder as a path, got "
+                          f"{path_value!r}")
+    root = Path(path_value or ".")
     if not root.is_absolute():
         root = (yaml_path.parent / root).resolve()
     splits: dict[str, list[str]] = {}
@@ -124,11 +131,18 @@ def split_images(spec: DataSpec, split: str) -> list[Path]:
         if path.is_dir():
             images.extend(p for p in sorted(path.rglob("*")) if p.suffix.lower() in IMAGE_SUFFIXES)
         elif path.suffix == ".txt":
-            for line in path.read_text().splitlines():
+            root = spec.root.resolve()
+            for number, line in enumerate(path.read_text().splitlines(), 1):
                 line = line.strip()
                 if line:
                     q = Path(line)
-                    images.append(q if q.is_absolute() else (path.parent / q).resolve())
+                    image = (q if q.is_absolute() else path.parent / q).resolve()
+                    # A list stays inside its dataset, as a bundle stays inside its folder.
+                    if not image.is_relative_to(root):
+                        raise InputError(f"{path}: line {number}: {line} lies outside the "
+                                         f"dataset root {root} (move the images under it, or "
+                                         "set 'path:' to a folder above both)")
+                    images.append(image)
         else:
             images.append(path)
     if not images:

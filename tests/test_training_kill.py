@@ -75,21 +75,47 @@ def test_partial_checkpoints_of_a_killed_write_are_removed_on_resume(tmp_path):
     assert (tmp_path / "run" / "best.pt").is_file()
 
 
+def _kill_fractions() -> list[float]:
+    """Where in the run the SIGKILL lands (fractions of the whole run's time): three fixed
+    points in CI; ``STAIRLOC_KILL_POINTS=N`` draws N (seeded) for the full run (the
+    reliability issue asks for 20)."""
+    n = int(os.environ.get("STAIRLOC_KILL_POINTS", "0") or 0)
+    if n <= 0:
+        return [0.35, 0.6, 0.85]
+    import numpy as np
+
+    return sorted(np.random.default_rng(20261216).uniform(0.05, 0.98, n).round(3).tolist())
+
+
+def _train_cmd(data, out, *extra):
+    return [sys.executable, "-m", "stairloc", "train", "--data", str(data), "--img", "64",
+            "--epochs", "4", "--batch", "2", "--workers", "0", "--seed", "1", "--out",
+            str(out), *extra]
+
+
+_ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+
+@pytest.fixture(scope="module")
+def whole_run(tmp_path_factory):
+    """The dataset and how long one uninterrupted run takes (seconds), measured once."""
+    root = tmp_path_factory.mktemp("killrun")
+    data = _no_val_dataset(root / "ds")
+    t0 = time.perf_counter()
+    subprocess.run(_train_cmd(data, root / "full"), env=_ENV, check=True, capture_output=True)
+    return data, time.perf_counter() - t0
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("fraction", [0.35, 0.6, 0.85])
-def test_sigkill_then_resume_finishes_the_run(tmp_path, fraction):
+@pytest.mark.parametrize("fraction", _kill_fractions())
+def test_sigkill_then_resume_finishes_the_run(tmp_path, fraction, whole_run):
     """A real SIGKILL at a point of the run (a fraction of how long the whole run takes)."""
-    data = _no_val_dataset(tmp_path / "ds")
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    data, whole = whole_run
+    env = _ENV
 
     def cmd(out, *extra):
-        return [sys.executable, "-m", "stairloc", "train", "--data", str(data), "--img", "64",
-                "--epochs", "4", "--batch", "2", "--workers", "0", "--seed", "1", "--out",
-                str(out), *extra]
+        return _train_cmd(data, out, *extra)
 
-    t0 = time.perf_counter()
-    subprocess.run(cmd(tmp_path / "full"), env=env, check=True, capture_output=True)
-    whole = time.perf_counter() - t0
     run = tmp_path / "run"
     proc = subprocess.Popen(cmd(run), env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)

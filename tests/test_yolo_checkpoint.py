@@ -88,8 +88,17 @@ def test_corrupt_truncated_and_foreign_checkpoints_are_refused(tmp_path):
     with pytest.raises(ModelFormatError, match=r"trunc\.pt: not a readable torch checkpoint"):
         load_detector(tmp_path / "trunc.pt")
     (tmp_path / "text.pt").write_text("hello")
-    with pytest.raises(ModelFormatError, match=r"text\.pt: not a readable"):
+    with pytest.raises(ModelFormatError, match=r"text\.pt: not a torch checkpoint \(torch\.save "
+                                               r"writes a zip archive; this file starts with "
+                                               r"bytes 68656c6c\)"):
         load_detector(tmp_path / "text.pt")
+    (tmp_path / "empty.pt").write_bytes(b"")
+    with pytest.raises(ModelFormatError, match=r"empty\.pt: an empty file"):
+        load_detector(tmp_path / "empty.pt")
+    import pickle
+    (tmp_path / "legacy.pt").write_bytes(pickle.dumps({"model": 1}, protocol=2))
+    with pytest.raises(ModelFormatError, match=r"legacy\.pt: a legacy \(before torch 1\.6\)"):
+        load_detector(tmp_path / "legacy.pt")
     # M-LSD-like state dict: a dict without a model
     (tmp_path / "sd.pt").write_bytes(_ckpt_with({"backbone.w": torch.zeros(2)}))
     with pytest.raises(ModelFormatError, match="not a YOLOv5 detection model"):

@@ -51,6 +51,9 @@ def test_ultralytics_path_key_and_txt_lists(tmp_path):
     ("train: a\nnc: 3\nnames: [a, b]\n", "nc is 3 but names lists 2 classes"),
     ("train: a\nnames: {0: a, 2: b}\n", r"expected keys 0..1"),
     ("train: 5\nnames: [a]\n", "train: expected a path"),
+    ("train: a\nnc: two\nnames: [a, b]\n", "nc: expected a positive whole number"),
+    ("train: a\nnc: 0\n", "nc: expected a positive whole number"),
+    ("path: .nan\ntrain: a\nnames: [a]\n", "path: expected the dataset's root folder"),
 ])
 def test_incomplete_data_yaml_names_the_field(tmp_path, text, message):
     (tmp_path / "data.yaml").write_text(text)
@@ -184,3 +187,16 @@ def test_stairs_rf_roboflow_export_loads():
     val, _ = check_split(spec, "val")
     assert (len(train), len(val)) == (792, 60)
     assert report.boxes == 792 and not report.problems
+
+
+def test_an_image_list_stays_inside_its_dataset(tmp_path):
+    make_dataset(tmp_path / "ds", n=2)
+    outside = tmp_path / "elsewhere.png"
+    outside.write_bytes((tmp_path / "ds" / "train" / "images" / "0.png").read_bytes())
+    lst = tmp_path / "ds" / "list.txt"
+    lst.write_text(f"train/images/0.png\n{outside}\n")
+    (tmp_path / "ds" / "data.yaml").write_text("train: list.txt\nnames: [a]\n")
+    spec = load_data_yaml(tmp_path / "ds" / "data.yaml")
+    with pytest.raises(InputError, match=r"list\.txt: line 2: .*elsewhere\.png lies outside "
+                                         r"the dataset root"):
+        split_images(spec, "train")

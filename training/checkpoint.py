@@ -106,6 +106,18 @@ def read_checkpoint(path: str | Path) -> dict:
                     "https://github.com/ultralytics/yolov5/releases, AGPL-3.0; --weights '' "
                     "trains from scratch)")
         raise InputError(f"{path}: no such checkpoint{hint}")
+    head = path.open("rb").read(4)
+    if not head:
+        raise ModelFormatError(f"{path}: an empty file (expected a torch checkpoint)")
+    # torch.save writes a zip archive (PK..) since torch 1.6; before, a bare pickle stream.
+    if head[:1] == b"\x80":
+        raise ModelFormatError(f"{path}: a legacy (before torch 1.6) checkpoint or a plain "
+                               "pickle: stairloc reads only torch.save's zip format (without "
+                               "running code from the file); load and re-save it with a current "
+                               "torch")
+    if head[:2] != b"PK":
+        raise ModelFormatError(f"{path}: not a torch checkpoint (torch.save writes a zip "
+                               f"archive; this file starts with bytes {head.hex()})")
     try:
         obj = torch.load(path, map_location="cpu", pickle_module=_restricted_pickle,
                          weights_only=False)
