@@ -28,6 +28,7 @@ import io
 import itertools
 import json
 import logging
+import math
 import os
 import shutil
 import signal
@@ -119,8 +120,10 @@ def _intrinsics_case(rng: np.random.Generator, base: BaseFrame, d: Path) -> Case
         # A principal point on the image's edge is odd, not impossible.
         # A principal point off the image's centre (even off its edge: a crop) is allowed
         # within one image size of it.
-        expect = ("either" if key in ("cx", "cy") and intr[key] in (0.0, -1.0)
-                  else "invalid")
+        value = intr[key]
+        near = (isinstance(value, float) and not isinstance(value, bool)
+                and math.isfinite(value) and abs(value) <= 1.0)
+        expect = "either" if key in ("cx", "cy") and near else "invalid"
     elif choice == 2:                                         # a field missing
         intr.pop(key)
         expect = "invalid"

@@ -175,6 +175,8 @@ def _numbers(path: Path, field: str, value: Any, n: int | None = None) -> list[f
     if isinstance(value, dict) and "data" in value:
         value = value["data"]
     try:
+        if isinstance(value, (str, bytes)) or any(isinstance(v, bool) for v in value):
+            raise TypeError
         out = [float(v) for v in value]
     except (TypeError, ValueError):
         raise InputError(f"{path}: field {field}: expected a list of numbers") from None
@@ -206,6 +208,8 @@ def intrinsics_from_dict(data: dict[str, Any], source: str = "intrinsics") -> In
     values = {}
     for name, v in (("fx", k[0]), ("fy", k[4]), ("cx", k[2]), ("cy", k[5])):
         try:
+            if isinstance(v, bool):           # YAML's true/false/yes/no: no pixel coordinate
+                raise TypeError
             values[name] = float(v)
         except (TypeError, ValueError):
             raise InputError(f"{path}: field {name}: expected a number, got {v!r}") from None

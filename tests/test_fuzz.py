@@ -106,3 +106,13 @@ def test_bench_fuzz_command_prints_the_table_and_writes_json(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "| all | 15 |" in text and "0 not correct or a clean error" in text
     assert json.loads(out.read_text())["cases"] == 15
+
+
+def test_a_yaml_boolean_is_no_pixel_coordinate(base, tmp_path, capsys):
+    cam = tmp_path / "cam.yaml"
+    cam.write_text((base.folder / "cam.yaml").read_text().replace("cy: 240.0", "cy: true"))
+    assert "cy: true" in cam.read_text()
+    line = one_line_error(capsys, main(["localize", "--rgb", str(base.folder / "rgb.png"),
+                                        "--depth", str(base.folder / "depth.png"),
+                                        "--intrinsics", str(cam)]))
+    assert "cam.yaml: field cy: expected a number, got True" in line
