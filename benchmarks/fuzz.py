@@ -2,7 +2,9 @@
 
 Every case changes one input of a working ``stairloc localize`` call (the colour image, the
 depth image or cloud, the intrinsics, the region, gravity / IMU / extrinsics, the camera height,
-the depth scale, the thread count, the pipeline config, the output paths) and says beforehand
+the depth scale, the thread count, the pipeline config, the bundle, the output paths), or, where
+torch is installed, of a ``stairloc val`` call (the dataset YAML and image list, the detector
+checkpoint), and says beforehand
 whether the result must be accepted (``valid``), refused (``invalid``) or may be either
 (``either``: e.g. an 8-bit PNG as depth). The CLI's ``main()`` runs in-process (a case that
 exceeds its time limit is a hang), and the outcome is one of:
@@ -450,6 +452,87 @@ def _bundle_case(rng: np.random.Generator, base: BaseFrame, d: Path) -> Case:
     return Case("bundle", ["--bundle", str(dst)], expect, names)
 
 
+def _readers_base(base: BaseFrame) -> tuple[Path, Path]:
+    """A tiny YOLO dataset (3 images, one class) and a tiny detector checkpoint beside the base
+    frame, made once: the inputs of ``stairloc val`` (needs torch)."""
+    root = base.folder / "readers"
+    data, ckpt = root / "ds" / "data.yaml", root / "tiny.pt"
+    if data.is_file() and ckpt.is_file():
+        return data, ckpt
+    from stairloc.training.checkpoint import save_checkpoint
+    from stairloc.training.yolo_model import YoloV5, load_arch
+
+    rng = np.random.default_rng(0)
+    for split in ("images", "labels"):
+        (root / "ds" / "train" / split).mkdir(parents=True, exist_ok=True)
+    for k in range(3):
+        img = (rng.random((64, 64, 3)) * 200).astype(np.uint8)
+        cv2.imwrite(str(root / "ds" / "train" / "images" / f"{k}.png"), img)
+        (root / "ds" / "train" / "labels" / f"{k}.txt").write_text("0 0.5 0.5 0.3 0.3\n")
+    data.write_text("path: .\ntrain: train/images\nval: train/images\nnames: [stair]\n")
+    model = YoloV5(load_arch("yolov5n", 1), ["stair"])
+    save_checkpoint(ckpt, {"arch": model.arch, "names": model.names,
+                           "model": model.state_dict()})
+    return data, ckpt
+
+
+def _val(data: Path, ckpt: Path, *extra: str) -> list[str]:
+    return ["val", "--data", str(data), "--weights", str(ckpt), "--img", "64", "--batch", "2",
+            *extra]
+
+
+def _dataset_case(rng: np.random.Generator, base: BaseFrame, d: Path) -> Case:
+    """``stairloc val`` on a changed copy of the tiny dataset's YAML, list or images."""
+    data, ckpt = _readers_base(base)
+    ds = data.parent
+    variants: list[tuple[str, str, tuple[str, ...]]] = [
+        ("path: {root}\ntrain: train/images\nval: train/images\nnames: [stair]\n", "valid",
+         ()),
+        ("path: {root}\ntrain: train/images\nval: train/images\nnc: two\nnames: [stair]\n",
+         "invalid", ("nc",)),
+        ("path: .nan\ntrain: train/images\nval: train/images\nnames: [stair]\n", "invalid",
+         ("path",)),
+        ("path: {root}\ntrain: train/images\nval: train/images\nnc: 1\n", "valid", ()),
+        ("path: {root}\ntrain: 5\nnames: [stair]\n", "invalid", ("train",)),
+        ("path: {root}\nval: nowhere/images\nnames: [stair]\n", "invalid", ("nowhere",)),
+        ("path: {root}\nval: {list}\nnames: [stair]\n", "invalid", ("outside",)),
+        ("path: {root}\nnames: [stair]\n", "invalid", ("train", "val")),
+        ("path: {root}\ntrain: train/images\nval: train/images\nnames: [stair, stair2]\n"
+         "nc: 3\n", "invalid", ("nc",)),
+        ("- not\n- a mapping\n", "invalid", ("data.yaml", "mapping")),
+    ]
+    text, expect, names = variants[int(rng.integers(len(variants)))]
+    listing = d / "list.txt"
+    listing.write_text(f"{ds / 'train' / 'images' / '0.png'}\n{base.folder / 'rgb.png'}\n")
+    yaml_path = d / "data.yaml"
+    yaml_path.write_text(text.format(root=ds, list=listing))
+    return Case("dataset", _val(yaml_path, ckpt), expect, ("--data", "data.yaml", *names))
+
+
+def _checkpoint_case(rng: np.random.Generator, base: BaseFrame, d: Path) -> Case:
+    """``stairloc val`` with a damaged, foreign or legacy checkpoint (or the good one)."""
+    import pickle
+
+    data, ckpt = _readers_base(base)
+    good = ckpt.read_bytes()
+    choice = int(rng.integers(0, 6))
+    path, expect = d / "weights.pt", "invalid"
+    if choice == 0:
+        path.write_bytes(good)
+        expect = "valid"
+    elif choice == 1:
+        path.write_bytes(b"")
+    elif choice == 2:
+        path.write_bytes(good[:int(rng.integers(1, len(good)))])
+    elif choice == 3:
+        path.write_bytes(bytes(rng.integers(0, 256, 400, dtype=np.uint8)))
+    elif choice == 4:
+        path.write_bytes(pickle.dumps({"model": 1}, protocol=2))
+    else:
+        path = d / "missing.pt"
+    return Case("checkpoint", _val(data, path), expect, ("--weights", path.name))
+
+
 GENERATORS: dict[str, Callable[[np.random.Generator, BaseFrame, Path], Case]] = {
     "intrinsics": _intrinsics_case, "roi": _roi_case, "gravity": _gravity_case,
     "imu": _imu_case, "extrinsics": _extrinsics_case, "camera_height": _camera_height_case,
@@ -459,10 +542,26 @@ GENERATORS: dict[str, Callable[[np.random.Generator, BaseFrame, Path], Case]] = 
 }
 
 
+#: Cases of the training side's readers (``stairloc val``): only where torch is installed.
+READER_GENERATORS = {"dataset": _dataset_case, "checkpoint": _checkpoint_case}
+
+
+def _generators() -> dict[str, Callable[[np.random.Generator, BaseFrame, Path], Case]]:
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is None:
+        return dict(GENERATORS)
+    return {**GENERATORS, **READER_GENERATORS}
+
+
 def generate(rng: np.random.Generator, base: BaseFrame, folder: Path) -> Case:
     """One case in ``folder``: one input of the base call changed."""
-    kind = str(rng.choice(list(GENERATORS)))
-    case = GENERATORS[kind](rng, base, folder)
+    generators = _generators()
+    kind = str(rng.choice(list(generators)))
+    case = generators[kind](rng, base, folder)
+    if case.argv[0] == "val":
+        case.argv = [*case.argv, "--json", str(folder / "out.json")]
+        return case
     argv = ["localize"]
     own = [a for a in case.argv if a != "--no-intrinsics"]
     flags = {a.split("=")[0] for a in case.argv if a.startswith("--")}
