@@ -69,9 +69,9 @@ def cmd_localize(args: argparse.Namespace) -> int:
     )
     from stairloc.inference.visualize import draw_overlay, encode_png
 
-    for out in (args.json, args.vis):  # both checked before any work: nothing written half
+    for flag, out in (("--json", args.json), ("--vis", args.vis)):  # both before any work
         if out:
-            check_output_path(out)
+            check_output_path(out, flag)
     rgb = read_rgb(args.rgb)
     depth, intr = read_depth_and_intrinsics(args.depth, args.intrinsics, args.depth_scale)
     check_frame(rgb, depth, intr, (f"--rgb {args.rgb}", f"--depth {args.depth}",

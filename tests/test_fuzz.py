@@ -116,3 +116,34 @@ def test_a_yaml_boolean_is_no_pixel_coordinate(base, tmp_path, capsys):
                                         "--depth", str(base.folder / "depth.png"),
                                         "--intrinsics", str(cam)]))
     assert "cam.yaml: field cy: expected a number, got True" in line
+
+
+def _write(path: Path, data: bytes) -> str:
+    path.write_bytes(data)
+    return str(path)
+
+
+@pytest.mark.parametrize("make,names", [
+    (lambda b, t: ["--depth", _write(t / "d.npy", b"")], ("d.npy",)),
+    (lambda b, t: ["--json", str(t)], ("--json",)),
+    (lambda b, t: ["--json", str(Path(_write(t / "f", b"x")) / "o.json")], ("--json",)),
+    (lambda b, t: ["--vis", str(t)], ("--vis",)),
+    (lambda b, t: ["--rgb", _write(t / "big.png", (b.folder / "rgb.png").read_bytes()[:16]
+                                   + (20000).to_bytes(4, "big") * 2
+                                   + (b.folder / "rgb.png").read_bytes()[24:])], ("big.png",)),
+    (lambda b, t: ["--intrinsics", _write(t / "bomb.yaml", b"a: &a [1,1,1,1,1,1,1,1,1]\n"
+                                          b"b: &b [*a,*a,*a,*a,*a,*a,*a,*a,*a]\n"
+                                          b"c: [*b,*b,*b,*b,*b,*b,*b,*b,*b]\n")], ("bomb.yaml",)),
+    (lambda b, t: ["--roi="], ("--roi",)),
+    (lambda b, t: ["--threads", "-1"], ("--threads",)),
+])
+def test_the_reliability_issue_s_defects_stay_fixed(base, tmp_path, capsys, make, names):
+    # Each defect the reliability issue listed, as a regression case (outputs, headers, YAML).
+    extra = make(base, tmp_path)
+    argv = _localize(base)
+    for flag in ("--rgb", "--depth", "--intrinsics"):       # the case's own file replaces it
+        if flag in extra:
+            i = argv.index(flag)
+            del argv[i:i + 2]
+    line = one_line_error(capsys, main([*argv, *extra]))
+    assert any(n in line for n in names), line

@@ -40,17 +40,23 @@ def _refuse(path: Path, st: os.stat_result | None) -> None:
         raise InputError(f"{path}: is {kind}; expected a file path to write")
 
 
-def check_output_path(path: str | Path) -> Path:
+def check_output_path(path: str | Path, flag: str | None = None) -> Path:
     """``path`` if :func:`write_bytes_atomic` can write there, else its InputError now: a
-    command checks every output before its work, so that none is written half."""
+    command checks every output before its work, so that none is written half. ``flag``: the
+    command's option that named it, put in front of the message."""
     path = Path(path)
-    target, st = _target(path)
-    _refuse(path, st)
-    parent = target.parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise InputError(f"{path}: a parent of it is a file, not a folder")
+    try:
+        target, st = _target(path)
+        _refuse(path, st)
+        parent = target.parent
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            raise InputError(f"{path}: a parent of it is a file, not a folder")
+    except InputError as exc:
+        if flag is None:
+            raise
+        raise InputError(f"{flag} {exc}") from None
     return path
 
 
