@@ -486,20 +486,17 @@ class Pipeline:
         mode = self.config.lines.depth_edges.mode if work.roi is not None else "never"
         image_segments = work.segments
         work.segments = merge_segments(
-            self._with_depth_edges(work) if mode == "always" else image_segments,
+            self._with_depth_edges(work, image_segments) if mode == "always" else image_segments,
             self.config.lines)
         estimate, reason, kept, parallel, counts = self._geometry(
             work.segments, work.depth, work.intrinsics, work.frame, work.roi)
         if estimate is None and mode == "fallback":
             # The image's lines gave no staircase: try again with the depth image's beside them.
-            work.segments = image_segments
-            more = self._with_depth_edges(work)
+            more = self._with_depth_edges(work, image_segments)
             if work.depth_segments:
                 work.segments = merge_segments(more, self.config.lines)
                 estimate, reason, kept, parallel, counts = self._geometry(
                     work.segments, work.depth, work.intrinsics, work.frame, work.roi)
-            else:
-                work.segments = merge_segments(image_segments, self.config.lines)
         if estimate is not None and not work.gravity_trusted:
             estimate = dataclasses.replace(estimate, direction="ambiguous",
                                            direction_from_height=None, direction_from_trend=None)
@@ -520,9 +517,9 @@ class Pipeline:
                                                    **counts}},
                                   work.net_ms, work.frame)
 
-    def _with_depth_edges(self, work: FrameWork) -> Segments:
-        """The line model's segments and those of the depth image's level surfaces in the same
-        region (:mod:`stairloc.inference.lines.depth_edges`); their count in
+    def _with_depth_edges(self, work: FrameWork, segments: Segments) -> Segments:
+        """``segments`` (the line model's) and those of the depth image's level surfaces in the
+        frame's region (:mod:`stairloc.inference.lines.depth_edges`); their count in
         ``work.depth_segments``."""
         lines_cfg, depth_cfg = self.config.lines, self.config.depth
         found = self.depth_edges.detect(work.depth, work.intrinsics, work.frame.gravity,
@@ -530,9 +527,9 @@ class Pipeline:
                                         depth_cfg.min_range_m, depth_cfg.max_range_m)
         work.depth_segments = len(found)
         if not len(found):
-            return work.segments
-        return Segments(np.concatenate([work.segments.xyxy, found.xyxy]),
-                        np.concatenate([work.segments.scores, found.scores]))
+            return segments
+        return Segments(np.concatenate([segments.xyxy, found.xyxy]),
+                        np.concatenate([segments.scores, found.scores]))
 
     def _any_valid_depth(self, depth: np.ndarray) -> bool:
         """Whether any depth (metres) is in the configured range: a sparse look first, the
