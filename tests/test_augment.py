@@ -33,7 +33,9 @@ def _check_inside(img: np.ndarray, boxes: np.ndarray, tol: float = 1.5, n: int =
                   max_zoom: float = 1.5, original_area: float = S * S) -> None:
     """Each rectangle's pixels lie in its box, which it fills; a rectangle whose box was dropped
     shows less than the share of itself that a box needs to survive."""
-    bright = img[..., 0] > 200
+    # Rectangles have no blue; a blend with the grey (114) fill beyond a shifted image does, and
+    # its green-to-red ratio could pass for another rectangle's.
+    bright = (img[..., 0] > 200) & (img[..., 2] < 20)
     ident = np.rint(img[..., 1] / np.maximum(img[..., 0], 1.0) * 255.0 / 60.0)  # blend-safe
     for k in range(n):
         ys, xs = np.nonzero(bright & (ident == k))
