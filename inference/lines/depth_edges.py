@@ -191,8 +191,7 @@ class DepthEdgeDetector:
         # Sample k of a strided region is pixel x0 + k * stride of the image.
         xyxy = xyxy * stride + np.array([x0, y0, x0, y0], np.float32)
         if cfg.snap_px > 0:
-            valid = valid_depth_mask(np.asarray(depth), min_range_m, max_range_m)
-            xyxy = snap_to_break(depth, valid, xyxy, cfg.snap_px * stride)
+            xyxy = snap_to_break(depth, xyxy, cfg.snap_px * stride, min_range_m, max_range_m)
         return Segments(xyxy, np.ones(len(xyxy), np.float32))
 
 
@@ -224,8 +223,8 @@ def _contrast(level: np.ndarray, good: np.ndarray, xyxy: np.ndarray, offset_px: 
 
 
 
-def snap_to_break(depth: np.ndarray, valid: np.ndarray, xyxy: np.ndarray, reach_px: float
-                  ) -> np.ndarray:
+def snap_to_break(depth: np.ndarray, xyxy: np.ndarray, reach_px: float,
+                  min_range_m: float = 0.1, max_range_m: float = 10.0) -> np.ndarray:
     """Segments [u0, v0, u1, v1] (image pixels) moved across themselves onto the break of the
     depth profile: where a tread meets its riser (a kink in inverse depth, which is linear
     across each plane), or where a nearer surface ends (a jump).
@@ -253,17 +252,18 @@ def snap_to_break(depth: np.ndarray, valid: np.ndarray, xyxy: np.ndarray, reach_
     col = np.rint(q[..., 0]).astype(np.int64)
     row = np.rint(q[..., 1]).astype(np.int64)
     inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-    col, row = col.clip(0, w - 1), row.clip(0, h - 1)
-    ok = inside & valid[row, col]
+    # Only the pixels read are checked (not the whole image, once per call).
+    z = depth[row.clip(0, h - 1), col.clip(0, w - 1)]
+    ok = inside & valid_depth_mask(z, min_range_m, max_range_m)
     wgt = ok.astype(np.float64)
-    inv = np.where(ok, 1.0 / np.where(ok, depth[row, col], 1.0), 0.0) * 1e3  # 1/km: O(1)
+    inv = np.where(ok, 1.0 / np.where(ok, z, 1.0), 0.0) * 1e3  # 1/km: O(1)
     o = np.broadcast_to(offsets, ok.shape)
     # Running sums along the profile: a line fit's squared error over any run of offsets.
     moments = [wgt, wgt * o, wgt * o * o, wgt * inv, wgt * inv * o, wgt * inv * inv]
     cum = [np.concatenate([np.zeros((len(pts), 1)), np.cumsum(m, axis=1)], axis=1)
            for m in moments]
 
-    def sse(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def sse(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
         """Squared error of the least-squares line over offsets [lo, hi) and its count."""
         s0, s1, s2, sw, swo, sww = (c[:, hi] - c[:, lo] for c in cum)
         var_o = s2 - s1 * s1 / np.maximum(s0, 1)
@@ -276,7 +276,7 @@ def snap_to_break(depth: np.ndarray, valid: np.ndarray, xyxy: np.ndarray, reach_
     cuts = np.arange(3, m - 2)          # a break between offsets[c-1] and offsets[c]
     costs, enough = [], []
     for c in cuts:
-        e0, n0 = sse(np.zeros(1, int)[0], c)
+        e0, n0 = sse(0, c)
         e1, n1 = sse(c, m)
         costs.append(e0 + e1)
         enough.append((n0 >= 3) & (n1 >= 3))
