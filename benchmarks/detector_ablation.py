@@ -44,6 +44,13 @@ ROWS: dict[str, tuple[str, dict, dict]] = {
                   {"schedule": "linear"}, {}),
     "no_card_aug": ("the card's crop/exposure/shadow/blur/noise off",
                     {"augment": {k: {"p": 0.0} for k in CARD_AUGMENTATIONS}}, {}),
+    "no_crop": ("the card's random crop off (exposure/shadow/blur/noise kept), bf16 as shipped",
+                {"augment": {"crop": {"p": 0.0}}}, {}),
+    "light_card_aug": ("the card's crop/exposure/shadow/blur/noise at a third of their "
+                       "probabilities, bf16 as shipped",
+                       {"augment": {"crop": {"p": 0.1}, "exposure": {"p": 0.17},
+                                    "shadow": {"p": 0.1}, "blur": {"p": 0.07},
+                                    "noise": {"p": 0.07}}}, {}),
     "yolov5_hyp": ("hyp.scratch-low exactly: linear decay, fp32, no card augmentations",
                    {"schedule": "linear",
                     "augment": {k: {"p": 0.0} for k in CARD_AUGMENTATIONS}},
@@ -78,8 +85,10 @@ def carve_dev_split(data_yaml: str | Path, out: Path, fraction: float, seed: int
     write_text_atomic(out / "train.txt", "".join(f"{p}\n" for p in train))
     write_text_atomic(out / "dev.txt", "".join(f"{p}\n" for p in dev))
     test = [str(resolve_entry(spec.root, e) or e) for e in spec.splits.get("val", [])]
-    doc = {"path": str(out.resolve()), "train": "train.txt", "val": "dev.txt", "test": test,
-           "names": list(spec.names)}
+    # The lists name the dataset's own images: its root stays the root (a list that leaves
+    # its dataset is refused), and the lists are named by absolute path.
+    doc = {"path": str(spec.root.resolve()), "train": str((out / "train.txt").resolve()),
+           "val": str((out / "dev.txt").resolve()), "test": test, "names": list(spec.names)}
     write_text_atomic(out / "data.yaml", yaml.safe_dump(doc, sort_keys=False))
     log.info("dev split: %d of %d photos (%d images); train keeps %d images",
              n_dev, len(keys), len(dev), len(train))
