@@ -11,6 +11,7 @@ from stairloc.inference.geometry.fitting import (
     axial_mean,
     fit_line,
     fit_line_robust,
+    fit_lines_robust,
     ransac_axial,
     wrap_axial,
 )
@@ -80,3 +81,24 @@ def test_wrap_axial_deg_is_the_same_axis_in_minus_90_to_90(angle, turns):
     assert math.degrees(wrap_axial(math.radians(angle))) == pytest.approx(w, abs=1e-6) or \
         abs(w) > 89.999
     assert wrap_axial_deg(-90.0) == 90.0 and wrap_axial_deg(270.0) == 90.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(3, 60), min_size=2, max_size=6), st.integers(0, 2**16))
+def test_a_robust_fit_does_not_depend_on_the_rest_of_the_batch(sizes, seed):
+    """Each set's inliers and line are the ones it gets alone (a segment's 3D line must not
+    change because another segment was detected in the same frame)."""
+    rng = np.random.default_rng(seed)
+    sets = []
+    for n in sizes:
+        t = np.linspace(0.0, 1.0, n)
+        pts = np.column_stack((t, 0.3 * t, 2.0 + 0.1 * t)) + rng.normal(0, 0.004, (n, 3))
+        pts[rng.random(n) < 0.25] += rng.normal(0, 0.2, 3)     # some gross outliers
+        sets.append(pts)
+    thresholds = [0.01] * len(sets)
+    together = fit_lines_robust(sets, thresholds)
+    for pts, (fit, inliers) in zip(sets, together, strict=True):
+        alone, alone_inliers = fit_line_robust(pts, 0.01)
+        np.testing.assert_array_equal(inliers, alone_inliers)
+        np.testing.assert_allclose(fit.centroid, alone.centroid, atol=1e-12)
+        assert abs(abs(float(fit.direction @ alone.direction)) - 1.0) < 1e-12

@@ -110,14 +110,18 @@ def fit_lines_robust(point_sets: Sequence[np.ndarray], thresholds: Sequence[floa
                      rounds: int = 3, hypotheses: int = 64, seed: int = 0
                      ) -> list[tuple[LineFit, np.ndarray]]:
     """:func:`fit_line_robust` for many point sets at once (one threshold each, same units as
-    the points): the hypotheses of every set are scored in one batched pass."""
+    the points): the hypotheses of every set are scored in one batched pass.
+
+    Every set draws its hypotheses from the same uniform numbers (scaled to its size), so a
+    set's fit is the one :func:`fit_line_robust` gives it alone, whatever else is in the batch.
+    """
     r = _Ragged(point_sets)
     n_sets = len(r.counts)
     thr2 = np.asarray(thresholds, dtype=np.float64).reshape(n_sets)[r.owner] ** 2
-    rng = np.random.default_rng(seed)
+    u = np.random.default_rng(seed).random((2, hypotheses))
     n = r.counts[:, None]
-    i = np.minimum((rng.random((n_sets, hypotheses)) * n).astype(np.int64), n - 1)
-    j = (i + 1 + (rng.random((n_sets, hypotheses)) * np.maximum(n - 1, 1)).astype(np.int64)) % n
+    i = np.minimum((u[0][None, :] * n).astype(np.int64), n - 1)
+    j = (i + 1 + (u[1][None, :] * np.maximum(n - 1, 1)).astype(np.int64)) % n
     # Centred per set, so that distances of a few millimetres are not lost to rounding.
     mean = r.sums(r.points) / r.counts[:, None]
     p = r.points - mean[r.owner]
