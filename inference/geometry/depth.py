@@ -209,17 +209,22 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
         shift, near_side = _edge_offset(depth, pts, normal, cfg)
         pts = pts + shift[:, None] * normal
 
-    sides = []
-    for sign in (1.0, -1.0):
-        q = pts[:, None, :] + sign * offsets[None, :, None] * normal[:, None, :]
-        col = np.rint(q[..., 0]).astype(np.int64)
-        row = np.rint(q[..., 1]).astype(np.int64)
-        vals = _read_depth(depth, col, row, cfg)
-        # The true distance of each (rounded) pixel from the segment, not the nominal offset.
-        dist = np.abs((col - pts[:, None, 0]) * normal[:, None, 0]
-                      + (row - pts[:, None, 1]) * normal[:, None, 1])
-        sides.append(_side_at_edge(vals, dist, cfg.min_side_valid, cfg.noise_z2))
-    (da, sa, pa), (db, sb, pb) = sides
+    # Both sides in one pass: rows [0, T) look along the normal, rows [T, 2T) against it.
+    signed = np.concatenate((offsets, -offsets))
+    q = pts[:, None, :] + signed[None, :, None] * normal[:, None, :]          # (T, 2w, 2)
+    col = np.rint(q[..., 0]).astype(np.int64)
+    row = np.rint(q[..., 1]).astype(np.int64)
+    vals = _read_depth(depth, col, row, cfg)
+    # The true distance of each (rounded) pixel from the segment, not the nominal offset.
+    dist = np.abs((col - pts[:, None, 0]) * normal[:, None, 0]
+                  + (row - pts[:, None, 1]) * normal[:, None, 1])
+    w = len(offsets)
+    edge, slope, partial = _side_at_edge(np.concatenate((vals[:, :w], vals[:, w:])),
+                                         np.concatenate((dist[:, :w], dist[:, w:])),
+                                         cfg.min_side_valid, cfg.noise_z2)
+    n = len(pts)
+    da, sa, pa = edge[:n], slope[:n], partial[:n]
+    db, sb, pb = edge[n:], slope[n:], partial[n:]
 
     near = np.fmin(da, db)  # fmin: the other side where one is NaN
     jump = np.maximum(np.maximum(cfg.jump_abs_m, cfg.jump_rel * near), 4 * cfg.sigma(near))

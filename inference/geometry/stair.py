@@ -33,7 +33,6 @@ from stairloc.inference.geometry.fitting import (
     LineFit,
     axial_mean,
     fit_line,
-    fit_line_robust,
     fit_lines,
     fit_lines_robust,
     ransac_axial,
@@ -220,35 +219,46 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
     From each end, step along the 3D line by one pixel's worth; ``extension_max_gap_px`` steps
     in a row without :func:`~stairloc.inference.geometry.edges.edge_support` end the growth
     (a gap that short, say behind a railing post, is bridged). Every nosing's steps on both
-    sides are judged in one call (a call costs about half a millisecond however many points).
+    sides are judged in one call (a call costs about half a millisecond however many points),
+    its first steps first.
     """
-    probes = []                                   # (nosing index, side, t, points)
+    sides = []                                    # (nosing index, side, t (all steps))
     for i, nosing in enumerate(nosings):
         line = nosing.line
         step = max(float(line.midpoint[2]) / intr.fx, 1e-3)   # metres per pixel at the nosing
         max_steps = int(cfg.max_extension_m / step)
         for side, sign in ((1, 1.0), (0, -1.0)):
             if max_steps > 0:
-                t = sign * np.arange(1, max_steps + 1) * step + line.extent[side]
-                probes.append((i, side, t, line.centroid + t[:, None] * line.direction))
-    if not probes:
-        return nosings
-    pts = np.concatenate([q[3] for q in probes])
-    dirs = np.concatenate([np.broadcast_to(nosings[q[0]].line.direction, q[3].shape)
-                           for q in probes])
-    supported_all = edge_support(pts, dirs, depth, intr,
-                                 _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
-    bounds = np.cumsum([0] + [len(q[2]) for q in probes])
+                sides.append((i, side, sign * np.arange(1, max_steps + 1) * step
+                              + line.extent[side]))
     ends = [list(n.line.extent) for n in nosings]
     gap = cfg.extension_max_gap_px
-    for (i, side, t, _), lo, hi in zip(probes, bounds[:-1], bounds[1:], strict=True):
-        supported = supported_all[lo:hi]
-        misses = np.convolve(~supported, np.ones(gap, dtype=int), mode="full")[:len(supported)]
-        stop = np.flatnonzero(misses >= gap)
-        n_ok = (stop[0] - gap + 1) if len(stop) else len(supported)
-        good = np.flatnonzero(supported[:max(n_ok, 0)])
-        if len(good):
-            ends[i][side] = float(t[good[-1]])
+    # Growth mostly stops within a few pixels: every side's first steps are judged together,
+    # and only the sides still growing at the end of them are judged over their whole length.
+    # (Whether a step ends the growth depends only on the steps before it.)
+    pending = [(i, side, t[:4 * gap]) for i, side, t in sides]
+    full = {(i, side): t for i, side, t in sides}
+    while pending:
+        pts = np.concatenate([nosings[i].line.centroid + t[:, None] * nosings[i].line.direction
+                              for i, _, t in pending])
+        dirs = np.concatenate([np.broadcast_to(nosings[i].line.direction, (len(t), 3))
+                               for i, _, t in pending])
+        supported_all = edge_support(pts, dirs, depth, intr,
+                                     _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
+        bounds = np.cumsum([0] + [len(t) for _, _, t in pending])
+        still = []
+        for (i, side, t), lo, hi in zip(pending, bounds[:-1], bounds[1:], strict=True):
+            supported = supported_all[lo:hi]
+            misses = np.convolve(~supported, np.ones(gap, dtype=int), mode="full")[:len(t)]
+            stop = np.flatnonzero(misses >= gap)
+            if not len(stop) and len(t) < len(full[i, side]):
+                still.append((i, side, full[i, side]))
+                continue
+            n_ok = (stop[0] - gap + 1) if len(stop) else len(supported)
+            good = np.flatnonzero(supported[:max(n_ok, 0)])
+            if len(good):
+                ends[i][side] = float(t[good[-1]])
+        pending = still
     out = []
     for nosing, (e0, e1) in zip(nosings, ends, strict=True):
         line = nosing.line
@@ -283,53 +293,67 @@ def _complete_flight(chain: list[Nosing], model: StepModel, depth: np.ndarray,
     t_mid = float(g0 @ nosing_dir_g)
     last = int(model.index[-1])
     out = dict(by_index)
-    # Every predicted nosing's samples, judged in one edge_support call (the loop below then
-    # stops where the sequential search would): gaps and onwards past the last, then back
-    # towards the camera from the first, down to the floor (the line detector often misses the
-    # lowest steps, seen against the floor, or behind something in front of them).
-    onward = [k for k in range(1, last + cfg.complete_max_steps + 1) if k not in out]
-    # Backwards only with a known floor: a step predicted at floor level is no edge in depth,
-    # but a floor crease or clutter there can look like one.
-    back = (list(range(-1, -cfg.complete_max_steps - 1, -1))
-            if frame.camera_height_m is not None else [])
-    wanted = onward + back
-    if not wanted:
-        return chain, model.index.tolist()
+    # Gaps and onwards past the last, then back towards the camera from the first, down to the
+    # floor (the line detector often misses the lowest steps, seen against the floor, or behind
+    # something in front of them). Backwards only with a known floor: a step predicted at
+    # floor level is no edge in depth, but a floor crease or clutter there can look like one.
+    gaps = [k for k in range(1, last) if k not in out]
+    ways = {"onward": list(range(last + 1, last + cfg.complete_max_steps + 1)), "back": []}
+    if frame.camera_height_m is not None:
+        for k in range(-1, -cfg.complete_max_steps - 1, -1):
+            if frame.camera_height_m + model.h0 + k * model.rise_m < 0.5 * abs(model.rise_m):
+                break                  # a nosing there would lie at or below the floor
+            ways["back"].append(k)
     t = np.linspace(t_mid - half, t_mid + half, 64)
-    ks = np.asarray(wanted, dtype=np.float64)
-    base = ((model.s0 + ks * model.run_m)[:, None] * run_axis_g[None, :]
-            - (model.h0 + ks * model.rise_m)[:, None] * np.array([0.0, 1.0, 0.0])[None, :])
-    pts_all = frame.to_camera((base[:, None, :] + t[None, :, None] * nosing_dir_g).reshape(-1, 3))
     line_dir = frame.to_camera(nosing_dir_g[None])[0]
-    ok_all = edge_support(pts_all, line_dir, depth, intr,
-                          _line_tolerance(pts_all[:, 2], cfg, depth_cfg),
-                          depth_cfg).reshape(len(wanted), len(t))
-    pts_all = pts_all.reshape(len(wanted), len(t), 3)
-    stopped = {"onward": False, "back": False}
-    for k, pts, ok in zip(wanted, pts_all, ok_all, strict=True):
-        way = "back" if k < 0 else "onward"
-        if stopped[way]:
-            continue
-        if k < 0 and frame.camera_height_m is not None and (
-                frame.camera_height_m + model.h0 + k * model.rise_m
-                < 0.5 * abs(model.rise_m)):
-            stopped[way] = True        # a nosing there would lie at or below the floor
-            continue
-        if ok.mean() < cfg.complete_min_support:
-            if k > last or k < 0:
-                stopped[way] = True
-            continue
-        seen = pts[ok]
-        seg = project(seen[[0, -1]], intr).reshape(-1)
-        px, d = sample_segments_depth(depth, seg[None], depth_cfg)[0]
-        if len(d) >= cfg.min_points_per_segment:
-            measured = unproject(px, d, intr)
-            fit, inl = fit_line_robust(measured, float(_line_tolerance(np.median(d), cfg,
-                                                                        depth_cfg)))
-            seen = measured[inl]
-        if len(seen) < 2:
-            continue
-        fit = fit_line(seen)
+    samples_of: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def judge(ks: list[int]) -> None:
+        """Samples (camera frame) of the predicted nosings ``ks`` and which show an edge, in
+        one edge_support call."""
+        k_arr = np.asarray(ks, dtype=np.float64)
+        base = ((model.s0 + k_arr * model.run_m)[:, None] * run_axis_g[None, :]
+                - (model.h0 + k_arr * model.rise_m)[:, None] * np.array([0.0, 1.0, 0.0]))
+        pts = frame.to_camera((base[:, None, :] + t[None, :, None] * nosing_dir_g)
+                              .reshape(-1, 3))
+        ok = edge_support(pts, line_dir, depth, intr, _line_tolerance(pts[:, 2], cfg, depth_cfg),
+                          depth_cfg).reshape(len(ks), len(t))
+        for k, p_k, ok_k in zip(ks, pts.reshape(len(ks), len(t), 3), ok, strict=True):
+            samples_of[k] = (p_k, ok_k)
+
+    # Each way ends at its first predicted nosing without support, mostly within a step or
+    # two: its predictions are judged a few at a time, more while they keep being accepted.
+    first_batch = gaps + ways["onward"][:2] + ways["back"][:2]
+    if not first_batch:
+        return chain, model.index.tolist()
+    judge(first_batch)
+    accepted = []
+    for way in ("gaps", "onward", "back"):
+        ks = gaps if way == "gaps" else ways[way]
+        for n_k, k in enumerate(ks):
+            if k not in samples_of:
+                judge(ks[n_k:2 * n_k + 2])
+            pts_k, ok_k = samples_of[k]
+            if ok_k.mean() >= cfg.complete_min_support:
+                accepted.append((k, pts_k[ok_k]))
+            elif way != "gaps":
+                break
+    if not accepted:
+        return chain, model.index.tolist()
+    seen_all = [seen for _, seen in accepted]
+    segs = np.stack([project(seen[[0, -1]], intr).reshape(-1) for seen in seen_all])
+    samples = sample_segments_depth(depth, segs, depth_cfg)
+    measurable = [a for a, (_, d) in enumerate(samples) if len(d) >= cfg.min_points_per_segment]
+    if measurable:
+        measured = [unproject(*samples[a], intr) for a in measurable]
+        fits = fit_lines_robust(measured, [float(_line_tolerance(np.median(samples[a][1]), cfg,
+                                                                 depth_cfg))
+                                           for a in measurable])
+        for a, pts, (_, inl) in zip(measurable, measured, fits, strict=True):
+            seen_all[a] = pts[inl]
+    kept = [(k, seen) for (k, _), seen in zip(accepted, seen_all, strict=True)
+            if len(seen) >= 2]
+    for (k, seen), fit in zip(kept, fit_lines([seen for _, seen in kept]), strict=True):
         g = frame.to_ground(seen)
         sigma = max(fit.rms, 1e-4) / math.sqrt(len(seen))
         out[k] = Nosing(seen, [], fit, float(np.mean(g @ run_axis_g)), -float(np.mean(g[:, 1])),
