@@ -1,5 +1,6 @@
 """RANSAC of the parallel majority in the image, and joining of collinear pieces."""
 
+import itertools
 import math
 
 import numpy as np
@@ -78,3 +79,37 @@ def test_merge_collinear_joins_pieces_and_keeps_others():
     assert abs(min(joined[0], joined[2]) - 100) < 0.5 and abs(max(joined[0], joined[2]) - 320) < 0.5
     # A parallel line 50 px away is not joined, however long.
     assert np.allclose(sorted(merged[label[3]][[0, 2]]), [100, 300])
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.floats(-80, 80), st.integers(2, 7), st.integers(1, 4), st.integers(0, 10_000))
+def test_merge_collinear_rejoins_lines_cut_into_pieces(angle_deg, n_pieces, n_lines, seed):
+    """Each of ``n_lines`` parallel lines 30 px apart, cut into pieces with gaps of up to 8 px
+    (in shuffled order), comes back as one segment over its pieces' whole extent; no piece joins
+    another line."""
+    rng = np.random.default_rng(seed)
+    d = np.array([math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))])
+    normal = np.array([-d[1], d[0]])
+    pieces, owner, span = [], [], {}
+    for line in range(n_lines):
+        origin = np.array([320.0, 240.0]) + 30.0 * (line - n_lines / 2) * normal
+        cuts = np.sort(rng.uniform(0, 200, n_pieces - 1))
+        bounds = np.concatenate(([0.0], cuts, [200.0]))
+        for lo, hi in itertools.pairwise(bounds):
+            gap = rng.uniform(0, 8) if hi - lo > 12 else 0.0
+            a, b = lo + gap / 2 if lo > 0 else lo, hi - gap / 2 if hi < 200 else hi
+            if b - a < 1.0:
+                continue
+            pieces.append(np.concatenate([origin + a * d, origin + b * d]))
+            owner.append(line)
+            lo_hi = span.get(line, (a, b))
+            span[line] = (min(lo_hi[0], a), max(lo_hi[1], b))
+    perm = rng.permutation(len(pieces))
+    merged, label = merge_collinear(np.array(pieces)[perm])
+    owner = np.array(owner)[perm]
+    assert len(merged) == len(span)
+    for line, (a, b) in span.items():
+        labels = set(label[owner == line].tolist())
+        assert len(labels) == 1
+        seg = merged[labels.pop()]
+        assert abs(float(np.hypot(*(seg[2:] - seg[:2]))) - (b - a)) < 1e-6

@@ -155,37 +155,49 @@ def merge_collinear(segments: np.ndarray, angle_tolerance_deg: float = 2.0,
     label = np.arange(len(arr0))
     tol = np.deg2rad(angle_tolerance_deg)
     while len(segs) > 1:
-        order = np.argsort(-segment_lengths(segs), kind="stable")
+        n = len(segs)
         ang, length = segment_angles(segs), segment_lengths(segs)
-        group = np.full(len(segs), -1)
-        out = []
+        order = np.argsort(-length, kind="stable").tolist()
         # A short piece's angle is uncertain: allow what ``distance_px`` at its ends implies.
         tol_j = np.maximum(tol, np.arctan2(2.0 * distance_px, np.maximum(length, 1e-9)))
-        ends_all = segs.reshape(-1, 2, 2)
+        # Every pair at once: whether piece j may join piece i (angle, and both of j's ends
+        # near i's line; neither depends on the span that grows as pieces join), and where j's
+        # ends lie along i's line.
+        p0 = segs[:, :2]
+        d = (segs[:, 2:] - p0) / np.maximum(length, 1e-9)[:, None]
+        normal = np.column_stack((-d[:, 1], d[:, 0]))
+        rel = segs.reshape(1, n, 2, 2) - p0[:, None, None, :]                # (i, j, end, 2)
+        off = np.abs(np.einsum("ijek,ik->ije", rel, normal)).max(axis=2)
+        along = np.einsum("ijek,ik->ije", rel, d)
+        joinable = (axial_difference(ang[None, :], ang[:, None]) <= tol_j[None, :]) & (
+            off <= distance_px)
+        t_min, t_max = along.min(axis=2).tolist(), along.max(axis=2).tolist()
+        rows, cols = np.nonzero(joinable)
+        candidates = [[] for _ in range(n)]
+        for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
+            candidates[i].append(j)
+        group = [-1] * n
+        out = []
         for i in order:
             if group[i] >= 0:
                 continue
             group[i] = len(out)
-            p0, d = segs[i, :2], (segs[i, 2:] - segs[i, :2]) / max(length[i], 1e-9)
-            normal = np.array([-d[1], d[0]])
             t_lo, t_hi = 0.0, float(length[i])
-            free = np.flatnonzero((group < 0) & (axial_difference(ang, ang[i]) <= tol_j))
-            if len(free):
-                # Distances to the line do not depend on the growing span: test them at once,
-                # then chain the near pieces in order (the span grows as they join).
-                ends = ends_all[free] - p0
-                near = np.abs(ends @ normal).max(axis=1) <= distance_px
-                t = ends[near] @ d
-                for j, lo, hi in zip(free[near].tolist(), t.min(axis=1).tolist(),
-                                     t.max(axis=1).tolist(), strict=True):
-                    if lo > t_hi + gap_px or hi < t_lo - gap_px:
-                        continue
-                    t_lo, t_hi = min(t_lo, lo), max(t_hi, hi)
-                    group[j] = group[i]
-            out.append(np.concatenate([p0 + t_lo * d, p0 + t_hi * d]))
-        label = group[label]
-        done = len(out) == len(segs)
-        segs = np.asarray(out)
+            # The near pieces in index order, the span growing as they join.
+            for j in candidates[i]:
+                if group[j] >= 0:
+                    continue
+                lo, hi = t_min[i][j], t_max[i][j]
+                if lo > t_hi + gap_px or hi < t_lo - gap_px:
+                    continue
+                t_lo, t_hi = min(t_lo, lo), max(t_hi, hi)
+                group[j] = group[i]
+            out.append((i, t_lo, t_hi))
+        label = np.asarray(group)[label]
+        done = len(out) == n
+        idx, lo_hi = np.array([o[0] for o in out]), np.array([o[1:] for o in out])
+        segs = np.concatenate([p0[idx] + lo_hi[:, :1] * d[idx], p0[idx] + lo_hi[:, 1:] * d[idx]],
+                              axis=1)
         if done:
             break
     return segs.reshape(-1, 4), label
