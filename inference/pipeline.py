@@ -33,7 +33,7 @@ from stairloc.inference.geometry.gravity import (
 )
 from stairloc.inference.geometry.parallel import merge_collinear, select_parallel
 from stairloc.inference.geometry.scene_gravity import estimate_scene_gravity
-from stairloc.inference.geometry.stair import StairEstimate, estimate_stair
+from stairloc.inference.geometry.stair import SegmentLineMemo, StairEstimate, estimate_stair
 from stairloc.inference.lines.base import LineDetector, Segments, crop_roi, detect_in_roi
 from stairloc.inference.lines.depth_edges import DepthEdgeDetector
 from stairloc.inference.lines.lsd import LSDLineDetector
@@ -488,15 +488,16 @@ class Pipeline:
         work.segments = merge_segments(
             self._with_depth_edges(work, image_segments) if mode == "always" else image_segments,
             self.config.lines)
+        memo: SegmentLineMemo = {}
         estimate, reason, kept, parallel, counts = self._geometry(
-            work.segments, work.depth, work.intrinsics, work.frame, work.roi)
+            work.segments, work.depth, work.intrinsics, work.frame, work.roi, memo)
         if estimate is None and mode == "fallback":
             # The image's lines gave no staircase: try again with the depth image's beside them.
             more = self._with_depth_edges(work, image_segments)
             if work.depth_segments:
                 work.segments = merge_segments(more, self.config.lines)
                 estimate, reason, kept, parallel, counts = self._geometry(
-                    work.segments, work.depth, work.intrinsics, work.frame, work.roi)
+                    work.segments, work.depth, work.intrinsics, work.frame, work.roi, memo)
         if estimate is not None and not work.gravity_trusted:
             estimate = dataclasses.replace(estimate, direction="ambiguous",
                                            direction_from_height=None, direction_from_trend=None)
@@ -539,7 +540,8 @@ class Pipeline:
                     or valid_depth_mask(depth, lo, hi).any())
 
     def _geometry(self, segments: Segments, depth: np.ndarray, intr: Intrinsics,
-                  frame: GroundFrame, roi: tuple[int, int, int, int] | None
+                  frame: GroundFrame, roi: tuple[int, int, int, int] | None,
+                  memo: SegmentLineMemo | None = None
                   ) -> tuple[StairEstimate | None, str | None, np.ndarray, np.ndarray,
                              dict[str, int]]:
         n = len(segments)
@@ -561,7 +563,7 @@ class Pipeline:
                 break
             chosen = remaining[mask]
             result = estimate_stair(segments.xyxy[chosen], depth, intr, frame,
-                                    self.config.geometry, self.config.depth)
+                                    self.config.geometry, self.config.depth, memo)
             if result.estimate is not None:
                 parallel[chosen] = True
                 return (result.estimate, None, chosen[result.kept_segments], parallel,

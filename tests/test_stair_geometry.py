@@ -240,3 +240,27 @@ def test_step_spaced_edges_that_do_not_overlap_are_not_a_staircase():
     loose = estimate_stair(segs, depth, intr, gframe,
                            dataclasses.replace(StairGeometryConfig(), min_nosing_overlap=0.0))
     assert loose.estimate is not None and loose.estimate.n_steps == 3
+
+
+def test_a_frame_memo_gives_the_same_estimate_and_is_reused():
+    """The depth fallback and the second parallel hypothesis measure segments again: with the
+    frame's memo they get the same lines without measuring them twice."""
+    stair, camera = StairSpec("up", origin_xy=(0.3, 2.5), yaw_rad=math.radians(10)), CameraSpec()
+    frame = render(stair, camera)
+    gframe = ground_frame_from_gravity(frame.gravity_camera, camera.height_m)
+    segs = np.array(frame.visible_segments, dtype=np.float64)
+    alone = estimate_stair(segs, frame.depth, frame.intrinsics, gframe)
+    memo: dict = {}
+    first = estimate_stair(segs, frame.depth, frame.intrinsics, gframe, memo=memo)
+    assert len(memo) == len(segs)
+    # In another order, and with the memo filled: the same staircase.
+    again = estimate_stair(segs[::-1], frame.depth, frame.intrinsics, gframe, memo=memo)
+    assert alone.estimate == first.estimate
+    assert again.estimate is not None
+    np.testing.assert_allclose(again.estimate.first_step_m, first.estimate.first_step_m,
+                               atol=1e-9)
+    assert len(memo) == len(segs)
+    # What is in the memo is what is used: a segment marked as not horizontal is dropped.
+    memo[segs[0].tobytes()] = "not_horizontal"
+    marked = estimate_stair(segs, frame.depth, frame.intrinsics, gframe, memo=memo)
+    assert marked.counts["not_horizontal"] == first.counts["not_horizontal"] + 1

@@ -16,6 +16,7 @@ inside, degrees in :class:`StairEstimate`.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -139,40 +140,77 @@ class _SegmentLine:
     ground_angle: float  # radians, axial, ground frame
 
 
+#: One frame's 3D lines of the segments already measured (key: the segment's bytes), or why a
+#: segment gave none: the depth-edge fallback and the second parallel hypothesis meet the same
+#: segments again. Valid for one depth image, frame and config only.
+SegmentLineMemo = dict[bytes, "_SegmentLine | str"]
+
+
 def _segment_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
-                   cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig
+                   cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig,
+                   memo: SegmentLineMemo | None = None
                    ) -> tuple[list[_SegmentLine], dict[str, int]]:
-    """3D line per segment; drops those with too little depth or that are not horizontal."""
+    """3D line per segment; drops those with too little depth or that are not horizontal.
+
+    A segment's line does not depend on the other segments (each is sampled and fitted on its
+    own, in one batch), so those in ``memo`` are taken from it and the new ones added to it.
+    """
+    memo = {} if memo is None else memo
+    keys = [seg.tobytes() for seg in segments]
+    todo = [k for k, key in enumerate(keys) if key not in memo]
+    if todo:
+        for k, outcome in zip(todo, _measure_lines(segments[todo], depth, intr, frame, cfg,
+                                                   depth_cfg), strict=True):
+            memo[keys[k]] = outcome
     lines, dropped = [], {"depth": 0, "not_straight": 0, "not_horizontal": 0}
+    for k, key in enumerate(keys):
+        outcome = memo[key]
+        if isinstance(outcome, str):
+            dropped[outcome] += 1
+        else:
+            lines.append(dataclasses.replace(outcome, seg_id=k))
+    return lines, dropped
+
+
+def _measure_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics,
+                   frame: GroundFrame, cfg: StairGeometryConfig,
+                   depth_cfg: DepthSamplingConfig) -> list[_SegmentLine | str]:
+    """Per segment, its 3D line (``seg_id``: its index here), or why it has none: "depth",
+    "not_straight" or "not_horizontal"."""
+    outcome: list[_SegmentLine | str] = ["depth"] * len(segments)
     max_tilt = math.sin(math.radians(cfg.max_tilt_deg))
     samples = sample_segments_depth(depth, segments, depth_cfg)
-    ids, point_sets, thresholds = [], [], []
-    for k, (seg, (px, d)) in enumerate(zip(segments, samples, strict=True)):
-        n_samples = max(2, math.ceil(math.hypot(seg[2] - seg[0], seg[3] - seg[1])) + 1)
-        if len(d) < max(cfg.min_points_per_segment, cfg.min_depth_fraction * n_samples):
-            dropped["depth"] += 1
-            continue
-        ids.append(k)
-        point_sets.append(unproject(px, d, intr))
-        thresholds.append(float(_line_tolerance(np.median(d), cfg, depth_cfg)))
+    n_samples = np.maximum(2, np.ceil(np.hypot(segments[:, 2] - segments[:, 0],
+                                               segments[:, 3] - segments[:, 1]))) + 1
+    n_depth = np.array([len(d) for _, d in samples])
+    enough = n_depth >= np.maximum(cfg.min_points_per_segment,
+                                   cfg.min_depth_fraction * n_samples)
+    ids = np.flatnonzero(enough).tolist()
     if not ids:
-        return lines, dropped
+        return outcome
+    # All segments' samples unprojected at once, then split again per segment.
+    cuts = np.cumsum(n_depth[ids])[:-1]
+    point_sets = np.split(unproject(np.concatenate([samples[k][0] for k in ids]),
+                                    np.concatenate([samples[k][1] for k in ids]), intr), cuts)
+    thresholds = _line_tolerance(np.array([np.median(samples[k][1]) for k in ids]), cfg,
+                                 depth_cfg)
     straight = []
     for k, pts, (fit, inl) in zip(ids, point_sets, fit_lines_robust(point_sets, thresholds),
                                   strict=True):
         if inl.sum() < max(cfg.min_points_per_segment, 0.5 * len(pts)):
-            dropped["not_straight"] += 1
+            outcome[k] = "not_straight"
         elif abs(float(fit.direction @ frame.gravity)) > max_tilt:
-            dropped["not_horizontal"] += 1
+            outcome[k] = "not_horizontal"
         else:
             straight.append((k, pts[inl], fit))
     if not straight:
-        return lines, dropped
-    grounds = fit_lines([frame.to_ground(pts)[:, [0, 2]] for _, pts, _ in straight])
-    for (k, pts, fit), ground in zip(straight, grounds, strict=True):
-        angle = wrap_axial(math.atan2(ground.direction[1], ground.direction[0]))
-        lines.append(_SegmentLine(k, pts, fit, angle))
-    return lines, dropped
+        return outcome
+    ground = frame.to_ground(np.concatenate([pts for _, pts, _ in straight]))[:, [0, 2]]
+    grounds = fit_lines(np.split(ground, np.cumsum([len(pts) for _, pts, _ in straight])[:-1]))
+    for (k, pts, fit), g in zip(straight, grounds, strict=True):
+        angle = wrap_axial(math.atan2(g.direction[1], g.direction[0]))
+        outcome[k] = _SegmentLine(k, pts, fit, angle)
+    return outcome
 
 
 def _nosings(lines: list[_SegmentLine], frame: GroundFrame, run_axis_g: np.ndarray,
@@ -516,7 +554,8 @@ def _first_step_se(nosing: Nosing, intr: Intrinsics, cfg: StairGeometryConfig) -
 
 def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
                    cfg: StairGeometryConfig = StairGeometryConfig(),
-                   depth_cfg: DepthSamplingConfig = DepthSamplingConfig()) -> GeometryResult:
+                   depth_cfg: DepthSamplingConfig = DepthSamplingConfig(),
+                   memo: SegmentLineMemo | None = None) -> GeometryResult:
     """Localize a staircase from parallel image segments (N, 4) [u0, v0, u1, v1] and depth.
 
     Args:
@@ -524,13 +563,15 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
         depth: (H, W) z-depth in metres aligned with the image the segments come from.
         intr: the intrinsics of that image.
         frame: gravity-aligned frame (and camera height, if known).
+        memo: segments' 3D lines measured earlier in this frame (see :data:`SegmentLineMemo`);
+            the new ones are added to it.
     Returns:
         A :class:`GeometryResult`: the estimate in the camera frame, or None and the reason.
     """
     segments = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
     if len(segments) == 0:
         return _no_stair("no parallel segments")
-    lines, dropped = _segment_lines(segments, depth, intr, frame, cfg, depth_cfg)
+    lines, dropped = _segment_lines(segments, depth, intr, frame, cfg, depth_cfg, memo)
     counts = {"parallel_segments": len(segments), "no_depth": dropped["depth"],
               "not_straight_3d": dropped["not_straight"],
               "not_horizontal": dropped["not_horizontal"], "horizontal_lines": len(lines)}
