@@ -33,7 +33,6 @@ from stairloc.inference.geometry.edges import edge_support
 from stairloc.inference.geometry.fitting import (
     LineFit,
     axial_mean,
-    fit_line,
     fit_lines,
     fit_lines_robust,
     ransac_axial,
@@ -216,22 +215,26 @@ def _measure_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics,
 def _nosings(lines: list[_SegmentLine], frame: GroundFrame, run_axis_g: np.ndarray,
              cfg: StairGeometryConfig) -> list[Nosing]:
     """Group lines by distance along the run; the highest line(s) of a group are its nosing."""
-    s = np.array([float(np.mean(frame.to_ground(ln.points) @ run_axis_g)) for ln in lines])
-    h = np.array([-float(np.mean(frame.to_ground(ln.points)[:, 1])) for ln in lines])
+    counts = np.array([len(ln.points) for ln in lines])
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    g_all = frame.to_ground(np.concatenate([ln.points for ln in lines]))
+    s = np.add.reduceat(g_all @ run_axis_g, starts) / counts
+    h = -np.add.reduceat(g_all[:, 1], starts) / counts
     order = np.argsort(s)
     groups: list[list[int]] = []
-    for i in order:
+    for i in order.tolist():
         if groups and s[i] - s[groups[-1][-1]] <= cfg.same_nosing_distance_m:
-            groups[-1].append(int(i))
+            groups[-1].append(i)
         else:
-            groups.append([int(i)])
-    nosings = []
+            groups.append([i])
+    members_of = []
     for grp in groups:
         top = max(h[i] for i in grp)
-        members = [i for i in grp if h[i] >= top - cfg.same_nosing_height_m]
-        pts = np.concatenate([lines[i].points for i in members])
+        members_of.append([i for i in grp if h[i] >= top - cfg.same_nosing_height_m])
+    point_sets = [np.concatenate([lines[i].points for i in members]) for members in members_of]
+    nosings = []
+    for members, pts, fit in zip(members_of, point_sets, fit_lines(point_sets), strict=True):
         g = frame.to_ground(pts)
-        fit = fit_line(pts)
         # Standard error of the mean s and h: the residual spread of the points about their line,
         # over the square root of their count.
         sigma = max(fit.rms, 1e-4) / math.sqrt(len(pts))
