@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", default=None)
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--json", required=True, metavar="OUT.json")
+    p.add_argument("--vis", default=None, metavar="OUT.png|DIR",
+                   help="draw the segments: an image for one --source image, a folder of "
+                        "<name>.png for a folder")
     p.set_defaults(func=cmd_lines)
 
 
@@ -104,25 +107,52 @@ def cmd_localize(args: argparse.Namespace) -> int:
 
 
 def cmd_lines(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from tqdm import tqdm
 
-    from stairloc.inference.common.atomic import write_json_atomic
+    from stairloc.inference.common.atomic import (
+        check_output_path,
+        write_bytes_atomic,
+        write_json_atomic,
+    )
+    from stairloc.inference.common.errors import InputError
     from stairloc.inference.config import load_config
     from stairloc.inference.frames import image_files, parse_roi, read_rgb
     from stairloc.inference.lines.base import detect_in_roi
     from stairloc.inference.pipeline import make_line_detector
+    from stairloc.inference.visualize import draw_segments, encode_png
 
+    files = image_files(args.source, "--source")
+    check_output_path(args.json, "--json")
+    vis_dir = None
+    if args.vis:
+        if Path(args.source).is_dir():
+            vis_dir = Path(args.vis)
+            if vis_dir.exists() and not vis_dir.is_dir():
+                raise InputError(f"--vis {args.vis}: --source is a folder, so --vis must be a "
+                                 "folder (one image per source image), and this is a file")
+            try:
+                vis_dir.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise InputError(f"--vis {args.vis}: cannot make this folder ({exc.strerror})"
+                                 ) from None
+        else:
+            check_output_path(args.vis, "--vis")
     if args.bundle:
         detector = pipeline_from_args(args, detector=False).lines
     else:
         cfg = load_config(args.config)
         detector = make_line_detector(args.lines or cfg.lines.backend, cfg, args.threads)
     images = []
-    for path in tqdm(image_files(args.source), desc="lines", unit="img",
-                     disable=not sys.stderr.isatty()):
+    for path in tqdm(files, desc="lines", unit="img", disable=not sys.stderr.isatty()):
         rgb = read_rgb(path)
         roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi is not None else None
         seg = detect_in_roi(detector, rgb, roi)
+        if args.vis:
+            out = vis_dir / f"{path.stem}.png" if vis_dir is not None else args.vis
+            write_bytes_atomic(out, encode_png(draw_segments(
+                rgb, seg, roi, f"{len(seg)} segments [{detector.name}] {path.name}")))
         images.append({"file": path.name, "width": rgb.shape[1], "height": rgb.shape[0],
                        "roi": list(roi) if roi else None,
                        "segments_xyxy": [[round(float(v), 3) for v in s] for s in seg.xyxy],
@@ -130,5 +160,6 @@ def cmd_lines(args: argparse.Namespace) -> int:
     write_json_atomic(args.json, {"line_backend": detector.name, "images": images,
                                   "stairloc_version": __version__})
     total = sum(len(i["scores"]) for i in images)
-    print(f"{total} segments in {len(images)} image(s) [{detector.name}] -> {args.json}")
+    print(f"{total} segments in {len(images)} image(s) [{detector.name}] -> {args.json}"
+          + (f", drawn in {args.vis}" if args.vis else ""))
     return 0

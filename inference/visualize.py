@@ -14,10 +14,10 @@ PARALLEL_COLOUR = (0, 200, 255)
 REJECTED_COLOUR = (60, 60, 230)
 
 
-def draw_overlay(rgb: np.ndarray, result, intr: Intrinsics) -> np.ndarray:
+def draw_overlay(rgb: np.ndarray, result, intr: Intrinsics, legend: bool = True) -> np.ndarray:
     """BGR image: ROI, rejected segments (red), parallel but unused (orange), nosings (green),
     and the estimate: the first-step point with the stair axes (x along the nosing, z along the
-    run)."""
+    run); with ``legend``, what each colour means in the bottom-left corner."""
     img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
     if result.roi is not None:
         x0, y0, x1, y1 = result.roi
@@ -52,6 +52,93 @@ def draw_overlay(rgb: np.ndarray, result, intr: Intrinsics) -> np.ndarray:
         text, text2 = "no stair", result.reason or ""
     for row, line in enumerate((text, text2)):
         draw_text(img, line, (8, 22 + 22 * row), 0.55)
+    if legend:
+        entries = [("region", "box", ROI_COLOUR), ("nosings used", "line", KEPT_COLOUR),
+                   ("parallel, unused", "line", PARALLEL_COLOUR),
+                   ("other segments", "line", REJECTED_COLOUR)]
+        if e is not None:
+            entries += [("first step", "dot", (255, 255, 255)),
+                        ("x: along the nosings", "arrow", (0, 0, 255)),
+                        ("z: up the run", "arrow", (255, 0, 0)),
+                        ("mean nosing point", "cross", (255, 0, 255))]
+        draw_legend(img, entries, corner="bottom-left")
+    return img
+
+
+def draw_segments(rgb: np.ndarray, segments, roi: tuple[int, int, int, int] | None,
+                  title: str) -> np.ndarray:
+    """BGR image of a line model's raw segments (pixels) on ``rgb``: coloured by score where
+    the scores differ (dark blue lowest, yellow highest; LSD gives none), ends dotted, the
+    region boxed, ``title`` on top and a legend."""
+    img = np.ascontiguousarray(rgb[:, :, ::-1]).copy()
+    if roi is not None:
+        cv2.rectangle(img, (roi[0], roi[1]), (roi[2] - 1, roi[3] - 1), ROI_COLOUR, 2)
+    scores = np.asarray(segments.scores, dtype=np.float64)
+    lo, hi = (float(scores.min()), float(scores.max())) if len(scores) else (0.0, 0.0)
+    graded = hi - lo > 1e-6
+
+    def colour(score: float) -> tuple[int, int, int]:
+        if not graded:
+            return KEPT_COLOUR
+        level = np.uint8(round(255 * (score - lo) / (hi - lo)))
+        bgr = cv2.applyColorMap(np.array([[level]], np.uint8), cv2.COLORMAP_VIRIDIS)[0, 0]
+        return tuple(int(c) for c in bgr)
+
+    order = np.argsort(scores, kind="stable")       # the best drawn last, on top
+    for k in order:
+        seg = segments.xyxy[k]
+        p0 = tuple(int(round(float(v))) for v in seg[:2])
+        p1 = tuple(int(round(float(v))) for v in seg[2:])
+        c = colour(float(scores[k]))
+        cv2.line(img, p0, p1, c, 2, cv2.LINE_AA)
+        cv2.circle(img, p0, 2, c, -1, cv2.LINE_AA)
+        cv2.circle(img, p1, 2, c, -1, cv2.LINE_AA)
+    draw_text(img, title, (8, 22), 0.55)
+    entries: list[LegendEntry] = [("region", "box", ROI_COLOUR)] if roi is not None else []
+    if graded:
+        entries += [(f"score {hi:.2f}", "line", colour(hi)),
+                    (f"score {0.5 * (lo + hi):.2f}", "line", colour(0.5 * (lo + hi))),
+                    (f"score {lo:.2f}", "line", colour(lo))]
+    elif len(scores):
+        entries.append(("segment", "line", KEPT_COLOUR))
+    draw_legend(img, entries, corner="bottom-left")
+    return img
+
+
+#: How a legend entry's swatch is drawn: "line", "box", "dot", "arrow" or "cross".
+LegendEntry = tuple[str, str, tuple[int, int, int]]
+
+
+def draw_legend(img: np.ndarray, entries: list[LegendEntry], corner: str = "bottom-left",
+                scale: float = 0.42) -> np.ndarray:
+    """A legend of (label, swatch, BGR colour) rows on a dimmed panel in a corner of a BGR
+    image ("bottom-left", "bottom-right", "top-left", "top-right"), in place; returns it."""
+    if not entries:
+        return img
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    row_h = int(round(40 * scale)) + 2
+    swatch = 22
+    text_w = max(cv2.getTextSize(label, font, scale, 1)[0][0] for label, _, _ in entries)
+    w, h = swatch + 14 + text_w + 8, row_h * len(entries) + 8
+    ih, iw = img.shape[:2]
+    x0 = 6 if corner.endswith("left") else max(iw - w - 6, 0)
+    y0 = 6 if corner.startswith("top") else max(ih - h - 6, 0)
+    x1, y1 = min(x0 + w, iw), min(y0 + h, ih)
+    img[y0:y1, x0:x1] = (img[y0:y1, x0:x1].astype(np.float32) * 0.35 + 20).astype(np.uint8)
+    for k, (label, kind, colour) in enumerate(entries):
+        cy = y0 + 4 + row_h * k + row_h // 2
+        a, b = (x0 + 6, cy), (x0 + 6 + swatch, cy)
+        if kind == "box":
+            cv2.rectangle(img, (a[0], cy - 5), (b[0], cy + 5), colour, 2)
+        elif kind == "dot":
+            cv2.circle(img, ((a[0] + b[0]) // 2, cy), 5, colour, -1, cv2.LINE_AA)
+        elif kind == "arrow":
+            cv2.arrowedLine(img, a, b, colour, 2, cv2.LINE_AA, tipLength=0.35)
+        elif kind == "cross":
+            cv2.drawMarker(img, ((a[0] + b[0]) // 2, cy), colour, cv2.MARKER_CROSS, 12, 2)
+        else:
+            cv2.line(img, a, b, colour, 2, cv2.LINE_AA)
+        draw_text(img, label, (b[0] + 8, cy + int(round(12 * scale))), scale)
     return img
 
 

@@ -40,3 +40,29 @@ def test_tiny_or_blank_images_give_no_segments():
     det = LSDLineDetector()
     assert len(det.detect(np.zeros((1, 1, 3), np.uint8))) == 0
     assert len(det.detect(np.full((50, 50, 3), 128, np.uint8))) == 0
+
+
+def test_lines_vis_draws_the_segments_of_an_image_or_a_folder(tmp_path, capsys):
+    from stairloc.cli import main
+
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    for k in range(2):
+        cv2.imwrite(str(folder / f"bars{k}.png"), _bars())
+    out = tmp_path / "one.png"
+    assert main(["lines", "--source", str(folder / "bars0.png"), "--lines", "lsd",
+                 "--json", str(tmp_path / "l.json"), "--vis", str(out)]) == 0
+    drawn = cv2.imread(str(out))
+    assert drawn.shape == (240, 320, 3)
+    # LSD gives no scores: every segment in one colour (green), along the bars' edges.
+    green = (drawn[..., 1] > 180) & (drawn[..., 0] < 80) & (drawn[..., 2] < 80)
+    assert green[59:62, 100:260].any(axis=0).mean() > 0.9
+    assert not green[95:105, 100:260].any()          # between the bars: nothing
+    assert main(["lines", "--source", str(folder), "--lines", "lsd",
+                 "--json", str(tmp_path / "l2.json"), "--vis", str(tmp_path / "vis")]) == 0
+    assert sorted(p.name for p in (tmp_path / "vis").iterdir()) == ["bars0.png", "bars1.png"]
+    # A folder of images cannot be drawn into one file: a one-line error, nothing written.
+    capsys.readouterr()
+    assert main(["lines", "--source", str(folder), "--lines", "lsd",
+                 "--json", str(tmp_path / "l3.json"), "--vis", str(out)]) == 2
+    assert "--vis" in capsys.readouterr().err and not (tmp_path / "l3.json").exists()

@@ -39,3 +39,41 @@ def test_text_at_the_image_border_is_clipped_not_an_error():
     draw_text(img, "far too long a label for this image", (20, 8))
     draw_text(img, "off", (-200, -50))
     assert img.any()
+
+
+def test_legend_rows_show_their_swatch_colour_beside_their_label():
+    from stairloc.inference.visualize import draw_legend
+
+    img = np.full((200, 300, 3), 255, np.uint8)
+    entries = [("nosings", "line", (0, 220, 0)), ("region", "box", (255, 200, 0)),
+               ("first step", "dot", (255, 255, 255))]
+    draw_legend(img, entries, corner="bottom-left")
+    panel = img[120:, :150]
+    assert np.median(img[150:190, 10:100]) < 120    # a dimmed panel, bottom left
+    assert img[:80, 160:].min() == 255              # and nothing elsewhere
+    green = (panel[..., 1] > 200) & (panel[..., 0] < 40) & (panel[..., 2] < 40)
+    assert green.sum() > 20
+    rows = np.flatnonzero(green.any(axis=1))
+    # The first row's swatch is above the second's (the box).
+    box = (panel[..., 0] > 200) & (panel[..., 1] > 170) & (panel[..., 2] < 40)
+    assert rows.max() < np.flatnonzero(box.any(axis=1)).min() + 8
+
+
+def test_overlay_explains_its_colours():
+    from types import SimpleNamespace
+
+    from stairloc.inference.geometry.camera import Intrinsics
+    from stairloc.inference.lines.base import Segments
+    from stairloc.inference.visualize import draw_overlay
+
+    result = SimpleNamespace(roi=(10, 10, 100, 100), kept=np.zeros(0, int),
+                             segments=Segments.empty(), parallel=np.zeros(0, bool),
+                             estimate=None, reason="no parallel segments")
+    rgb = np.full((240, 320, 3), 255, np.uint8)
+    intr = Intrinsics(200.0, 200.0, 160.0, 120.0, 320, 240)
+    with_legend = draw_overlay(rgb, result, intr)
+    without = draw_overlay(rgb, result, intr, legend=False)
+    changed = np.abs(with_legend.astype(int) - without.astype(int)).sum(axis=2) > 0
+    rows, cols = np.nonzero(changed)
+    assert changed.sum() > 500
+    assert rows.min() > 120 and cols.max() < 200    # the legend, bottom left only
