@@ -21,8 +21,9 @@ from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.writers import depth_to_png_mm
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.geometry.fitting import wrap_axial_deg
-from stairloc.inference.geometry.gravity import ground_frame_from_gravity
+from stairloc.inference.geometry.gravity import GroundFrame, ground_frame_from_gravity
 from stairloc.inference.pipeline import Pipeline
+from stairloc.inference.top_view import STAIR_COLOURS, TopViewStair, draw_top_view_grid
 from stairloc.inference.visualize import draw_overlay, encode_png
 
 log = logging.getLogger(__name__)
@@ -69,11 +70,12 @@ def _write_frame(folder: Path, frame: Frame) -> None:
 def run_demo(out: str | Path, pipeline: Pipeline, seed: int = 0) -> list[dict]:
     """Render, localize and write every demo scene; returns one row per scene."""
     out = Path(out)
-    rows = []
+    rows, frames = [], []
     for k, scene in enumerate(DEMO_SCENES):
         frame = render(scene.stair, scene.camera, seed=seed + k)
         _write_frame(out / scene.name, frame)
         gframe = ground_frame_from_gravity(frame.gravity_camera, scene.camera.height_m)
+        frames.append(gframe)
         result = pipeline.localize(frame.rgb, frame.depth, frame.intrinsics, frame=gframe)
         write_bytes_atomic(out / scene.name / "overlay.png",
                            encode_png(draw_overlay(frame.rgb, result, frame.intrinsics)))
@@ -84,51 +86,31 @@ def run_demo(out: str | Path, pipeline: Pipeline, seed: int = 0) -> list[dict]:
         rows.append(row)
     write_json_atomic(out / "results.json", {"line_backend": pipeline.lines.name,
                                              "scenes": rows})
-    write_bytes_atomic(out / "top_view.png", encode_png(top_view(rows)))
+    write_bytes_atomic(out / "top_view.png", encode_png(top_view(rows, frames)))
     return rows
 
 
-_COLOURS = [(80, 80, 230), (60, 180, 60), (230, 140, 30), (200, 60, 200), (30, 200, 220)]
-
-
-def top_view(rows: list[dict], size: int = 640, extent_m: float = 6.0) -> np.ndarray:
-    """BGR plot of the ground seen from above (camera x to the right, camera z up the image,
-    metres): per scene the true first-step nosing (thin line, hollow dot) and the estimate
-    (thick line, filled dot), each drawn along its yaw."""
-    import cv2
-
-    img = np.full((size, size, 3), 255, np.uint8)
-    scale = (size - 40) / extent_m
-    origin = (size // 2, size - 20)
-
-    def px(x: float, z: float) -> tuple[int, int]:
-        return int(round(origin[0] + x * scale)), int(round(origin[1] - z * scale))
-
-    for m in range(int(extent_m) + 1):            # 1 m grid
-        cv2.line(img, px(-extent_m / 2, m), px(extent_m / 2, m), (225, 225, 225), 1)
-        cv2.putText(img, f"{m} m", (4, px(0, m)[1] - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
-                    (150, 150, 150), 1, cv2.LINE_AA)
-    for x in range(-int(extent_m // 2), int(extent_m // 2) + 1):
-        cv2.line(img, px(x, 0), px(x, extent_m), (235, 235, 235), 1)
-    cv2.circle(img, origin, 6, (0, 0, 0), -1)     # the camera
+def top_view(rows: list[dict], frames: list[GroundFrame] | None = None,
+             panel_px: int = 320) -> np.ndarray:
+    """BGR plots of the ground seen from above, one per scene at one scale
+    (:func:`~stairloc.inference.top_view.draw_top_view_grid`): the true first-step nosing (thin
+    line, ring) and the estimate (thick line, filled dot, its further nosings).
+    ``frames``: each scene's ground frame (default: level cameras, the camera frame's x, z)."""
+    panels = []
     for k, r in enumerate(rows):
-        colour = _COLOURS[k % len(_COLOURS)]
+        frame = frames[k] if frames is not None else GroundFrame(np.eye(3))
+        colour = STAIR_COLOURS[k % len(STAIR_COLOURS)]
         t, e = r["truth"], r["estimate"]
-        width = float(t.get("width_m") or 1.0)
-        for rec, thick, filled in ((t, 1, False), (e, 3, True)):
-            if not rec.get("first_step_m"):
-                continue
-            x, _, z = rec["first_step_m"]
-            yaw = np.radians(rec["yaw_deg"])
-            dx, dz = np.cos(yaw) * width / 2, np.sin(yaw) * width / 2
-            cv2.line(img, px(x - dx, z - dz), px(x + dx, z + dz), colour, thick, cv2.LINE_AA)
-            cv2.circle(img, px(x, z), 5, colour, -1 if filled else 1, cv2.LINE_AA)
-        cv2.putText(img, r["scene"], (10, 18 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour,
-                    1, cv2.LINE_AA)
-    cv2.putText(img, "camera x right, z forward; thin: truth, thick: estimate",
-                (size - 400, size - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (90, 90, 90), 1,
-                cv2.LINE_AA)
-    return img
+        group = []
+        if e.get("first_step_m"):
+            group.append(TopViewStair.from_estimate(
+                {**e, "width_m": e.get("width_m") or t.get("width_m")}, frame, r["scene"],
+                colour))
+        if t.get("first_step_m"):
+            group.append(TopViewStair.from_estimate({**t, "run_m": None, "n_steps": 1}, frame,
+                                                    r["scene"], colour, truth=True))
+        panels.append((r["scene"], group))
+    return draw_top_view_grid(panels, panel_px)
 
 
 def format_table(rows: list[dict]) -> str:

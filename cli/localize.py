@@ -42,6 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
     p.add_argument("--json", default=None, metavar="OUT.json", help="write the result here")
     p.add_argument("--vis", default=None, metavar="OUT.png", help="write an overlay image here")
+    p.add_argument("--top-view", default=None, metavar="OUT.png",
+                   help="write the ground seen from above here: the estimate over the region's "
+                        "depth")
     p.set_defaults(func=cmd_localize)
 
     p = sub.add_parser("lines", help="line segments of images, for debugging a line model")
@@ -72,7 +75,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
     )
     from stairloc.inference.visualize import draw_overlay, encode_png
 
-    for flag, out in (("--json", args.json), ("--vis", args.vis)):  # both before any work
+    # Every output before any work.
+    for flag, out in (("--json", args.json), ("--vis", args.vis), ("--top-view", args.top_view)):
         if out:
             check_output_path(out, flag)
     rgb = read_rgb(args.rgb)
@@ -95,6 +99,10 @@ def cmd_localize(args: argparse.Namespace) -> int:
         write_json_atomic(args.json, record)
     if args.vis:
         write_bytes_atomic(args.vis, encode_png(draw_overlay(rgb, result, intr)))
+    if args.top_view:
+        from stairloc.inference.top_view import frame_top_view
+
+        write_bytes_atomic(args.top_view, encode_png(frame_top_view(result, depth, intr)))
     if not args.json:
         print(json.dumps(record, indent=2))
     elif result.detected:

@@ -48,15 +48,33 @@ def _run(*args):
     return p.returncode, p.stdout, p.stderr
 
 
+def _check_top_view(path, rec):
+    """The top view's thick first nosing lies where the estimate's ground x, z put it."""
+    from stairloc.inference.geometry.gravity import ground_frame_from_gravity
+    from stairloc.inference.top_view import STAIR_COLOURS, TopViewStair, top_view_extent
+
+    img = cv2.imread(str(path)).astype(int)
+    assert img.shape == (640, 870, 3)
+    frame = ground_frame_from_gravity(np.asarray(rec["gravity_camera"]), None)
+    stair = TopViewStair.from_estimate(rec, frame, "stair", STAIR_COLOURS[1])
+    scale = (640 - 40) / top_view_extent([stair])
+    u = int(round(320 + stair.first_step_xz[0] * scale))
+    v = int(round(620 - stair.first_step_xz[1] * scale))
+    near = np.abs(img[v - 2:v + 3, u - 20:u + 21] - np.array(STAIR_COLOURS[1])).max(axis=2)
+    assert (near < 30).mean() > 0.5
+
+
 def test_localize_end_to_end(frame_files, tmp_path):
     folder, f = frame_files
     out, vis = tmp_path / "out.json", tmp_path / "vis.png"
     code = main(["localize", "--rgb", str(folder / "rgb.png"), "--depth",
                  str(folder / "depth.png"), "--intrinsics", str(folder / "cam.yaml"),
-                 "--camera-height", "0.7", "--json", str(out), "--vis", str(vis)])
+                 "--camera-height", "0.7", "--json", str(out), "--vis", str(vis),
+                 "--top-view", str(tmp_path / "top.png")])
     assert code == 0
     rec = json.loads(out.read_text())
     assert FIELDS <= set(rec)
+    _check_top_view(tmp_path / "top.png", rec)
     assert rec["detected"] and rec["line_backend"] == "lsd" and rec["direction"] == "up"
     np.testing.assert_allclose(rec["first_step_m"], f.nosings_camera[0].mean(axis=0), atol=0.03)
     assert abs(rec["yaw_deg"] - 10.0) < 1.0
