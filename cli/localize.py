@@ -42,6 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
     p.add_argument("--json", default=None, metavar="OUT.json", help="write the result here")
     p.add_argument("--vis", default=None, metavar="OUT.png", help="write an overlay image here")
+    p.add_argument("--vis-3d", default=None, metavar="OUT.ply|OUT.pcd",
+                   help="write the region's depth as a coloured point cloud with the estimate's "
+                        "nosings and stair frame (camera frame, metres)")
     p.add_argument("--top-view", default=None, metavar="OUT.png",
                    help="write the ground seen from above here: the estimate over the region's "
                         "depth")
@@ -62,11 +65,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from stairloc.inference.common.atomic import (
         check_output_path,
         write_bytes_atomic,
         write_json_atomic,
     )
+    from stairloc.inference.common.errors import InputError
     from stairloc.inference.frames import (
         check_frame,
         parse_roi,
@@ -76,9 +82,12 @@ def cmd_localize(args: argparse.Namespace) -> int:
     from stairloc.inference.visualize import draw_overlay, encode_png
 
     # Every output before any work.
-    for flag, out in (("--json", args.json), ("--vis", args.vis), ("--top-view", args.top_view)):
+    for flag, out in (("--json", args.json), ("--vis", args.vis), ("--top-view", args.top_view),
+                      ("--vis-3d", args.vis_3d)):
         if out:
             check_output_path(out, flag)
+    if args.vis_3d and Path(args.vis_3d).suffix.lower() not in (".ply", ".pcd"):
+        raise InputError(f"--vis-3d {args.vis_3d}: expected a .ply or .pcd file name")
     rgb = read_rgb(args.rgb)
     depth, intr = read_depth_and_intrinsics(args.depth, args.intrinsics, args.depth_scale)
     check_frame(rgb, depth, intr, (f"--rgb {args.rgb}", f"--depth {args.depth}",
@@ -99,6 +108,12 @@ def cmd_localize(args: argparse.Namespace) -> int:
         write_json_atomic(args.json, record)
     if args.vis:
         write_bytes_atomic(args.vis, encode_png(draw_overlay(rgb, result, intr)))
+    if args.vis_3d:
+        from stairloc.inference.clouds import cloud_bytes
+        from stairloc.inference.scene_cloud import scene_cloud
+
+        write_bytes_atomic(args.vis_3d, cloud_bytes(args.vis_3d,
+                                                    *scene_cloud(rgb, depth, intr, result)))
     if args.top_view:
         from stairloc.inference.top_view import frame_top_view
 

@@ -1,4 +1,4 @@
-"""Point clouds as depth: reading PCD and PLY files (and writing PCD), and turning a cloud in the
+"""Point clouds as depth: reading PCD and PLY files (and writing both), and turning a cloud in the
 camera frame into the aligned depth image the pipeline takes.
 
 Points are in the camera frame (OpenCV optical: x right, y down, z forward), metres. An
@@ -52,17 +52,56 @@ def is_cloud(path: str | Path) -> bool:
     return Path(path).suffix.lower() in CLOUD_SUFFIXES
 
 
-def pcd_bytes(points: np.ndarray, shape: tuple[int, int] | None = None) -> bytes:
-    """A binary PCD v0.7 file of float32 x y z points; ``shape`` (H, W) makes it organised."""
+def pcd_bytes(points: np.ndarray, shape: tuple[int, int] | None = None,
+              colours: np.ndarray | None = None) -> bytes:
+    """A binary PCD v0.7 file of float32 x y z points (metres); ``shape`` (H, W) makes it
+    organised; ``colours`` (N, 3) uint8 RGB adds PCL's packed ``rgb`` field."""
     pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
     height, width = shape if shape is not None else (1, len(pts))
     if height * width != len(pts):
         raise ValueError(f"shape {shape} does not hold {len(pts)} points")
-    header = ("# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\n"
-              "SIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+    if colours is None:
+        fields, body = ("x y z", "4 4 4", "F F F", "1 1 1"), pts.tobytes()
+    else:
+        rgb = np.asarray(colours, dtype=np.uint32).reshape(-1, 3)
+        packed = (rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]
+        table = np.zeros(len(pts), dtype=[("xyz", "<f4", (3,)), ("rgb", "<u4")])
+        table["xyz"], table["rgb"] = pts, packed
+        fields, body = ("x y z rgb", "4 4 4 4", "F F F F", "1 1 1 1"), table.tobytes()
+    header = ("# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\n"
+              f"FIELDS {fields[0]}\nSIZE {fields[1]}\nTYPE {fields[2]}\nCOUNT {fields[3]}\n"
               f"WIDTH {width}\nHEIGHT {height}\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {len(pts)}\n"
               "DATA binary\n")
-    return header.encode("ascii") + pts.tobytes()
+    return header.encode("ascii") + body
+
+
+def ply_bytes(points: np.ndarray, colours: np.ndarray | None = None) -> bytes:
+    """A binary little-endian PLY file of float32 x y z vertices (metres), with uchar red green
+    blue where ``colours`` (N, 3) uint8 RGB is given."""
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    props = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    if colours is not None:
+        props += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    table = np.zeros(len(pts), dtype=props)
+    table["x"], table["y"], table["z"] = pts[:, 0], pts[:, 1], pts[:, 2]
+    if colours is not None:
+        rgb = np.asarray(colours, dtype=np.uint8).reshape(-1, 3)
+        table["red"], table["green"], table["blue"] = rgb[:, 0], rgb[:, 1], rgb[:, 2]
+    names = {"<f4": "float", "u1": "uchar"}
+    header = ["ply", "format binary_little_endian 1.0", f"element vertex {len(pts)}"]
+    header += [f"property {names[t]} {n}" for n, t in props] + ["end_header"]
+    return ("\n".join(header) + "\n").encode("ascii") + table.tobytes()
+
+
+def cloud_bytes(path: str | Path, points: np.ndarray, colours: np.ndarray | None = None
+                ) -> bytes:
+    """:func:`pcd_bytes` or :func:`ply_bytes`, by ``path``'s suffix (.pcd, .ply)."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".pcd":
+        return pcd_bytes(points, colours=colours)
+    if suffix == ".ply":
+        return ply_bytes(points, colours)
+    raise InputError(f"{path}: expected a .ply or .pcd file name")
 
 
 def _header(data: bytes, path: Path, end_marker: bytes, limit: int = 65536) -> tuple[str, int]:

@@ -179,16 +179,9 @@ def frame_top_view(result, depth: np.ndarray, intr, size: int = 640,
     """Top view of one localization result (:class:`~stairloc.inference.pipeline.
     LocalizationResult`): its estimate over the depth points (metres) of its region (the whole
     image without one), on the result's ground frame."""
-    from stairloc.inference.geometry.camera import unproject
-    from stairloc.inference.geometry.depth import valid_depth_mask
+    from stairloc.inference.scene_cloud import region_points
 
-    h, w = depth.shape
-    x0, y0, x1, y1 = result.roi if result.roi is not None else (0, 0, w, h)
-    stride = max(1, int(math.ceil(math.sqrt((x1 - x0) * (y1 - y0) / max_points))))
-    vv, uu = np.mgrid[y0:y1:stride, x0:x1:stride]
-    z = depth[vv, uu].astype(np.float64)
-    ok = valid_depth_mask(z, 0.1, 20.0)
-    g = result.frame.to_ground(unproject(np.column_stack((uu[ok], vv[ok])), z[ok], intr))
+    g = result.frame.to_ground(region_points(depth, intr, result.roi, max_points)[0])
     stairs = []
     e = result.estimate
     if e is not None:

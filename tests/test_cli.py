@@ -64,17 +64,34 @@ def _check_top_view(path, rec):
     assert (near < 30).mean() > 0.5
 
 
+def _check_scene_cloud(path, f):
+    """The 3D view holds the region's depth coloured by the image, and green nosings that lie on
+    the rendered flight's nosings."""
+    data = path.read_bytes()
+    table = np.frombuffer(data[data.index(b"end_header\n") + 11:],
+                          dtype=[("xyz", "<f4", (3,)), ("rgb", "u1", (3,))])
+    green = (table["rgb"] == [0, 230, 0]).all(axis=1)
+    assert 1000 < (~green).sum() and green.sum() > 100
+    # Distance of each green point to the nearest true nosing segment (its two ends).
+    a, b = (np.array([n[i] for n in f.nosings_camera]) for i in (0, 1))
+    p = table["xyz"][green].astype(np.float64)[:, None, :]
+    t = np.clip(np.sum((p - a) * (b - a), axis=2) / np.sum((b - a) ** 2, axis=1), 0, 1)
+    d = np.linalg.norm(p - (a + t[..., None] * (b - a)), axis=2).min(axis=1)
+    assert np.median(d) < 0.02 and np.percentile(d, 90) < 0.05
+
+
 def test_localize_end_to_end(frame_files, tmp_path):
     folder, f = frame_files
     out, vis = tmp_path / "out.json", tmp_path / "vis.png"
     code = main(["localize", "--rgb", str(folder / "rgb.png"), "--depth",
                  str(folder / "depth.png"), "--intrinsics", str(folder / "cam.yaml"),
                  "--camera-height", "0.7", "--json", str(out), "--vis", str(vis),
-                 "--top-view", str(tmp_path / "top.png")])
+                 "--top-view", str(tmp_path / "top.png"), "--vis-3d", str(tmp_path / "s.ply")])
     assert code == 0
     rec = json.loads(out.read_text())
     assert FIELDS <= set(rec)
     _check_top_view(tmp_path / "top.png", rec)
+    _check_scene_cloud(tmp_path / "s.ply", f)
     assert rec["detected"] and rec["line_backend"] == "lsd" and rec["direction"] == "up"
     np.testing.assert_allclose(rec["first_step_m"], f.nosings_camera[0].mean(axis=0), atol=0.03)
     assert abs(rec["yaw_deg"] - 10.0) < 1.0

@@ -143,3 +143,27 @@ def read_cloud_from(points: np.ndarray, tmp_path):
     path = tmp_path / "grid.pcd"
     path.write_bytes(pcd_bytes(points, (480, 640)))
     return read_cloud(path)
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".pcd"])
+def test_coloured_clouds_read_back_point_for_point(tmp_path, suffix):
+    from stairloc.inference.clouds import cloud_bytes
+
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-2, 2, (500, 3)) + [0, 0, 4]
+    rgb = rng.integers(0, 256, (500, 3)).astype(np.uint8)
+    path = tmp_path / f"c{suffix}"
+    path.write_bytes(cloud_bytes(path, pts, rgb))
+    np.testing.assert_allclose(read_cloud(path).points, pts, atol=1e-6)
+    data = path.read_bytes()
+    if suffix == ".ply":
+        body = data[data.index(b"end_header\n") + 11:]
+        table = np.frombuffer(body, dtype=[("xyz", "<f4", (3,)), ("rgb", "u1", (3,))])
+        np.testing.assert_array_equal(table["rgb"], rgb)
+    else:
+        body = data[data.index(b"DATA binary\n") + 12:]
+        packed = np.frombuffer(body, dtype=[("xyz", "<f4", (3,)), ("rgb", "<u4")])["rgb"]
+        np.testing.assert_array_equal(np.column_stack(((packed >> 16) & 255, (packed >> 8) & 255,
+                                                       packed & 255)), rgb)
+    with pytest.raises(InputError, match=r"\.ply or \.pcd"):
+        cloud_bytes(tmp_path / "c.obj", pts, rgb)
