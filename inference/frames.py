@@ -18,6 +18,7 @@ floor, default 0).
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,61 @@ MAX_IMAGE_SIDE = 16384
 
 #: Image files the commands read from folders.
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+#: Video files ``stairloc detect`` reads frame by frame (through OpenCV's FFmpeg).
+VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm")
+
+
+def is_video(path: str | Path) -> bool:
+    return Path(path).suffix.lower() in VIDEO_SUFFIXES
+
+
+def video_frames(path: str | Path, stride: int = 1):
+    """Yield (frame index, time in seconds, RGB uint8 (H, W, 3)) of every ``stride``-th frame of
+    a video file; InputError naming the file when it cannot be opened or holds no frame. The
+    time is the container's timestamp where it has one, else index / fps."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (expected a video: {', '.join(VIDEO_SUFFIXES)})")
+    if stride < 1:
+        raise InputError(f"--vid-stride {stride}: expected a positive number of frames")
+    cap = _capture(path)
+    try:
+        if not cap.isOpened():
+            raise InputError(f"{path}: cannot be opened as a video (not a video, or a codec "
+                             "OpenCV's FFmpeg lacks)")
+        fps = cap.get(cv2.CAP_PROP_FPS) or 0.0
+        index, any_frame = 0, False
+        while True:
+            ok, bgr = cap.read()
+            if not ok:
+                break
+            any_frame = True
+            if index % stride == 0:
+                ms = cap.get(cv2.CAP_PROP_POS_MSEC)
+                t = ms / 1000.0 if ms and ms > 0 else (index / fps if fps > 0 else 0.0)
+                yield index, float(t), np.ascontiguousarray(bgr[:, :, ::-1])
+            index += 1
+        if not any_frame:
+            raise InputError(f"{path}: the video holds no frame that OpenCV can decode")
+    finally:
+        cap.release()
+
+
+def _capture(path: Path | str) -> cv2.VideoCapture:
+    # FFmpeg's own messages about a broken file would precede the one-line error (a user's
+    # OPENCV_FFMPEG_LOGLEVEL is kept).
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    return cv2.VideoCapture(str(path))
+
+
+def video_fps(path: str | Path) -> float:
+    """The video's frame rate (frames/s; 30 where the container does not say)."""
+    cap = _capture(path)
+    try:
+        fps = cap.get(cv2.CAP_PROP_FPS) if cap.isOpened() else 0.0
+    finally:
+        cap.release()
+    return float(fps) if fps and math.isfinite(fps) and fps > 0 else 30.0
 
 
 def image_files(source: str | Path, what: str = "") -> list[Path]:

@@ -11,10 +11,12 @@ what stands at the path is never replaced by something of another kind.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import stat
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -79,18 +81,43 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        if st is not None:
-            mode = stat.S_IMODE(st.st_mode)  # an existing file keeps its permissions
-        else:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.chmod(tmp, mode)
+        os.chmod(tmp, _final_mode(st))
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _final_mode(st: os.stat_result | None) -> int:
+    """An existing file keeps its permissions; a new one gets the umask's."""
+    if st is not None:
+        return stat.S_IMODE(st.st_mode)
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[str]:
+    """A temporary file name beside ``path`` for a writer that needs a name (a video writer):
+    moved onto ``path`` when the block ends without an error, removed when it raises."""
+    path = Path(path)
+    target, st = _target(path)
+    _refuse(path, st)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise InputError(f"{path}: a parent of it is a file, not a folder") from None
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix,
+                               dir=target.parent)
+    os.close(fd)
+    try:
+        yield tmp
+        os.chmod(tmp, _final_mode(st))
+        os.replace(tmp, target)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
 
 
 def write_json_atomic(path: str | Path, obj: Any) -> Path:
