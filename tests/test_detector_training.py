@@ -29,13 +29,20 @@ def test_tiny_model_overfits_a_handful_of_images(tmp_path):
     args = TrainArgs(data=str(data), img=128, epochs=1, batch=8, workers=0,
                      hyp=str(fast_hyp(tmp_path / "hyp.yaml", 8)), out=str(tmp_path / "run"))
     tr = Trainer(args)
+    before = evaluate(tr.model, tr.train_items, 128, tr.device, loss_fn=tr.loss_fn)
     images, targets = collate_train([tr.dataset[i] for i in range(8)])
     for it in range(160):
-        tr.forward_backward(images, targets, torch.Generator().manual_seed(it))
+        parts = tr.forward_backward(images, targets, torch.Generator().manual_seed(it))
         tr.optimizer_step()
-    m = evaluate(tr.model, tr.train_items, 128, tr.device)
+    m = evaluate(tr.model, tr.train_items, 128, tr.device, loss_fn=tr.loss_fn)
     assert m["map50"] >= 0.9, m["map50"]
     assert m["per_class"][0]["recall"] > 0.8 and m["per_class"][1]["recall"] > 0.8
+    # Validation losses on the (unaugmented) training images: they fall as the model learns,
+    # to the order of the last training losses.
+    for k, name in enumerate(("box", "obj", "cls")):
+        val = m[f"val_{name}_loss"]
+        assert 0 <= val < 0.5 * before[f"val_{name}_loss"], (name, val, before)
+        assert val < 3 * float(parts[k]) + 0.01, (name, val, float(parts[k]))
 
 
 def test_resume_gives_the_weights_of_an_uninterrupted_run(tmp_path):
@@ -53,6 +60,14 @@ def test_resume_gives_the_weights_of_an_uninterrupted_run(tmp_path):
             assert torch.equal(value, b[key][name]), f"{key}.{name} differs after resume"
     assert a["optimizer"]["state"].keys() == b["optimizer"]["state"].keys()
     assert full["history"][1]["box_loss"] == resumed["history"][1]["box_loss"]
+    # results.csv has the validation losses beside the training ones, every epoch.
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "full" / "results.csv").open()))
+    assert len(rows) == 2
+    for row in rows:
+        for name in ("box", "obj", "cls"):
+            assert float(row[f"val_{name}_loss"]) >= 0 and float(row[f"{name}_loss"]) >= 0
 
 
 def _free_port() -> int:

@@ -24,12 +24,30 @@ from stairloc.training.yolo_model import YoloV5
 log = logging.getLogger(__name__)
 
 
+def _input_targets(metas, img_size: int) -> torch.Tensor:
+    """The batch's boxes as the loss takes them: (n, 6) image index, class, cx, cy, w, h
+    normalised to the letterboxed input."""
+    rows = []
+    for k, (boxes, _, lb, _) in enumerate(metas):
+        b = torch.as_tensor(np.asarray(boxes, dtype=np.float64)).reshape(-1, 5)
+        x0 = b[:, 1] * lb.scale + lb.pad_left
+        y0 = b[:, 2] * lb.scale + lb.pad_top
+        x1 = b[:, 3] * lb.scale + lb.pad_left
+        y1 = b[:, 4] * lb.scale + lb.pad_top
+        rows.append(torch.stack([torch.full_like(x0, k), b[:, 0], (x0 + x1) / 2 / img_size,
+                                 (y0 + y1) / 2 / img_size, (x1 - x0) / img_size,
+                                 (y1 - y0) / img_size], 1))
+    return torch.cat(rows).float() if rows else torch.zeros((0, 6))
+
+
 @torch.no_grad()
 def evaluate(model: YoloV5, items: list[LabeledImage], img_size: int, device: torch.device,
              batch_size: int = 16, conf: float = 0.001, iou: float = 0.6,
-             workers: int = 0, progress: bool = False) -> dict:
+             workers: int = 0, progress: bool = False, loss_fn=None) -> dict:
     """Metrics of ``model`` on ``items`` (see :class:`DetectionStats.compute`) plus
-    ``ms_per_image`` (network + NMS, on ``device``)."""
+    ``ms_per_image`` (network + NMS, on ``device``); with ``loss_fn`` (the trainer's
+    :class:`~stairloc.training.yolo_loss.YoloLoss`) also the validation losses ``val_box_loss``,
+    ``val_obj_loss``, ``val_cls_loss`` (per image, on the letterboxed, unaugmented images)."""
     was_training = model.training
     model.eval()
     loader = torch.utils.data.DataLoader(EvalDataset(items, img_size), batch_size=batch_size,
@@ -37,11 +55,19 @@ def evaluate(model: YoloV5, items: list[LabeledImage], img_size: int, device: to
                                          collate_fn=collate_eval)
     stats = DetectionStats(model.nc)
     seconds, n_images = 0.0, 0
+    loss_sum = torch.zeros(3, dtype=torch.float64)
     for images, metas in tqdm(loader, desc="val", unit="batch", disable=not progress,
                               leave=False):
         t0 = time.perf_counter()
         x = images.to(device, non_blocking=True).float() / 255.0
-        raw = model(x).float().cpu().numpy()
+        if loss_fn is not None:
+            decoded, levels = model.forward_with_raw(x)
+            _, parts = loss_fn([p.float() for p in levels],
+                               _input_targets(metas, img_size).to(device), img_size)
+            loss_sum += parts.detach().double().cpu() * len(images)
+        else:
+            decoded = model(x)
+        raw = decoded.float().cpu().numpy()
         dets = [postprocess(r, conf, iou) for r in raw]
         seconds += time.perf_counter() - t0
         n_images += len(images)
@@ -52,6 +78,9 @@ def evaluate(model: YoloV5, items: list[LabeledImage], img_size: int, device: to
     out = stats.compute()
     out["ms_per_image"] = 1000.0 * seconds / max(n_images, 1)
     out["images"] = n_images
+    if loss_fn is not None:
+        box, obj, cls = (loss_sum / max(n_images, 1)).tolist()
+        out.update(val_box_loss=box, val_obj_loss=obj, val_cls_loss=cls)
     return out
 
 

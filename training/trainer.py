@@ -462,14 +462,20 @@ class Trainer:
                    tb) -> dict | None:
         metrics = None
         if self.val_items:
+            # Validation losses need no all-reduce only in a single process (rank 0 validates
+            # alone); with several, they are left out.
             m = evaluate(self.ema.ema, self.val_items, self.args.img, self.device,
-                         batch_size=max(1, self.args.batch // self.world))
+                         batch_size=max(1, self.args.batch // self.world),
+                         loss_fn=self.loss_fn if self.world == 1 else None)
             metrics = public_metrics(m, self.spec.names)
             fitness = 0.1 * m["map50"] + 0.9 * m["map50_95"]
         else:
             fitness = -sum(losses)
         row = {"epoch": epoch + 1, "box_loss": losses[0], "obj_loss": losses[1],
-               "cls_loss": losses[2], "precision": metrics["precision"] if metrics else None,
+               "cls_loss": losses[2],
+               **{k: (m.get(k) if metrics else None)
+                  for k in ("val_box_loss", "val_obj_loss", "val_cls_loss")},
+               "precision": metrics["precision"] if metrics else None,
                "recall": metrics["recall"] if metrics else None,
                "map50": metrics["map50"] if metrics else None,
                "map50_95": metrics["map50_95"] if metrics else None,

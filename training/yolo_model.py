@@ -255,6 +255,18 @@ class YoloV5(nn.Module):
     def forward(self, x: torch.Tensor):
         return self._forward_layers(x)
 
+    def forward_with_raw(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """(decoded (B, N, 5 + nc), the head's raw level outputs) in one pass: validation
+        needs both, the boxes for its metrics and the raw outputs for its losses."""
+        head = self.detect
+        was = head.training
+        head.train(True)              # the head alone: it then returns its raw outputs
+        try:
+            raw = self._forward_layers(x)
+        finally:
+            head.train(was)
+        return head.decode(raw), raw
+
     def initialize_biases(self) -> None:
         """Objectness and class priors for training from scratch (about 8 objects per 640x640
         image, class probability 0.6 / nc), as YOLOv5 initialises them."""
