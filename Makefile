@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 
-.PHONY: install install-base demo test lint clean models
+.PHONY: install install-base demo test test-oldest lint clean models
 
 # Full development install: runtime + [train] (torch, from this machine's local wheels) + [dev].
 $(BIN)/.stamp-full: pyproject.toml
@@ -28,6 +28,19 @@ demo: $(BIN)/.stamp-base
 test: $(BIN)/.stamp-full
 	$(BIN)/python -m pytest -q
 
+# The torch-free tests once more on the oldest runtime pyproject.toml allows: OpenCV 4.8 (its text
+# metrics differ from 5.x's) with numpy 1.26 (the ABI that OpenCV 4.8 was built for).
+OLDEST := .venv-oldest
+$(OLDEST)/.stamp: pyproject.toml
+	test -x $(OLDEST)/bin/python || $(PYTHON) -m venv $(OLDEST)
+	$(OLDEST)/bin/python -m pip install --quiet "numpy==1.26.4" \
+	    "opencv-python-headless==4.8.1.78" "onnxruntime>=1.17" pyyaml tqdm pytest hypothesis
+	$(OLDEST)/bin/python -m pip install --quiet --no-deps -e .
+	touch $@
+
+test-oldest: $(OLDEST)/.stamp
+	$(OLDEST)/bin/python -m pytest -q -p no:cacheprovider
+
 # The default bundle: synthetic frames + stairs-rf photos, YOLOv5n from scratch, validated on
 # stairs-rf and held-out synthetic frames, int8 export.
 # Resumable (rerun after an interruption). STAIRS_RF: the stairs-rf YOLO export.
@@ -44,4 +57,4 @@ lint: $(BIN)/.stamp-full
 	$(BIN)/ruff check .
 
 clean:
-	rm -rf runs build *.egg-info .pytest_cache .ruff_cache
+	rm -rf runs build *.egg-info .pytest_cache .ruff_cache $(OLDEST)

@@ -12,7 +12,7 @@ from stairloc.inference.visualize import draw_text
 
 @pytest.mark.parametrize("background", [0, 128, 255])
 def test_every_glyph_pixel_is_ringed_by_outline(background):
-    img = np.full((60, 420, 3), background, np.uint8)
+    img = np.full((60, 640, 3), background, np.uint8)   # the text is 482 px wide on OpenCV 4.8
     text = "up yaw +12.3 deg  first step (+0.12, -0.30, 2.41) m"
     draw_text(img, text, (6, 30), 0.55, (255, 255, 255), (0, 0, 0))
     grey = img[..., 0].astype(int)
