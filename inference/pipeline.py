@@ -146,6 +146,7 @@ class LocalizationResult:
             "first_step_m": e.first_step_m if e else None,
             "yaw_deg": e.yaw_deg if e else None,
             "quaternion_xyzw": e.quaternion_xyzw if e else None,
+            "camera_R_stair": e.rotation if e else None,
             "direction": e.direction if e else None,
             "direction_from_height": e.direction_from_height if e else None,
             "direction_from_trend": e.direction_from_trend if e else None,
@@ -503,7 +504,7 @@ class Pipeline:
                                            direction_from_height=None, direction_from_trend=None)
         if work.brink is not None and estimate is not None and not (
                 estimate.direction == "down" and confirms(
-                    work.brink, estimate.first_step_m, estimate.yaw_deg, work.frame,
+                    work.brink, estimate.first_step_m, estimate.nosing_direction,
                     work.intrinsics, self.config.brink)):
             estimate = None
             reason = ("the detector found no staircase, and the floor edge that depth shows "

@@ -15,7 +15,6 @@ import numpy as np
 
 from stairloc.inference.geometry.camera import Intrinsics, unproject
 from stairloc.inference.geometry.depth import valid_depth_mask
-from stairloc.inference.geometry.gravity import quaternion_to_matrix
 
 NOSING_RGB = (0, 230, 0)
 AXIS_RGB = ((255, 0, 0), (0, 255, 0), (0, 0, 255))
@@ -28,15 +27,13 @@ def _line(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
 
 
-def estimate_points(estimate, frame) -> tuple[np.ndarray, np.ndarray]:
+def estimate_points(estimate) -> tuple[np.ndarray, np.ndarray]:
     """(points (N, 3), colours (N, 3) uint8 RGB) of a stair estimate's nosings and frame; camera
-    frame, metres. ``frame``: the result's ground frame (its gravity and up)."""
-    R = quaternion_to_matrix(np.asarray(estimate.quaternion_xyzw, dtype=np.float64))
+    frame, metres."""
+    R = np.asarray(estimate.rotation, dtype=np.float64)
     first = np.asarray(estimate.first_step_m, dtype=np.float64)
     along = R[:, 0] * (estimate.width_m or 1.0) / 2
-    yaw = math.radians(estimate.yaw_deg)
-    run_axis = frame.to_camera(np.array([[-math.sin(yaw), 0.0, math.cos(yaw)]]))[0]
-    up = -frame.gravity
+    run_axis, up = R[:, 2], -R[:, 1]
     sign = {"up": 1.0, "down": -1.0}.get(estimate.direction)
     steps = estimate.n_steps if estimate.run_m and estimate.rise_m and sign else 1
     parts, colours = [], []
@@ -77,7 +74,7 @@ def scene_cloud(rgb: np.ndarray, depth: np.ndarray, intr: Intrinsics, result,
     points = [pts]
     colours = [rgb[pixels[:, 1], pixels[:, 0]].astype(np.uint8)]
     if result.estimate is not None:
-        p, c = estimate_points(result.estimate, result.frame)
+        p, c = estimate_points(result.estimate)
         points.append(p)
         colours.append(c)
     return np.concatenate(points), np.concatenate(colours)

@@ -6,7 +6,6 @@ import cv2
 import numpy as np
 
 from stairloc.inference.geometry.camera import Intrinsics, project
-from stairloc.inference.geometry.gravity import quaternion_to_matrix
 
 ROI_COLOUR = (255, 200, 0)       # BGR
 KEPT_COLOUR = (0, 220, 0)
@@ -32,7 +31,7 @@ def draw_overlay(rgb: np.ndarray, result, intr: Intrinsics, legend: bool = True)
         cv2.line(img, p0, p1, colour, 2 if i in kept else 1, cv2.LINE_AA)
     e = result.estimate
     if e is not None:
-        R = quaternion_to_matrix(np.asarray(e.quaternion_xyzw))
+        R = np.asarray(e.rotation, dtype=np.float64)
         origin = np.asarray(e.first_step_m)
         pts = project(np.stack([origin, origin + 0.3 * R[:, 0], origin + 0.3 * R[:, 2],
                                 np.asarray(e.position_m)]), intr)

@@ -108,10 +108,15 @@ def test_confirmation_needs_the_estimate_on_the_line_and_along_it():
     prop = propose_brink_roi(_depth(frame, 2.5, "drop"), INTR, frame)
     cfg = BrinkProposalConfig()
     on_edge = np.array([0.0, 0.7, 2.5])
-    assert confirms(prop, on_edge, 0.0, frame, INTR, cfg)
-    assert not confirms(prop, on_edge, 60.0, frame, INTR, cfg)        # runs across the line
-    assert not confirms(prop, np.array([0.0, 0.7, 4.0]), 0.0, frame, INTR, cfg)  # elsewhere
-    assert not confirms(prop, np.array([6.0, 0.7, 2.5]), 0.0, frame, INTR, cfg)  # beyond its ends
+
+    def along(yaw_deg):           # a nosing direction at this yaw on the ground, camera frame
+        yaw = math.radians(yaw_deg)
+        return frame.to_camera(np.array([[math.cos(yaw), 0.0, math.sin(yaw)]]))[0]
+
+    assert confirms(prop, on_edge, along(0.0), INTR, cfg)
+    assert not confirms(prop, on_edge, along(60.0), INTR, cfg)        # runs across the line
+    assert not confirms(prop, np.array([0.0, 0.7, 4.0]), along(0.0), INTR, cfg)  # elsewhere
+    assert not confirms(prop, np.array([6.0, 0.7, 2.5]), along(0.0), INTR, cfg)  # beyond ends
 
 
 def test_a_descending_flight_the_detector_misses_is_found_from_depth():

@@ -61,6 +61,21 @@ def test_upstairs_known_pose_rise_and_run(stair, camera):
     assert abs(np.linalg.norm(q) - 1) < 1e-9
     assert all(v is None or (np.all(np.isfinite(v)) and np.all(np.asarray(v) >= 0))
                for v in e.std.values())
+    # The estimate carries its rotation: the quaternion's, a right-handed frame whose y is
+    # gravity, whose x runs along the true nosings and whose z points up the flight, away.
+    from stairloc.inference.geometry.gravity import quaternion_to_matrix
+
+    R = np.asarray(e.rotation)
+    np.testing.assert_allclose(R, quaternion_to_matrix(q), atol=1e-9)
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+    assert abs(np.linalg.det(R) - 1) < 1e-9
+    g = np.asarray(frame.gravity_camera) / np.linalg.norm(frame.gravity_camera)
+    np.testing.assert_allclose(R[:, 1], g, atol=1e-6)
+    true_dir = np.diff(frame.nosings_camera[0], axis=0)[0]
+    true_dir /= np.linalg.norm(true_dir)
+    assert abs(float(e.nosing_direction @ true_dir)) > np.cos(np.radians(0.5))
+    rise = np.asarray(frame.nosings_camera[1]).mean(axis=0) - frame.nosings_camera[0].mean(axis=0)
+    assert float(e.run_direction @ rise) > 0.8 * stair.run
 
 
 @pytest.mark.parametrize("distance,pitch", [(2.0, 0.0), (3.0, 0.0), (3.0, 15.0)])

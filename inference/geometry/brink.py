@@ -201,15 +201,14 @@ def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
                          float(floor))
 
 
-def confirms(proposal: BrinkProposal, first_step_cam: np.ndarray, yaw_deg: float,
-             frame: GroundFrame, intr: Intrinsics, cfg: BrinkProposalConfig) -> bool:
+def confirms(proposal: BrinkProposal, first_step_cam: np.ndarray, nosing_dir_cam: np.ndarray,
+             intr: Intrinsics, cfg: BrinkProposalConfig) -> bool:
     """Whether an estimate found in a proposal's region is that brink: its first step
     (camera frame, metres) projects onto the proposed line, within its columns, and its
-    nosing direction (``yaw_deg`` on the ground) runs along the line in the image. Lines that
+    nosing direction (unit, camera frame) runs along the line in the image. Lines that
     cross the region (a flight's side, a wall) give estimates that fail this."""
     p = np.asarray(first_step_cam, dtype=np.float64).reshape(3)
-    yaw = np.radians(yaw_deg)
-    d = frame.to_camera(np.array([[np.cos(yaw), 0.0, np.sin(yaw)]]))[0]
+    d = np.asarray(nosing_dir_cam, dtype=np.float64).reshape(3)
     px = project(np.stack([p, p + 0.2 * d]), intr)
     if not np.all(np.isfinite(px)):
         return False

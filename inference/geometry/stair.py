@@ -85,35 +85,75 @@ class StairGeometryConfig:
 
 @dataclass
 class Nosing:
-    """One stair nosing: the merged 3D points of the image segments that lie on it."""
+    """One stair nosing: the merged 3D points of the image segments that lie on it, its 3D line
+    and where it lies along the flight."""
 
     points: np.ndarray              # (n, 3) camera frame, metres
-    segment_ids: list[int]
-    line: LineFit                   # 3D TLS line in the camera frame
-    s: float                        # distance along the run axis (ground frame), metres
-    h: float                        # height relative to the camera (up), metres
-    s_se: float
+    segment_ids: list[int]          # the input segments on it (none for one found in depth)
+    line: LineFit                   # 3D TLS line through the points, camera frame, metres
+    s: float                        # mean distance along the run axis (ground frame), metres
+    h: float                        # mean height relative to the camera (up), metres
+    s_se: float                     # 1-sigma errors of s and h, metres
     h_se: float
+
+    @staticmethod
+    def from_points(points: np.ndarray, segment_ids: list[int], line: LineFit,
+                    frame: GroundFrame, run_axis_g: np.ndarray) -> Nosing:
+        """The nosing of ``points`` (camera frame, metres) on ``line``: s and h are their mean
+        run distance and height on ``frame``'s ground; their errors the residual spread about
+        the line over the square root of the count."""
+        g = frame.to_ground(points)
+        sigma = max(line.rms, 1e-4) / math.sqrt(len(points))
+        return Nosing(points, segment_ids, line, float(np.mean(g @ run_axis_g)),
+                      -float(np.mean(g[:, 1])), sigma, sigma)
 
 
 @dataclass
 class StairEstimate:
-    """A localized staircase. Camera frame, metres, degrees; ``std`` holds 1-sigma errors."""
+    """A localized staircase. Points in the camera frame (OpenCV optical: x right, y down,
+    z forward), metres; angles in degrees; ``std`` holds the 1-sigma errors of the fields of
+    the same names (and ``gravity_deg`` is added by the pipeline)."""
 
+    #: The paper's position: the mean of the nosings' points, one per image pixel along each.
     position_m: list[float]
+    #: The nosing nearest the robot (downstairs: the brink), at the middle of the flight's width.
     first_step_m: list[float]
+    #: The nosings' direction on the ground, from the camera's x axis towards its z axis,
+    #: in (-90, 90].
     yaw_deg: float
+    #: camera_R_stair as a quaternion (x, y, z, w); the same rotation as ``rotation``.
     quaternion_xyzw: list[float]
+    #: "up", "down" or "ambiguous".
     direction: str
+    #: The first nosing's height above the floor under the camera (None without a height), m.
     height_m: float | None
+    #: The step model's rise and run (None for a lone brink), metres.
     rise_m: float | None
     run_m: float | None
+    #: The widest nosing's length, metres.
     width_m: float
+    #: Steps from the first nosing to the last one found (1 for a lone brink).
     n_steps: int
     std: dict[str, float | list[float] | None]
+    #: The direction from the first step's height, and from the trend of the nosings' heights.
     direction_from_height: str | None = None
     direction_from_trend: str | None = None
-    kind: str = "steps"             # "steps" (a consistent step model) or "brink"
+    #: "steps" (a consistent step model) or "brink" (a descending flight's edge with a drop).
+    kind: str = "steps"
+    #: camera_R_stair, the rows of a 3 x 3 rotation whose columns are the stair frame's axes in
+    #: the camera frame: x along the nosings (towards larger camera x), y along gravity (down),
+    #: z = x cross y (up the run, away from the camera, level).
+    rotation: list[list[float]] = field(default_factory=lambda: np.eye(3).tolist())
+
+    @property
+    def nosing_direction(self) -> np.ndarray:
+        """Unit direction of the nosings (camera frame): the stair frame's x axis."""
+        return np.asarray(self.rotation, dtype=np.float64)[:, 0]
+
+    @property
+    def run_direction(self) -> np.ndarray:
+        """Unit, level direction up the run, away from the camera (camera frame): its z axis."""
+        return np.asarray(self.rotation, dtype=np.float64)[:, 2]
 
 
 @dataclass
@@ -232,15 +272,10 @@ def _nosings(lines: list[_SegmentLine], frame: GroundFrame, run_axis_g: np.ndarr
         top = max(h[i] for i in grp)
         members_of.append([i for i in grp if h[i] >= top - cfg.same_nosing_height_m])
     point_sets = [np.concatenate([lines[i].points for i in members]) for members in members_of]
-    nosings = []
-    for members, pts, fit in zip(members_of, point_sets, fit_lines(point_sets), strict=True):
-        g = frame.to_ground(pts)
-        # Standard error of the mean s and h: the residual spread of the points about their line,
-        # over the square root of their count.
-        sigma = max(fit.rms, 1e-4) / math.sqrt(len(pts))
-        nosings.append(Nosing(pts, [lines[i].seg_id for i in members], fit,
-                              float(np.mean(g @ run_axis_g)), -float(np.mean(g[:, 1])),
-                              sigma, sigma))
+    nosings = [Nosing.from_points(pts, [lines[i].seg_id for i in members], fit, frame,
+                                  run_axis_g)
+               for members, pts, fit in zip(members_of, point_sets, fit_lines(point_sets),
+                                            strict=True)]
     return nosings
 
 
@@ -307,8 +342,7 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
             out.append(nosing)
             continue
         grown = LineFit(line.centroid, line.direction, (e0, e1), line.rms, line.n)
-        out.append(Nosing(nosing.points, nosing.segment_ids, grown, nosing.s, nosing.h,
-                          nosing.s_se, nosing.h_se))
+        out.append(dataclasses.replace(nosing, line=grown))
     return out
 
 
@@ -317,70 +351,100 @@ def _complete_flight(chain: list[Nosing], model: StepModel, depth: np.ndarray,
                      run_axis_g: np.ndarray, cfg: StairGeometryConfig,
                      depth_cfg: DepthSamplingConfig) -> tuple[list[Nosing], list[int]]:
     """Add the nosings the step model predicts where the depth image shows them but the line
-    detector did not: gaps inside the detected run, then onwards up (or down) the flight.
+    detector did not: gaps inside the detected run, then onwards up (or down) the flight, then
+    back towards the camera down to the floor.
 
     A predicted nosing (the step model's s and h, the nearest detected nosing's extent along
     the nosing direction) is accepted when at least ``complete_min_support`` of its samples show
-    an edge; beyond the last detected nosing, the first one that fails ends the search. Its
-    points are then measured along its image segment like a detected one's. Returns the nosings
-    and their step indices, in order.
+    an edge; beyond the detected nosings, the first one that fails ends the search that way.
+    Its points are then measured along its image segment like a detected one's. Returns the
+    nosings and their step indices, in order.
     """
     if cfg.complete_max_steps <= 0 or len(chain) < 2:
         return chain, model.index.tolist()
-    by_index = dict(zip(model.index.tolist(), chain, strict=True))
+    out = dict(zip(model.index.tolist(), chain, strict=True))
     ref = chain[0]
-    g0 = frame.to_ground(ref.line.midpoint[None])[0]
-    half = 0.5 * ref.line.length
-    t_mid = float(g0 @ nosing_dir_g)
+    t_mid = float(frame.to_ground(ref.line.midpoint[None])[0] @ nosing_dir_g)
+    t = np.linspace(t_mid - 0.5 * ref.line.length, t_mid + 0.5 * ref.line.length, 64)
+
+    def predicted(ks: list[int]) -> np.ndarray:
+        """Samples (K, 64, 3), camera frame, along the predicted nosings ``ks``."""
+        k_arr = np.asarray(ks, dtype=np.float64)
+        base = ((model.s0 + k_arr * model.run_m)[:, None] * run_axis_g[None, :]
+                - (model.h0 + k_arr * model.rise_m)[:, None] * np.array([0.0, 1.0, 0.0]))
+        return frame.to_camera((base[:, None, :] + t[None, :, None] * nosing_dir_g)
+                               .reshape(-1, 3)).reshape(len(ks), len(t), 3)
+
+    accepted = _supported_predictions(predicted, _completion_ways(model, out, frame, cfg),
+                                      frame.to_camera(nosing_dir_g[None])[0], depth, intr, cfg,
+                                      depth_cfg)
+    out.update(_measured_nosings(accepted, depth, intr, frame, run_axis_g, cfg, depth_cfg))
+    keys = sorted(out)
+    return [out[k] for k in keys], keys
+
+
+def _completion_ways(model: StepModel, known: dict[int, Nosing], frame: GroundFrame,
+                     cfg: StairGeometryConfig) -> dict[str, list[int]]:
+    """The step indices to look for: "gaps" inside the detected run, "onward" past the last,
+    "back" towards the camera from the first while above the floor. Backwards only with a known
+    floor: a step predicted at floor level is no edge in depth, but a floor crease or clutter
+    there can look like one (the line detector often misses the lowest steps, seen against the
+    floor, or behind something in front of them)."""
     last = int(model.index[-1])
-    out = dict(by_index)
-    # Gaps and onwards past the last, then back towards the camera from the first, down to the
-    # floor (the line detector often misses the lowest steps, seen against the floor, or behind
-    # something in front of them). Backwards only with a known floor: a step predicted at
-    # floor level is no edge in depth, but a floor crease or clutter there can look like one.
-    gaps = [k for k in range(1, last) if k not in out]
-    ways = {"onward": list(range(last + 1, last + cfg.complete_max_steps + 1)), "back": []}
+    ways = {"gaps": [k for k in range(1, last) if k not in known],
+            "onward": list(range(last + 1, last + cfg.complete_max_steps + 1)), "back": []}
     if frame.camera_height_m is not None:
         for k in range(-1, -cfg.complete_max_steps - 1, -1):
             if frame.camera_height_m + model.h0 + k * model.rise_m < 0.5 * abs(model.rise_m):
                 break                  # a nosing there would lie at or below the floor
             ways["back"].append(k)
-    t = np.linspace(t_mid - half, t_mid + half, 64)
-    line_dir = frame.to_camera(nosing_dir_g[None])[0]
-    samples_of: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    return ways
+
+
+def _supported_predictions(predicted, ways: dict[str, list[int]], line_dir: np.ndarray,
+                           depth: np.ndarray, intr: Intrinsics, cfg: StairGeometryConfig,
+                           depth_cfg: DepthSamplingConfig) -> list[tuple[int, np.ndarray]]:
+    """(step index, its supported samples) of the predicted nosings the depth shows. Each way
+    but the gaps ends at its first unsupported prediction, mostly within a step or two, so its
+    predictions are judged a few at a time (one edge_support call each), more while they keep
+    being accepted."""
+    judged: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def judge(ks: list[int]) -> None:
-        """Samples (camera frame) of the predicted nosings ``ks`` and which show an edge, in
-        one edge_support call."""
-        k_arr = np.asarray(ks, dtype=np.float64)
-        base = ((model.s0 + k_arr * model.run_m)[:, None] * run_axis_g[None, :]
-                - (model.h0 + k_arr * model.rise_m)[:, None] * np.array([0.0, 1.0, 0.0]))
-        pts = frame.to_camera((base[:, None, :] + t[None, :, None] * nosing_dir_g)
-                              .reshape(-1, 3))
-        ok = edge_support(pts, line_dir, depth, intr, _line_tolerance(pts[:, 2], cfg, depth_cfg),
-                          depth_cfg).reshape(len(ks), len(t))
-        for k, p_k, ok_k in zip(ks, pts.reshape(len(ks), len(t), 3), ok, strict=True):
-            samples_of[k] = (p_k, ok_k)
+        pts = predicted(ks)
+        flat = pts.reshape(-1, 3)
+        ok = edge_support(flat, line_dir, depth, intr,
+                          _line_tolerance(flat[:, 2], cfg, depth_cfg), depth_cfg)
+        for k, p_k, ok_k in zip(ks, pts, ok.reshape(len(ks), -1), strict=True):
+            judged[k] = (p_k, ok_k)
 
-    # Each way ends at its first predicted nosing without support, mostly within a step or
-    # two: its predictions are judged a few at a time, more while they keep being accepted.
-    first_batch = gaps + ways["onward"][:2] + ways["back"][:2]
-    if not first_batch:
-        return chain, model.index.tolist()
-    judge(first_batch)
+    first = ways["gaps"] + ways["onward"][:2] + ways["back"][:2]
+    if not first:
+        return []
+    judge(first)
     accepted = []
     for way in ("gaps", "onward", "back"):
-        ks = gaps if way == "gaps" else ways[way]
+        ks = ways[way]
         for n_k, k in enumerate(ks):
-            if k not in samples_of:
+            if k not in judged:
                 judge(ks[n_k:2 * n_k + 2])
-            pts_k, ok_k = samples_of[k]
+            pts_k, ok_k = judged[k]
             if ok_k.mean() >= cfg.complete_min_support:
                 accepted.append((k, pts_k[ok_k]))
             elif way != "gaps":
                 break
+    return accepted
+
+
+def _measured_nosings(accepted: list[tuple[int, np.ndarray]], depth: np.ndarray,
+                      intr: Intrinsics, frame: GroundFrame, run_axis_g: np.ndarray,
+                      cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig
+                      ) -> dict[int, Nosing]:
+    """The accepted predictions as nosings: each measured along its image segment (one depth
+    sampling and one robust fit for all); where too few samples have depth, the predicted
+    points that showed an edge stand."""
     if not accepted:
-        return chain, model.index.tolist()
+        return {}
     seen_all = [seen for _, seen in accepted]
     segs = np.stack([project(seen[[0, -1]], intr).reshape(-1) for seen in seen_all])
     samples = sample_segments_depth(depth, segs, depth_cfg)
@@ -394,13 +458,8 @@ def _complete_flight(chain: list[Nosing], model: StepModel, depth: np.ndarray,
             seen_all[a] = pts[inl]
     kept = [(k, seen) for (k, _), seen in zip(accepted, seen_all, strict=True)
             if len(seen) >= 2]
-    for (k, seen), fit in zip(kept, fit_lines([seen for _, seen in kept]), strict=True):
-        g = frame.to_ground(seen)
-        sigma = max(fit.rms, 1e-4) / math.sqrt(len(seen))
-        out[k] = Nosing(seen, [], fit, float(np.mean(g @ run_axis_g)), -float(np.mean(g[:, 1])),
-                        sigma, sigma)
-    keys = sorted(out)
-    return [out[k] for k in keys], keys
+    return {k: Nosing.from_points(seen, [], fit, frame, run_axis_g)
+            for (k, seen), fit in zip(kept, fit_lines([seen for _, seen in kept]), strict=True)}
 
 
 def _per_pixel_mean(chain: list[Nosing], intr: Intrinsics, samples: int = 256
@@ -429,9 +488,10 @@ def _per_pixel_mean(chain: list[Nosing], intr: Intrinsics, samples: int = 256
 
 
 def _drop_behind(nosing: Nosing, segments: np.ndarray, depth: np.ndarray, intr: Intrinsics,
-                 frame: GroundFrame, run_axis_cam: np.ndarray, cfg: StairGeometryConfig,
+                 frame: GroundFrame, run_axis_g: np.ndarray, cfg: StairGeometryConfig,
                  depth_cfg: DepthSamplingConfig) -> float | None:
     """How far (metres) the surface just beyond a nosing lies below it (a lower bound), or None.
+    ``run_axis_g``: the level run direction, away from the camera, ground frame.
 
     Looks at a band of pixels on the far side of the nosing's image segments (the side towards
     which the ground-plane run axis projects). A pixel with depth gives the height of what it
@@ -441,6 +501,7 @@ def _drop_behind(nosing: Nosing, segments: np.ndarray, depth: np.ndarray, intr: 
     would have been seen, nearer). Returns None when too few pixels say anything.
     """
     mid = nosing.line.midpoint
+    run_axis_cam = frame.to_camera(run_axis_g[None])[0]
     p0, p1 = project(np.stack([mid, mid + 0.2 * run_axis_cam]), intr)
     away = p1 - p0
     if not np.all(np.isfinite(away)) or np.linalg.norm(away) < 1e-6:
@@ -463,8 +524,7 @@ def _drop_behind(nosing: Nosing, segments: np.ndarray, depth: np.ndarray, intr: 
             keep = seen
         if keep.any():
             g = frame.to_ground(unproject(px[keep], z[keep], intr))
-            run_g = frame.to_ground(run_axis_cam[None])[0]
-            beyond = g @ run_g > nosing.s
+            beyond = g @ run_axis_g > nosing.s
             heights.append(-g[beyond, 1])
     if not heights:
         return None
@@ -555,11 +615,151 @@ def _first_step_se(nosing: Nosing, intr: Intrinsics, cfg: StairGeometryConfig) -
     return np.sqrt(np.diag(cov))
 
 
+@dataclass
+class _Flight:
+    """The nosings found to be one flight, as estimate_stair's steps hand them on."""
+
+    chain: list[Nosing]             # nearest first
+    model: StepModel | None         # None for a lone brink
+    kind: str                       # "steps" or "brink"
+    drop: float | None              # metres below a brink (brinks only)
+    n_steps: int
+
+
+def _ground_yaw(lines: list[_SegmentLine], cfg: StairGeometryConfig
+                ) -> tuple[list[_SegmentLine], np.ndarray, np.ndarray, float]:
+    """The lines that agree on one direction on the ground (RANSAC over their axial angles),
+    their angles and weights, and the stair yaw: their weighted axial mean (radians)."""
+    angles = np.array([ln.ground_angle for ln in lines])
+    # Weights: inverse variance of each line's ground angle, so that short, noisy pieces count
+    # little; tolerances: the configured one, or 2.5 sigma of an uncertain line.
+    angle_se = np.array([max(ln.line.angle_standard_error(), 1e-4) for ln in lines])
+    weights = 1.0 / angle_se**2
+    keep = ransac_axial(angles, weights,
+                        np.maximum(math.radians(cfg.ground_angle_tolerance_deg), 2.5 * angle_se))
+    lines = [ln for ln, k in zip(lines, keep, strict=True) if k]
+    angles, weights = angles[keep], weights[keep]
+    yaw, _ = axial_mean(angles, weights)
+    return lines, angles, weights, yaw
+
+
+def _yaw_se(lines: list[_SegmentLine], angles: np.ndarray, weights: np.ndarray,
+            yaw: float) -> float:
+    """1-sigma error of the yaw (radians): the larger of the lines' own angle errors combined
+    and their spread about the mean."""
+    within = 1.0 / math.sqrt(sum(1.0 / max(ln.line.angle_standard_error(), 1e-6) ** 2
+                                 for ln in lines))
+    between = 0.0
+    if len(lines) > 1:
+        spread = np.sqrt(np.average(wrap_axial(angles - yaw) ** 2, weights=weights))
+        between = float(spread) / math.sqrt(len(lines) - 1)
+    return max(within, between)
+
+
+def _find_flight(nosings: list[Nosing], segments: np.ndarray, depth: np.ndarray,
+                 intr: Intrinsics, frame: GroundFrame, run_axis_g: np.ndarray,
+                 cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig,
+                 counts: dict[str, int]) -> _Flight | str:
+    """The nosings with a consistent rise and run (at least ``min_nosings``), or else a
+    descending flight's brink with a measured drop behind it; the reason when neither."""
+    s = np.array([n.s for n in nosings])
+    h = np.array([n.h for n in nosings])
+    tol = cfg.step_tolerance_m + cfg.step_tolerance_rel * float(np.median(s)) if len(s) else 0.0
+    model: StepModel | None = fit_step_model(
+        s, h, np.array([n.s_se for n in nosings]), np.array([n.h_se for n in nosings]),
+        cfg.run_range_m, cfg.rise_range_m, tol)
+    chain = [nosings[i] for i in model.members] if model is not None else []
+    if len(chain) >= cfg.min_nosings:
+        return _Flight(chain, model, "steps", None, model.n_steps)
+    # A descending flight seen from a level camera: little more than its brink. Accept the
+    # nearest nosing when the surface just beyond it lies well below it.
+    brink = chain[0] if chain else min(nosings, key=lambda n: n.s)
+    drop = _drop_behind(brink, segments, depth, intr, frame, run_axis_g, cfg, depth_cfg)
+    at_floor = True
+    if frame.camera_height_m is not None:
+        at_floor = abs(frame.camera_height_m + brink.h) <= cfg.direction_epsilon_m
+    if drop is None or drop < cfg.brink_drop_min_m or not at_floor:
+        counts["step_model"] = len(chain)
+        n_found = len(chain) if chain else (1 if nosings else 0)
+        return (f"only {n_found} nosing(s) with a consistent rise and run "
+                f"(need {cfg.min_nosings}) and no brink with a drop behind it")
+    if not chain or chain[0] is not brink or (model is not None and model.rise_m > 0):
+        chain, model = [brink], None
+    return _Flight(chain, model, "brink", drop, model.n_steps if model is not None else 1)
+
+
+def _grow_flight(flight: _Flight, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
+                 nosing_dir_g: np.ndarray, run_axis_g: np.ndarray, cfg: StairGeometryConfig,
+                 depth_cfg: DepthSamplingConfig, counts: dict[str, int]) -> _Flight | str:
+    """The flight with the nosings depth shows but the lines missed, every nosing grown to its
+    edge's ends; the reason when its nosings do not overlap like one flight's."""
+    chain, n_steps = flight.chain, flight.n_steps
+    if flight.model is not None and len(chain) >= cfg.min_nosings:
+        chain, indices = _complete_flight(chain, flight.model, depth, intr, frame, nosing_dir_g,
+                                          run_axis_g, cfg, depth_cfg)
+        counts["completed"] = len(chain)
+        n_steps = indices[-1] - indices[0] + 1
+    chain = _extend_by_depth(chain, depth, intr, cfg, depth_cfg)
+    if flight.kind == "steps" and not _overlapping(chain, frame, nosing_dir_g,
+                                                   cfg.min_nosing_overlap):
+        counts["step_model"] = len(chain)
+        return (f"nosings spaced like steps that do not overlap along the flight "
+                f"({len(chain)}; not one staircase)")
+    return dataclasses.replace(flight, chain=chain, n_steps=n_steps)
+
+
+def _position(chain: list[Nosing], intr: Intrinsics, cfg: StairGeometryConfig
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's position (camera frame, metres) and its per-axis 1-sigma error.
+
+    The error of the mean point: the points' scatter about their own nosing lines (the noise),
+    not their spread over the staircase (the structure), over sqrt(count); plus the
+    uncertainty of where each nosing ends, which moves the mean along the nosings.
+    """
+    position, _ = _per_pixel_mean(chain, intr)
+    n_points = sum(len(n.points) for n in chain)
+    resid = np.concatenate([n.line.residuals(n.points) for n in chain])
+    noise_var = np.mean(resid**2, axis=0) / n_points
+    ends_var = np.zeros(3)
+    for n in chain:
+        sigma_end = cfg.endpoint_sigma_px * float(n.line.midpoint[2]) / intr.fx
+        ends_var += (0.5 * sigma_end * n.line.direction) ** 2 * 2 / len(chain) ** 2
+    return position, np.sqrt(noise_var + ends_var)
+
+
+def _stair_rotation(frame: GroundFrame, nosing_dir_g: np.ndarray) -> np.ndarray:
+    """camera_R_stair (3 x 3): x along the nosings, y along gravity, z = x cross y."""
+    x_cam = frame.to_camera(nosing_dir_g[None])[0]
+    y_cam = frame.gravity
+    return np.column_stack((x_cam, y_cam, np.cross(x_cam, y_cam)))
+
+
+def _heights_and_direction(flight: _Flight, frame: GroundFrame, cfg: StairGeometryConfig
+                           ) -> tuple[float | None, float | None, tuple[str, str | None,
+                                                                        str | None]]:
+    """The first nosing's height above the floor and its error (None without a camera
+    height), and (direction, from height, from trend)."""
+    chain, model = flight.chain, flight.model
+    height_first = height_next = height_se = None
+    if frame.camera_height_m is not None:
+        height_first = frame.camera_height_m + chain[0].h
+        height_se = chain[0].h_se
+        if len(chain) > 1:
+            height_next = frame.camera_height_m + chain[1].h
+    trend = model.rise_m if model is not None and len(chain) > 1 else None
+    return height_first, height_se, _direction(height_first, height_next, trend, flight.drop,
+                                               cfg)
+
+
 def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
                    cfg: StairGeometryConfig = StairGeometryConfig(),
                    depth_cfg: DepthSamplingConfig = DepthSamplingConfig(),
                    memo: SegmentLineMemo | None = None) -> GeometryResult:
     """Localize a staircase from parallel image segments (N, 4) [u0, v0, u1, v1] and depth.
+
+    The steps: each segment's 3D line; the lines' common direction on the ground (the yaw);
+    nosings (lines grouped along the run); a flight (a step model, or a brink with a drop);
+    the flight completed and grown from depth; position, orientation, direction and errors.
 
     Args:
         segments: the parallel segments, full-image pixels.
@@ -581,137 +781,62 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     if not lines:
         why = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in dropped.items() if v)
         return _no_stair(f"no segment gave a horizontal 3D line ({why})", counts)
-
-    angles = np.array([ln.ground_angle for ln in lines])
-    # Weights: inverse variance of each line's ground angle, so that short, noisy pieces count
-    # little; tolerances: the configured one, or 2.5 sigma of an uncertain line.
-    angle_se = np.array([max(ln.line.angle_standard_error(), 1e-4) for ln in lines])
-    weights = 1.0 / angle_se**2
-    keep = ransac_axial(angles, weights,
-                        np.maximum(math.radians(cfg.ground_angle_tolerance_deg), 2.5 * angle_se))
-    lines = [ln for ln, k in zip(lines, keep, strict=True) if k]
-    angles, weights = angles[keep], weights[keep]
-    yaw, _ = axial_mean(angles, weights)
-
-    c, s_ = math.cos(yaw), math.sin(yaw)
-    nosing_dir_g = np.array([c, 0.0, s_])
-    run_axis_g = np.array([-s_, 0.0, c])              # horizontal, away from the camera
+    lines, angles, weights, yaw = _ground_yaw(lines, cfg)
+    nosing_dir_g = np.array([math.cos(yaw), 0.0, math.sin(yaw)])
+    run_axis_g = np.array([-math.sin(yaw), 0.0, math.cos(yaw)])   # level, away from the camera
     nosings = _nosings(lines, frame, run_axis_g, cfg)
     counts["ground_inliers"] = len(lines)
     counts["nosings"] = len(nosings)
-    s = np.array([n.s for n in nosings])
-    h = np.array([n.h for n in nosings])
-    tol = cfg.step_tolerance_m + cfg.step_tolerance_rel * float(np.median(s)) if len(s) else 0.0
-    model: StepModel | None = fit_step_model(
-        s, h, np.array([n.s_se for n in nosings]), np.array([n.h_se for n in nosings]),
-        cfg.run_range_m, cfg.rise_range_m, tol)
-
-    run_axis_cam = frame.to_camera(run_axis_g[None])[0]
-    chain = [nosings[i] for i in model.members] if model is not None else []
-    kind = "steps"
-    if len(chain) < cfg.min_nosings:
-        # A descending flight seen from a level camera: little more than its brink. Accept the
-        # nearest nosing when the surface just beyond it lies well below it.
-        brink = chain[0] if chain else min(nosings, key=lambda n: n.s)
-        drop = _drop_behind(brink, segments, depth, intr, frame, run_axis_cam, cfg, depth_cfg)
-        at_floor = True
-        if frame.camera_height_m is not None:
-            at_floor = abs(frame.camera_height_m + brink.h) <= cfg.direction_epsilon_m
-        if drop is None or drop < cfg.brink_drop_min_m or not at_floor:
-            n_found = len(chain) if chain else (1 if nosings else 0)
-            counts["step_model"] = len(chain)
-            return _no_stair(
-                f"only {n_found} nosing(s) with a consistent rise and run "
-                f"(need {cfg.min_nosings}) and no brink with a drop behind it", counts)
-        if not chain or chain[0] is not brink or (model is not None and model.rise_m > 0):
-            chain, model = [brink], None
-        kind = "brink"
-    else:
-        drop = None
-
-    n_steps = model.n_steps if model is not None else 1
-    if model is not None and len(chain) >= cfg.min_nosings:
-        chain, indices = _complete_flight(chain, model, depth, intr, frame, nosing_dir_g,
-                                          run_axis_g, cfg, depth_cfg)
-        counts["completed"] = len(chain)
-        n_steps = indices[-1] - indices[0] + 1
-    chain = _extend_by_depth(chain, depth, intr, cfg, depth_cfg)
-    if kind == "steps" and not _overlapping(chain, frame, nosing_dir_g,
-                                            cfg.min_nosing_overlap):
-        counts["step_model"] = len(chain)
-        return _no_stair(f"nosings spaced like steps that do not overlap along the flight "
-                         f"({len(chain)}; not one staircase)", counts)
-    first = chain[0]
-    pts = np.concatenate([n.points for n in chain])
-    position, _ = _per_pixel_mean(chain, intr)
-    # Standard error of the mean point: the points' scatter about their own nosing lines (the
-    # noise), not their spread over the staircase (the structure), over sqrt(count); plus the
-    # uncertainty of where each nosing ends, which moves the mean along the nosings.
-    resid = np.concatenate([n.line.residuals(n.points) for n in chain])
-    noise_var = np.mean(resid**2, axis=0) / len(pts)
-    ends_var = np.zeros(3)
-    for n in chain:
-        sigma_end = cfg.endpoint_sigma_px * float(n.line.midpoint[2]) / intr.fx
-        ends_var += (0.5 * sigma_end * n.line.direction) ** 2 * 2 / len(chain) ** 2
-    position_se = np.sqrt(noise_var + ends_var)
-
-    yaw_se_within = 1.0 / math.sqrt(sum(1.0 / max(ln.line.angle_standard_error(), 1e-6) ** 2
-                                        for ln in lines))
-    yaw_se_between = 0.0
-    if len(lines) > 1:
-        spread = np.sqrt(np.average(wrap_axial(angles - yaw) ** 2, weights=weights))
-        yaw_se_between = float(spread) / math.sqrt(len(lines) - 1)
-    yaw_se = max(yaw_se_within, yaw_se_between)
-    if kind == "brink" and math.degrees(yaw_se) > cfg.brink_max_yaw_std_deg:
-        counts["step_model"] = len(chain)
+    flight = _find_flight(nosings, segments, depth, intr, frame, run_axis_g, cfg, depth_cfg,
+                          counts)
+    if not isinstance(flight, str):
+        flight = _grow_flight(flight, depth, intr, frame, nosing_dir_g, run_axis_g, cfg,
+                              depth_cfg, counts)
+    if isinstance(flight, str):
+        return _no_stair(flight, counts)
+    counts["step_model"] = len(flight.chain)
+    yaw_se = _yaw_se(lines, angles, weights, yaw)
+    if flight.kind == "brink" and math.degrees(yaw_se) > cfg.brink_max_yaw_std_deg:
         return _no_stair(f"only a brink, and its yaw is uncertain (std "
                          f"{math.degrees(yaw_se):.1f} deg > {cfg.brink_max_yaw_std_deg:g})",
                          counts)
+    estimate = _estimate(flight, frame, intr, nosing_dir_g, yaw, yaw_se, cfg)
+    kept = np.array(sorted(k for n in flight.chain for k in n.segment_ids), dtype=int)
+    return GeometryResult(estimate, None, kept, counts)
 
-    x_cam = frame.to_camera(nosing_dir_g[None])[0]
-    y_cam = frame.gravity
-    R = np.column_stack((x_cam, y_cam, np.cross(x_cam, y_cam)))
-    quat = matrix_to_quaternion(R)
 
-    height_first = height_next = None
-    height_se = None
-    if frame.camera_height_m is not None:
-        height_first = frame.camera_height_m + first.h
-        height_se = first.h_se
-        if len(chain) > 1:
-            height_next = frame.camera_height_m + chain[1].h
-    trend = model.rise_m if model is not None and len(chain) > 1 else None
-    direction, from_height, from_trend = _direction(height_first, height_next, trend, drop, cfg)
-
+def _estimate(flight: _Flight, frame: GroundFrame, intr: Intrinsics, nosing_dir_g: np.ndarray,
+              yaw: float, yaw_se: float, cfg: StairGeometryConfig) -> StairEstimate:
+    """The reported estimate of a flight (camera frame, metres, degrees)."""
+    chain, model = flight.chain, flight.model
+    position, position_se = _position(chain, intr, cfg)
+    R = _stair_rotation(frame, nosing_dir_g)
+    height_first, height_se, (direction, from_height, from_trend) = _heights_and_direction(
+        flight, frame, cfg)
     widths = [n.line.length for n in chain]
     w_idx = int(np.argmax(widths))
-    width_se = cfg.endpoint_sigma_px * float(chain[w_idx].line.midpoint[2]) / intr.fx
-    first_step = _centred_on(first, chain[w_idx], frame, nosing_dir_g)
-
-    estimate = StairEstimate(
+    return StairEstimate(
         position_m=position.tolist(),
-        first_step_m=first_step.tolist(),
+        first_step_m=_centred_on(chain[0], chain[w_idx], frame, nosing_dir_g).tolist(),
         yaw_deg=math.degrees(yaw),
-        quaternion_xyzw=quat.tolist(),
+        quaternion_xyzw=matrix_to_quaternion(R).tolist(),
         direction=direction,
         height_m=height_first,
         rise_m=abs(model.rise_m) if model is not None else None,
         run_m=model.run_m if model is not None else None,
         width_m=float(widths[w_idx]),
-        n_steps=n_steps,
+        n_steps=flight.n_steps,
         std={
             "position_m": position_se.tolist(),
-            "first_step_m": _first_step_se(first, intr, cfg).tolist(),
+            "first_step_m": _first_step_se(chain[0], intr, cfg).tolist(),
             "yaw_deg": math.degrees(yaw_se),
             "height_m": height_se,
             "rise_m": model.rise_se if model is not None else None,
             "run_m": model.run_se if model is not None else None,
-            "width_m": width_se,
+            "width_m": cfg.endpoint_sigma_px * float(chain[w_idx].line.midpoint[2]) / intr.fx,
         },
         direction_from_height=from_height,
         direction_from_trend=from_trend,
-        kind=kind,
+        kind=flight.kind,
+        rotation=R.tolist(),
     )
-    kept = np.array(sorted(k for n in chain for k in n.segment_ids), dtype=int)
-    counts["step_model"] = len(chain)
-    return GeometryResult(estimate, None, kept, counts)
