@@ -87,11 +87,12 @@ def test_mosaic_then_affine_keeps_rectangles_in_boxes(seed):
 def test_boxes_mostly_cut_away_are_dropped():
     img = np.zeros((S, S, 3), np.uint8)
     boxes = np.array([[0, 0, 0, 20, 20]], float)
-    rng = np.random.default_rng(0)
     kept = geo.clip_and_filter(boxes - [0, 19, 0, 19, 0], np.array([400.0]), S, S)
     assert len(kept) == 0  # 1 px of 20 left
+    # Half of it left (10 x 20 of 20 x 20) is kept, clipped to the image.
+    half = geo.clip_and_filter(boxes - [0, 10, 0, 10, 0], np.array([400.0]), S, S)
+    np.testing.assert_allclose(half, [[0, 0, 0, 10, 20]])
     assert geo.letterbox_boxes(img[:50], boxes, S)[0].shape == (S, S, 3)
-    assert rng is not None
 
 
 @settings(max_examples=20, deadline=None)

@@ -41,10 +41,15 @@ def test_stream_gives_the_sequential_results_in_order(frames, in_flight):
 
 
 def test_stream_raises_a_bad_frame_in_its_turn(frames):
+    def pipeline_alone(frame):
+        return Pipeline().localize(*frame)
+
     rgb, depth, intr = frames[0]
     bad = (rgb, np.zeros_like(depth), intr)  # no valid depth anywhere
     results = localize_stream(Pipeline(), [frames[0], bad, frames[1]])
-    assert next(results).segments is not None
+    first = next(results)
+    assert first.detected == pipeline_alone(frames[0]).detected
+    assert len(first.segments) > 0
     with pytest.raises(InputError, match="no pixel has a valid depth"):
         next(results)
 

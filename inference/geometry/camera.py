@@ -17,8 +17,9 @@ import numpy as np
 class Intrinsics:
     """Pinhole intrinsics of an image of ``width`` x ``height`` pixels.
 
-    ``dist`` are OpenCV distortion coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6]]); empty or all
-    zero means an undistorted (rectified) image.
+    ``dist`` are OpenCV distortion coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6[, s1, s2, s3,
+    s4[, tau_x, tau_y]]]]): 4, 5, 8, 12 or 14 of them; empty or all zero means an undistorted
+    (rectified) image.
     """
 
     fx: float
@@ -64,15 +65,17 @@ def project(points: np.ndarray, intr: Intrinsics) -> np.ndarray:
     The paper's p~ = K P / d. Points at or behind the camera plane give non-finite pixels.
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    in_front = pts[:, 2] > 0
+    if intr.distorted and len(pts):
+        # OpenCV's own model, every coefficient it takes (4, 5, 8, 12 or 14: thin prism and
+        # tilt too), so that project is the inverse of unproject's cv2.undistortPoints.
+        out = np.full((len(pts), 2), np.nan)
+        if in_front.any():
+            px, _ = cv2.projectPoints(pts[in_front].reshape(-1, 1, 3), np.zeros(3), np.zeros(3),
+                                      intr.K, np.asarray(intr.dist, dtype=np.float64))
+            out[in_front] = px.reshape(-1, 2)
+        return out
     with np.errstate(divide="ignore", invalid="ignore"):
-        z = np.where(pts[:, 2] > 0, pts[:, 2], np.nan)
+        z = np.where(in_front, pts[:, 2], np.nan)
         x, y = pts[:, 0] / z, pts[:, 1] / z
-    if intr.distorted:
-        k = list(intr.dist) + [0.0] * (8 - len(intr.dist))
-        k1, k2, p1, p2, k3, k4, k5, k6 = k[:8]
-        r2 = x * x + y * y
-        radial = (1 + k1 * r2 + k2 * r2**2 + k3 * r2**3) / (1 + k4 * r2 + k5 * r2**2 + k6 * r2**3)
-        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-        x, y = xd, yd
     return np.column_stack((intr.fx * x + intr.cx, intr.fy * y + intr.cy))
