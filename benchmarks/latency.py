@@ -44,22 +44,6 @@ def _frames(n: int, seed: int):
     return out
 
 
-def _full_cascade(pipeline):
-    """The pipeline, but where its detector finds nothing the lines and geometry still run on
-    the whole image: the benchmark times the full cascade every frame, the worst case."""
-    detect = pipeline.detect_stage
-
-    def detect_stage(work):
-        work = detect(work)
-        if work.roi is None:
-            h, w = work.depth.shape
-            work.roi = (0, 0, w, h)
-        return work
-
-    pipeline.detect_stage = detect_stage
-    return pipeline
-
-
 def run_sequential(pipeline, frames, n: int) -> dict[str, Any]:
     """Detector, lines and geometry, frame after frame."""
     results = []
@@ -158,7 +142,9 @@ def bench_latency(make_pipeline, precisions: list[str], threads: list[int], fram
     runs = []
     for precision in precisions:
         for n_threads in threads:
-            pipeline = _full_cascade(make_pipeline(precision, n_threads))
+            pipeline = make_pipeline(precision, n_threads)
+            # Every stage on every frame: the whole image where no region is found.
+            pipeline.whole_image_on_miss = True
             for k in range(2):  # warm-up: sessions, caches
                 pipeline.localize(*scenes[k % len(scenes)])
             tries: dict[str, list[dict[str, Any]]] = {m: [] for m in modes}

@@ -98,6 +98,9 @@ def postprocess(raw: np.ndarray, conf_threshold: float, iou_threshold: float,
 class YoloOnnxDetector:
     """A YOLOv5-format ONNX detector. Metadata ``names`` (JSON list or dict) names the classes."""
 
+    #: ms of the last detect() in the network (0 before the first).
+    last_net_ms: float = 0.0
+
     def __init__(self, model: str | Path | bytes, conf_threshold: float = 0.25,
                  iou_threshold: float = 0.45, input_size: int | None = None,
                  threads: int | None = None) -> None:

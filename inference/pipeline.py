@@ -34,7 +34,13 @@ from stairloc.inference.geometry.gravity import (
 from stairloc.inference.geometry.parallel import merge_collinear, select_parallel
 from stairloc.inference.geometry.scene_gravity import estimate_scene_gravity
 from stairloc.inference.geometry.stair import SegmentLineMemo, StairEstimate, estimate_stair
-from stairloc.inference.lines.base import LineDetector, Segments, crop_roi, detect_in_roi
+from stairloc.inference.lines.base import (
+    LineDetector,
+    Segments,
+    SplitLineDetector,
+    crop_roi,
+    detect_in_roi,
+)
 from stairloc.inference.lines.depth_edges import DepthEdgeDetector
 from stairloc.inference.lines.lsd import LSDLineDetector
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector
@@ -227,7 +233,14 @@ def _stage_sum(timings: dict[str, float]) -> float:
 
 
 class Pipeline:
-    """The cascade, configured once. Thread-compatible: one instance per thread."""
+    """The cascade, configured once. Thread-compatible: one instance per thread.
+
+    ``whole_image_on_miss``: where the detector (and the brink proposal) find no region, run
+    the lines and the geometry on the whole image anyway, depth's segments included: the
+    latency benchmark's worst case, every stage on every frame.
+    """
+
+    whole_image_on_miss: bool = False
 
     def __init__(self, config: PipelineConfig | None = None, lines: LineDetector | None = None,
                  detector: YoloOnnxDetector | None = None) -> None:
@@ -416,13 +429,16 @@ class Pipeline:
                                                self.config.depth.max_range_m)
                 if work.brink is not None:
                     work.roi, work.detection = work.brink.roi, work.brink.as_dict()
+            if work.roi is None and self.whole_image_on_miss:
+                h, w = work.depth.shape
+                work.roi = (0, 0, w, h)
             work.timings["detector"] = (time.perf_counter() - t) * 1e3
-            work.net_ms["detector"] = getattr(self.detector, "last_net_ms", 0.0)
+            work.net_ms["detector"] = self.detector.last_net_ms if self.detector else 0.0
         return work
 
     def _split_lines(self) -> bool:
         """Whether the line backend runs in parts (input, network, decoding: M-LSD)."""
-        return all(hasattr(self.lines, k) for k in ("prepare", "raw", "decode"))
+        return isinstance(self.lines, SplitLineDetector)
 
     def lines_input(self, work: FrameWork) -> FrameWork:
         """The line model's input (crop, resize, normalise) for a backend that runs in parts;
@@ -454,7 +470,7 @@ class Pipeline:
         t = time.perf_counter()
         work.segments = detect_in_roi(self.lines, work.rgb, work.roi)
         work.timings["lines"] = (time.perf_counter() - t) * 1e3
-        work.net_ms["lines"] = getattr(self.lines, "last_net_ms", 0.0)
+        work.net_ms["lines"] = self.lines.last_net_ms
         return work
 
     def _lines_output(self, work: FrameWork) -> None:

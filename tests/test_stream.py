@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
@@ -64,6 +66,7 @@ class _SplitLines:
     recording which thread runs each part."""
 
     name = "split-lsd"
+    last_net_ms = 0.0
 
     def __init__(self) -> None:
         from stairloc.inference.lines.lsd import LSDLineDetector
@@ -98,7 +101,8 @@ def test_a_line_backend_in_parts_runs_only_its_network_in_the_line_thread(frames
     lines = _SplitLines()
     pipeline = Pipeline(lines=lines)
     whole = Pipeline()
-    whole.lines = type("Whole", (), {"name": "whole", "detect": lines.detect})()
+    whole.lines = type("Whole", (), {"name": "whole", "last_net_ms": 0.0,
+                                     "detect": lines.detect})()
     expected = [whole.localize(*f) for f in frames]
     lines.threads = {k: set() for k in lines.threads}
     got = list(localize_stream(pipeline, frames))
@@ -109,3 +113,29 @@ def test_a_line_backend_in_parts_runs_only_its_network_in_the_line_thread(frames
         assert g.timings_ms["lines"] > 0 and g.net_ms["lines"] <= g.timings_ms["lines"]
     assert lines.threads == {"prepare": {"stairloc-detector"}, "raw": {"stairloc-lines"},
                              "decode": {"MainThread"}}
+
+
+def test_whole_image_on_miss_runs_every_stage_where_the_detector_finds_nothing(frames):
+    """The latency benchmark's worst case, as a pipeline option: no region from the detector,
+    and still the lines and the geometry over the whole image."""
+    from stairloc.inference.detector import Detections
+
+    class Blind:
+        names = ("stair",)
+        last_net_ms = 0.0
+
+        def detect(self, rgb):
+            return Detections(np.zeros((0, 4)), np.zeros(0), np.zeros(0, int))
+
+    cfg = dataclasses.replace(Pipeline().config, brink=dataclasses.replace(
+        Pipeline().config.brink, enabled=False))
+    plain = Pipeline(cfg, detector=Blind())
+    missed = plain.localize(*frames[0])
+    assert not missed.detected and missed.reason == "the detector found no staircase"
+    assert len(missed.segments) == 0
+    plain.whole_image_on_miss = True
+    everything = plain.localize(*frames[0])
+    h, w = frames[0][1].shape
+    assert everything.roi == (0, 0, w, h) and len(everything.segments) > 0
+    assert everything.reason != "the detector found no staircase"
+    assert everything.timings_ms["geometry"] > 0

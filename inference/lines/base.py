@@ -8,7 +8,7 @@ the segments back to full-image pixels.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -39,13 +39,31 @@ class Segments:
 
 
 class LineDetector(Protocol):
-    """Anything that finds line segments in an RGB image. ``name`` goes into every result."""
+    """Anything that finds line segments in an RGB image. ``name`` goes into every result;
+    ``last_net_ms`` is the time (ms) its last ``detect`` spent in the line model itself (the
+    network, or LSD's own detection), which the latency benchmark reports apart from the
+    pre- and post-processing."""
 
     name: str
+    last_net_ms: float
 
     def detect(self, rgb: np.ndarray) -> Segments:
         """Segments in the pixels of ``rgb`` (H, W, 3) uint8, RGB order."""
         ...
+
+
+@runtime_checkable
+class SplitLineDetector(LineDetector, Protocol):
+    """A line model that also runs in three parts, so that a stream can put its network in a
+    thread of its own: ``prepare`` (image -> network input and its size), ``raw`` (the
+    network) and ``decode`` (its output -> segments in the prepared image's pixels).
+    ``detect(rgb)`` is ``decode(raw(x), size)`` with ``x, size = prepare(rgb)``."""
+
+    def prepare(self, rgb: np.ndarray) -> tuple[np.ndarray | None, tuple[int, int]]: ...
+
+    def raw(self, x: np.ndarray) -> Any: ...
+
+    def decode(self, raw: Any, size: tuple[int, int]) -> Segments: ...
 
 
 def crop_roi(rgb: np.ndarray, roi: tuple[int, int, int, int] | None

@@ -19,6 +19,8 @@ class LSDLineDetector:
     ``min_length_px`` are dropped. LSD gives no confidence, so every score is 1."""
 
     name = "lsd"
+    #: ms of the last detect() in LSD itself (0 before the first).
+    last_net_ms: float = 0.0
 
     def __init__(self, min_length_px: float = 15.0) -> None:
         self.min_length_px = float(min_length_px)

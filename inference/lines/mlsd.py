@@ -72,6 +72,9 @@ def mlsd_decode(tp: np.ndarray, image_size: tuple[int, int], input_size: int,
 class MLSDOnnxLineDetector:
     """An M-LSD ONNX model (``stairloc export mlsd``) run by onnxruntime."""
 
+    #: ms of the last detect() in the network (0 before the first).
+    last_net_ms: float = 0.0
+
     name = "mlsd-onnx"
 
     def __init__(self, model: str | Path | bytes, cfg: MLSDDecodeConfig = MLSDDecodeConfig(),
