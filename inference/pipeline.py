@@ -119,7 +119,7 @@ def merge_segments(segments: Segments, cfg: LinesConfig) -> Segments:
     return segments.subset(segments.lengths >= cfg.min_length_px)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class LocalizationResult:
     """What one frame gave. Points in the camera frame (OpenCV optical), metres; degrees."""
 
@@ -494,10 +494,11 @@ class Pipeline:
         if not work.roi_given and work.roi is None:
             timings["geometry"] = (time.perf_counter() - t) * 1e3
             timings["total"] = _stage_sum(timings)
-            return LocalizationResult(False, "the detector found no staircase", None,
-                                      self.lines.name, None, Segments.empty(), np.zeros(0, int),
-                                      np.zeros(0, bool), timings, work.detection,
-                                      net_ms=work.net_ms, frame=work.frame)
+            return LocalizationResult(
+                detected=False, reason="the detector found no staircase", roi=None,
+                line_backend=self.lines.name, estimate=None, segments=Segments.empty(),
+                kept=np.zeros(0, int), parallel=np.zeros(0, bool), timings_ms=timings,
+                detection=work.detection, net_ms=work.net_ms, frame=work.frame)
         # Depth's segments only inside a region (the detector's box, the brink proposal's, or
         # the one given): over a whole image, stacked boxes and shelves make steps in depth too.
         mode = self.config.lines.depth_edges.mode if work.roi is not None else "never"
@@ -527,13 +528,13 @@ class Pipeline:
                       "was not confirmed as a descending flight's brink")
         timings["geometry"] = (time.perf_counter() - t) * 1e3
         timings["total"] = _stage_sum(timings)
-        return LocalizationResult(estimate is not None, reason, work.roi, self.lines.name,
-                                  estimate, work.segments, kept, parallel, timings,
-                                  work.detection,
-                                  {"diagnostics": {"segments": len(work.segments),
-                                                   "depth_segments": work.depth_segments,
-                                                   **counts}},
-                                  work.net_ms, work.frame)
+        return LocalizationResult(
+            detected=estimate is not None, reason=reason, roi=work.roi,
+            line_backend=self.lines.name, estimate=estimate, segments=work.segments, kept=kept,
+            parallel=parallel, timings_ms=timings, detection=work.detection,
+            extra={"diagnostics": {"segments": len(work.segments),
+                                   "depth_segments": work.depth_segments, **counts}},
+            net_ms=work.net_ms, frame=work.frame)
 
     def _with_depth_edges(self, work: FrameWork, segments: Segments) -> Segments:
         """``segments`` (the line model's) and those of the depth image's level surfaces in the
