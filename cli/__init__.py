@@ -43,6 +43,10 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"stairloc: error: {message} (see '{self.prog} --help')\n")
 
 
+#: The flag of each library parameter a StairlocError may name, where it is not --<name>.
+CLI_FLAGS = {"stride": "--vid-stride"}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _OneLineParser(
         prog="stairloc", description="Staircase localization from one RGB-D camera.")
@@ -68,7 +72,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return func(args)
     except StairlocError as exc:
-        print(f"stairloc: error: {exc}", file=sys.stderr)
+        flag = CLI_FLAGS.get(exc.option or "", f"--{(exc.option or '').replace('_', '-')}")
+        print(f"stairloc: error: {exc.named(flag)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("stairloc: interrupted", file=sys.stderr)

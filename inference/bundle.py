@@ -201,6 +201,7 @@ def _pick(root: Path, manifest: dict, precision: str) -> Bundle:
         if name is None:
             have = ", ".join(p for p in PRECISIONS if p in entry)
             raise _fail(root, f"no {precision} {kind} model (it has {have}); re-export with "
+                              "stairloc export bundle "
                               f"{'--int8' if precision == 'int8' else '--half'}")
         if name not in listed:
             raise _fail(root, f"{kind} model {name} is not in the manifest's files")

@@ -259,12 +259,12 @@ def fit_intrinsics(cloud: Cloud, source: str = "cloud") -> Intrinsics:
     u = fx x/z + cx and v = fy y/z + cy; InputError where they do not reproduce it within
     :data:`MAX_FIT_RESIDUAL_PX` (not a pinhole grid)."""
     if cloud.shape is None:
-        raise InputError(f"{source}: an unorganised cloud has no pixel grid: give --intrinsics")
+        raise InputError(f"{source}: an unorganised cloud has no pixel grid: give its intrinsics")
     h, w = cloud.shape
     pts = cloud.points.reshape(h, w, 3)
     v, u = np.nonzero(np.isfinite(pts[..., 2]))
     if len(u) < 10 or np.ptp(u) < 2 or np.ptp(v) < 2:
-        raise InputError(f"{source}: too few points to fit intrinsics to: give --intrinsics")
+        raise InputError(f"{source}: too few points to fit intrinsics to: give them")
     p = pts[v, u]
     out = []
     for coord, pix in ((p[:, 0] / p[:, 2], u), (p[:, 1] / p[:, 2], v)):
@@ -296,7 +296,7 @@ def depth_from_cloud(cloud: Cloud, intr: Intrinsics | None, source: str = "cloud
         z = cloud.points[:, 2].reshape(h, w)
         return np.where(np.isfinite(z), z, 0.0).astype(np.float32), intr
     if intr is None:
-        raise InputError(f"{source}: an unorganised cloud needs --intrinsics to be projected")
+        raise InputError(f"{source}: an unorganised cloud needs intrinsics to be projected")
     from stairloc.inference.geometry.camera import project
 
     pts = cloud.points[np.isfinite(cloud.points[:, 2])]

@@ -51,7 +51,7 @@ def video_frames(path: str | Path, stride: int = 1):
     if not path.is_file():
         raise InputError(f"{path}: no such file (expected a video: {', '.join(VIDEO_SUFFIXES)})")
     if stride < 1:
-        raise InputError(f"--vid-stride {stride}: expected a positive number of frames")
+        raise InputError(f"expected a positive number of frames, got {stride}", "stride")
     cap = _capture(path)
     try:
         if not cap.isOpened():
@@ -174,8 +174,8 @@ def read_depth(path: str | Path, depth_scale: float = 0.001) -> np.ndarray:
     """A depth file as float32 (H, W) metres; holes are 0. See the module docstring."""
     path = Path(path)
     if not (math.isfinite(depth_scale) and depth_scale > 0):
-        raise InputError(f"--depth-scale: expected a positive number of metres per unit, "
-                         f"got {depth_scale}")
+        raise InputError(f"expected a positive number of metres per unit, got {depth_scale}",
+                         "depth_scale")
     if not path.is_file():
         raise InputError(f"{path}: no such file (expected a 16-bit PNG or .npy depth image)")
     if path.suffix.lower() == ".npy":
@@ -218,8 +218,8 @@ def read_depth_and_intrinsics(depth_path: str | Path, intrinsics_path: str | Pat
     if is_cloud(depth_path):
         return depth_from_cloud(read_cloud(depth_path), intr, str(depth_path))
     if intr is None:
-        raise InputError(f"--intrinsics: required for the depth image {depth_path} (only an "
-                         "organised point cloud carries its own)")
+        raise InputError(f"required for the depth image {depth_path} (only an organised "
+                         "point cloud carries its own)", "intrinsics")
     return read_depth(depth_path, depth_scale), intr
 
 
@@ -364,16 +364,15 @@ def parse_roi(text: str, width: int, height: int) -> tuple[int, int, int, int]:
     try:
         x0, y0, x1, y1 = (int(round(float(v))) for v in text.split(","))
     except (ValueError, OverflowError):
-        raise InputError(f"--roi: expected x0,y0,x1,y1 in pixels, got {text!r}") from None
+        raise InputError(f"expected x0,y0,x1,y1 in pixels, got {text!r}", "roi") from None
     return check_roi((x0, y0, x1, y1), width, height)
 
 
 def check_roi(roi: tuple[int, int, int, int], width: int, height: int) -> tuple[int, int, int, int]:
     x0, y0, x1, y1 = roi
     if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height):
-        raise InputError(f"--roi: {x0},{y0},{x1},{y1} is empty or outside the "
-                         f"{width}x{height} image (need 0 <= x0 < x1 <= width, "
-                         "0 <= y0 < y1 <= height)")
+        raise InputError(f"{x0},{y0},{x1},{y1} is empty or outside the {width}x{height} "
+                         "image (need 0 <= x0 < x1 <= width, 0 <= y0 < y1 <= height)", "roi")
     return roi
 
 

@@ -58,8 +58,8 @@ def make_line_detector(spec: str, config: PipelineConfig,
         return LSDLineDetector(config.lines.min_length_px)
     if spec.lower().endswith(".onnx") or Path(spec).is_file():
         return MLSDOnnxLineDetector(spec, config.lines.mlsd, threads)
-    raise ModelFormatError(f"--lines: expected 'lsd' or the path of an M-LSD .onnx model, "
-                           f"got {spec!r}")
+    raise ModelFormatError(f"expected 'lsd' or the path of an M-LSD .onnx model, got {spec!r}",
+                           "lines")
 
 
 def box_to_roi(xyxy, margin: float, width: int, height: int
@@ -412,7 +412,8 @@ class Pipeline:
             return ground_frame_from_gravity(scene.gravity, frame.camera_height_m, "scene",
                                              scene.std_deg), True
         log.warning("gravity: none given and none the scene's planes can be trusted for; camera "
-                    "+y assumed and no direction reported (give --gravity, --imu or "
+                    "+y assumed and no direction reported (give a gravity, an IMU orientation "
+                    "or the camera's extrinsics; stairloc localize: --gravity, --imu or "
                     "--extrinsics)")
         return frame, False
 

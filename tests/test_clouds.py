@@ -112,7 +112,7 @@ def test_bad_clouds_are_one_line_errors(scene, tmp_path, capsys):
         return main(["localize", "--rgb", rgb, "--depth", str(depth), *extra])
 
     assert run(folder / "cloud.ply") == 2
-    assert "unorganised cloud needs --intrinsics" in one_line_error(capsys)
+    assert "unorganised cloud needs intrinsics" in one_line_error(capsys)
     behind = tmp_path / "behind.pcd"
     behind.write_bytes(pcd_bytes(pts * [1, 1, -1], (480, 640)))
     assert run(behind) == 2

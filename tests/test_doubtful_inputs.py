@@ -46,3 +46,28 @@ def test_a_gravity_along_the_optical_axis_is_flagged(caplog):
         assert warn_if_along_optical_axis([0.0, 0.0, -1.0])          # looks straight up
     lines = [r.getMessage() for r in caplog.records]
     assert len(lines) == 2 and "look straight down" in lines[0] and "straight up" in lines[1]
+
+
+def test_library_errors_name_parameters_and_the_cli_names_flags(tmp_path, capsys):
+    """A library error names the parameter (``roi: ...``); the CLI puts its flag there."""
+    from stairloc.cli import main
+    from stairloc.inference.frames import parse_roi, read_depth
+
+    with pytest.raises(InputError) as exc:
+        parse_roi("1,2,3", 640, 480)
+    assert str(exc.value).startswith("roi: expected x0,y0,x1,y1") and "--" not in str(exc.value)
+    with pytest.raises(InputError) as exc:
+        read_depth(tmp_path / "d.png", depth_scale=-1.0)
+    assert str(exc.value).startswith("depth_scale: expected a positive number")
+    with pytest.raises(InputError) as exc:
+        from stairloc.inference.frames import video_frames
+
+        (tmp_path / "v.mp4").write_bytes(b"")
+        next(video_frames(tmp_path / "v.mp4", stride=0))
+    assert exc.value.option == "stride"
+    capsys.readouterr()
+    cv2.imwrite(str(tmp_path / "img.png"), np.full((40, 60, 3), 90, np.uint8))
+    assert main(["lines", "--source", str(tmp_path / "img.png"), "--lines", "lsd",
+                 "--json", str(tmp_path / "o.json"), "--roi", "1,2,3"]) == 2
+    err = capsys.readouterr().err
+    assert "--roi: expected x0,y0,x1,y1" in err and "roi: expected" in err
