@@ -14,7 +14,7 @@ depth:                      # depth read along each segment
 
 lines:
   backend: lsd              # 'lsd' (OpenCV, no weights) or the path of an M-LSD ONNX model
-  min_length_px: 15         # shorter segments are ignored (full-image pixels, after merging)
+  min_length_px: 15         # shorter segments are ignored (full-image pixels; LSD's before merging, M-LSD's after)
   merge: true               # join collinear pieces of one edge ...
   merge_angle_deg: 2.0      # ... whose angles differ by at most this,
   merge_distance_px: 2.0    # ... whose ends lie this close to the other's line,

@@ -26,8 +26,10 @@ from stairloc.inference.lines.mlsd import MLSDDecodeConfig
 @dataclass(frozen=True)
 class LinesConfig:
     """Line stage: the backend ('lsd' or an M-LSD ONNX path), the segments found in depth
-    beside it, the joining of collinear pieces, and the shortest segment kept (after
-    joining)."""
+    beside it, the joining of collinear pieces, and the shortest segment kept: after joining,
+    and LSD drops its own shorter pieces before (measured 2026-12-16 on the 448 benchmark
+    runs: keeping them for the joining changed 0-3 detections of 112 either way and cost
+    10-58 % more time per frame)."""
 
     backend: str = "lsd"
     min_length_px: float = 15.0

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from stairloc.data.synth.render import CameraSpec, render
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.fitting import wrap_axial_deg
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 from stairloc.inference.geometry.stair import StairGeometryConfig, estimate_stair
 
@@ -32,7 +33,7 @@ def _localize(stair, camera, depth=None, height=True):
 
 
 def _yaw_truth(stair, camera):
-    return (math.degrees(stair.yaw_rad) - camera.yaw_deg + 90.0) % 180.0 - 90.0
+    return wrap_axial_deg(math.degrees(stair.yaw_rad) - camera.yaw_deg)
 
 
 @pytest.mark.parametrize("stair,camera", [
