@@ -76,7 +76,6 @@ brink:                      # where the detector finds nothing: a floor edge wit
   enabled: true             # it, from depth (a descending flight's brink), becomes the region
   step_px: 4                # depth sampled every step_px-th row and column
   floor_tolerance_m: 0.04   # a sample within this of the floor is floor
-  drop_min_m: 0.10          # beyond the floor's end: this far below it (or no depth, downwards)
   max_distance_m: 6.0       # farther floor edges are not proposed
   min_columns: 0.08         # fraction of the sampled columns whose floor ends on the line
   line_tolerance_px: 12.0   # the columns' floor ends lie this close to one image line

@@ -110,6 +110,9 @@ class PipelineConfig:
         return self
 
 
+#: Fields that moved: their old name -> the one to use.
+MOVED_FIELDS = {"brink.drop_min_m": "geometry.brink_drop_min_m"}
+
 #: Fields that may be zero or negative (everything else numeric must be positive).
 _MAY_BE_ZERO = {"seed", "min_contrast", "min_nosing_overlap",
                 "roi_margin", "conf_threshold", "iou_threshold", "min_depth_fraction",
@@ -140,6 +143,8 @@ def _build(cls: type, data: Any, where: str) -> Any:
     kwargs = {}
     for key, value in data.items():
         name = f"{where}.{key}" if where else str(key)
+        if name in MOVED_FIELDS:
+            raise ConfigError(f"{name}: now {MOVED_FIELDS[name]} (one threshold for both)")
         if key not in fields:
             raise ConfigError(f"{name}: unknown field (expected one of {', '.join(fields)})")
         default = getattr(cls(), key)

@@ -427,7 +427,8 @@ class Pipeline:
                 self.resolve_gravity(work)
                 work.brink = propose_brink_roi(work.depth, work.intrinsics, work.frame, cfg,
                                                self.config.depth.min_range_m,
-                                               self.config.depth.max_range_m)
+                                               self.config.depth.max_range_m,
+                                               self.config.geometry.brink_drop_min_m)
                 if work.brink is not None:
                     work.roi, work.detection = work.brink.roi, work.brink.as_dict()
             if work.roi is None and self.whole_image_on_miss:

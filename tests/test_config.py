@@ -33,3 +33,16 @@ def test_bad_fields_are_named(tmp_path, text, field):
     p.write_text(text)
     with pytest.raises(ConfigError, match=field.replace("[", r"\[").replace("(", r"\(")):
         load_config(p)
+
+
+def test_a_moved_field_says_where_it_went(tmp_path):
+    """One brink threshold: the proposal's old brink.drop_min_m names its replacement."""
+    from stairloc.inference.common.errors import ConfigError
+    from stairloc.inference.config import load_config
+
+    path = tmp_path / "p.yaml"
+    path.write_text("brink:\n  drop_min_m: 0.2\n")
+    with pytest.raises(ConfigError, match=r"brink\.drop_min_m: now geometry\.brink_drop_min_m"):
+        load_config(path)
+    path.write_text("geometry:\n  brink_drop_min_m: 0.2\n")
+    assert load_config(path).geometry.brink_drop_min_m == 0.2

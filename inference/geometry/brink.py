@@ -29,7 +29,6 @@ class BrinkProposalConfig:
     enabled: bool = True
     step_px: int = 4               # sample every step_px-th row and column
     floor_tolerance_m: float = 0.04
-    drop_min_m: float = 0.10       # what lies beyond must be this far below the floor
     max_distance_m: float = 6.0    # a brink further than this is not proposed
     min_columns: float = 0.08      # fraction of the sampled columns that must end in a drop
     line_tolerance_px: float = 12.0
@@ -153,10 +152,12 @@ def _floor_ends(on_floor: np.ndarray, valid: np.ndarray, near: np.ndarray, drop:
 
 def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
                       cfg: BrinkProposalConfig = BrinkProposalConfig(),
-                      min_range_m: float = 0.1, max_range_m: float = 10.0
-                      ) -> BrinkProposal | None:
+                      min_range_m: float = 0.1, max_range_m: float = 10.0,
+                      drop_min_m: float = 0.10) -> BrinkProposal | None:
     """The nearest floor edge with a drop beyond it along which enough image columns end their
-    floor (``cfg.min_columns``), or None.
+    floor (``cfg.min_columns``), or None. A drop: what lies beyond is at least ``drop_min_m``
+    below the floor (the geometry's ``brink_drop_min_m``, the one threshold of a brink), or
+    a downward ray sees nothing.
 
     ``depth``: (H, W) z-depth in metres aligned with the image; holes 0 or NaN. ``frame``:
     gravity (and the camera height, which fixes the floor; without it the commonest height
@@ -177,7 +178,7 @@ def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     if floor is None:
         return None
     on_floor = np.abs(height - floor) <= cfg.floor_tolerance_m
-    below = height < floor - cfg.drop_min_m
+    below = height < floor - drop_min_m
     unseen_down = ~valid & (down > 0.02)
     ray_len = np.linalg.norm(rays, axis=1).reshape(z.shape)
     near = np.where(valid, z * ray_len, np.inf) <= cfg.max_distance_m
