@@ -28,7 +28,12 @@ from stairloc.inference.bundle import (
 )
 from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
 from stairloc.inference.common.errors import InputError
-from stairloc.inference.config import default_config_path, load_config
+from stairloc.inference.config import (
+    config_mapping,
+    default_config_path,
+    load_config,
+    resolved_config_yaml,
+)
 from stairloc.inference.detector import YoloOnnxDetector, letterbox, postprocess
 from stairloc.inference.frames import image_files, read_rgb
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector, mlsd_decode, mlsd_preprocess
@@ -298,7 +303,7 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
         "detector": det.manifest,
         "lines": mlsd_meta or {"backend": "lsd (OpenCV LineSegmentDetector, no weights)"},
         "pipeline_config_file": "pipeline.yaml",
-        "pipeline_config": _yaml_dict(config_path),
+        "pipeline_config": config_mapping(pipeline_cfg),
         "self_check": ({"file": SELF_CHECK_FILE, "kinds": kinds_in(self_check)}
                        if self_check else None),
         "versions": {"stairloc": __version__, "onnx_opset": 18, "onnx": onnx.__version__,
@@ -309,7 +314,8 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
     extra = dict(extra_files or {})
     if det.card is not None:
         extra.setdefault("MODEL_CARD.md", det.card)
-    return _write_bundle(out, files, config_path, parity, manifest, extra)
+    return _write_bundle(out, files, resolved_config_yaml(pipeline_cfg, config_path.name), parity,
+                         manifest, extra)
 
 
 def _self_check(files: dict[str, bytes], det: _DetectorPart, images: list[np.ndarray],
@@ -350,20 +356,14 @@ def _self_check(files: dict[str, bytes], det: _DetectorPart, images: list[np.nda
     return arrays
 
 
-def _yaml_dict(path: Path) -> dict:
-    import yaml
-
-    return yaml.safe_load(path.read_text()) or {}
-
-
-def _write_bundle(out: Path, files: dict[str, bytes], config_path: Path, parity: dict,
+def _write_bundle(out: Path, files: dict[str, bytes], config_yaml: str, parity: dict,
                   manifest: dict, extra: dict[str, Path]) -> dict:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
         for name, blob in files.items():
             write_bytes_atomic(tmp / name, blob)
-        shutil.copyfile(config_path, tmp / "pipeline.yaml")
+        write_bytes_atomic(tmp / "pipeline.yaml", config_yaml.encode())
         write_json_atomic(tmp / "parity.json", parity)
         for name, src in extra.items():
             shutil.copyfile(src, tmp / name)

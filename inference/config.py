@@ -110,6 +110,29 @@ class PipelineConfig:
         return self
 
 
+def config_mapping(cfg: PipelineConfig) -> dict[str, Any]:
+    """Every field of a pipeline config as plain YAML-able values (nested dicts, lists): what
+    :func:`load_config` reads back to an equal config."""
+
+    def plain(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, tuple):
+            return [plain(x) for x in v]
+        return v
+
+    return plain(cfg)
+
+
+def resolved_config_yaml(cfg: PipelineConfig, source: str) -> str:
+    """The whole config as YAML, every field written out (a bundle then means the same
+    whatever version of the code reads it), with a header naming where it came from."""
+    import yaml
+
+    return (f"# stairloc pipeline config, every field resolved from {source}\n"
+            + yaml.safe_dump(config_mapping(cfg), sort_keys=False))
+
+
 #: Fields that moved: their old name -> the one to use.
 MOVED_FIELDS = {"brink.drop_min_m": "geometry.brink_drop_min_m"}
 

@@ -1,62 +1,98 @@
-# stairloc pipeline configuration (the default). Units: metres, pixels, degrees as named.
-# Every field is optional; missing fields take these values.
-
-depth:                      # depth read along each segment
-  window_px: 5              # pixels looked at on each side of a segment ...
-  min_offset_px: 2          # ... starting this far from it (flying pixels sit next to edges)
-  min_range_m: 0.1          # closer is a hole
-  max_range_m: 10.0         # farther is a hole
-  min_side_valid: 3         # valid pixels a side needs (of window_px)
-  jump_abs_m: 0.04          # a depth jump across the edge is at least this ...
-  jump_rel: 0.03            # ... or this fraction of the depth (or 4 sigma of the noise)
-  noise_z2: 0.0022          # depth noise sigma = noise_z2 * z^2 (D455 at 640x480: 0.08 px, 95 mm)
-  snap_px: 0                # >0: samples move up to this far across a segment onto a depth edge
-
+# stairloc pipeline config, every field resolved from pipeline.yaml
+depth:
+  window_px: 5
+  min_offset_px: 2
+  min_range_m: 0.1
+  max_range_m: 10.0
+  min_side_valid: 3
+  jump_abs_m: 0.04
+  jump_rel: 0.03
+  noise_z2: 0.0022
+  snap_px: 0
 lines:
-  backend: lsd              # 'lsd' (OpenCV, no weights) or the path of an M-LSD ONNX model
-  min_length_px: 15         # shorter segments are ignored (full-image pixels, after merging)
-  merge: true               # join collinear pieces of one edge ...
-  merge_angle_deg: 2.0      # ... whose angles differ by at most this,
-  merge_distance_px: 2.0    # ... whose ends lie this close to the other's line,
-  merge_gap_px: 25.0        # ... and that are at most this far apart along it
-  mlsd:                     # M-LSD decoding (the published defaults)
-    score_threshold: 0.10
-    length_threshold: 20.0  # output-map pixels (a 256 grid at 512 input)
+  backend: lsd
+  min_length_px: 15.0
+  merge: true
+  merge_angle_deg: 2.0
+  merge_distance_px: 2.0
+  merge_gap_px: 25.0
+  mlsd:
+    score_threshold: 0.1
+    length_threshold: 20.0
     top_k: 200
-
-parallel:                   # RANSAC of the parallel majority of segments (the nosings)
-  method: vanishing_point   # or 'angle' (the paper's slope RANSAC)
+  depth_edges:
+    mode: fallback
+    window_px: 7
+    min_support: 0.5
+    min_contrast: 0.4
+    contrast_offset_px: 3.0
+    max_side_px: 320
+    snap_px: 6
+    lsd_scale: 0.5
+parallel:
+  method: vanishing_point
   tolerance_deg: 3.0
   iterations: 500
   seed: 0
-  max_hypotheses: 2         # consensus sets tried, largest first
-
+  max_hypotheses: 2
 geometry:
   min_points_per_segment: 8
-  min_depth_fraction: 0.3   # of a segment's pixels that need a depth
-  line_outlier_m: 0.03      # 3D line fit: points farther are outliers ...
-  line_outlier_rel: 0.01    # ... or this fraction of the depth
-  max_tilt_deg: 12.0        # a nosing is horizontal within this
-  ground_angle_tolerance_deg: 6.0   # RANSAC of the lines on the ground
-  same_nosing_distance_m: 0.08      # lines closer along the run are one nosing ...
-  same_nosing_height_m: 0.06        # ... and, within this of its top line, part of it
+  min_depth_fraction: 0.3
+  line_outlier_m: 0.03
+  line_outlier_rel: 0.01
+  max_tilt_deg: 12.0
+  ground_angle_tolerance_deg: 6.0
+  same_nosing_distance_m: 0.08
+  same_nosing_height_m: 0.06
   min_nosings: 3
-  rise_range_m: [0.08, 0.25]
-  run_range_m: [0.18, 0.45]
-  step_tolerance_m: 0.05    # a nosing fits the step model within this ...
-  step_tolerance_rel: 0.015 # ... plus this fraction of the distance
-  direction_epsilon_m: 0.05 # the paper's epsilon: |height| below it is "level"
-  brink_drop_min_m: 0.10    # a brink needs the surface beyond it this much lower
-  brink_band_px: [4, 24]    # pixels beyond the brink looked at
-  brink_min_fraction: 0.25  # of those that need a depth (or, below, count as unseen)
-  brink_unseen_is_drop: true  # no depth within range beyond a brink bounds the drop from below
-  endpoint_sigma_px: 1.5    # 1-sigma pixel error of a segment end (for width errors)
-  max_extension_m: 1.0      # a nosing grows past its detected ends while depth shows it ...
-  extension_max_gap_px: 8   # ... bridging gaps up to this many pixels (a railing post)
-  complete_max_steps: 20    # nosings the step model predicts beyond the last one, sought in depth
-  complete_min_support: 0.5 # share of a predicted nosing's samples that must show an edge
-
+  rise_range_m:
+  - 0.08
+  - 0.25
+  run_range_m:
+  - 0.18
+  - 0.45
+  step_tolerance_m: 0.05
+  step_tolerance_rel: 0.015
+  direction_epsilon_m: 0.05
+  brink_drop_min_m: 0.1
+  brink_band_px:
+  - 4
+  - 24
+  brink_min_fraction: 0.25
+  brink_max_yaw_std_deg: 2.0
+  endpoint_sigma_px: 1.5
+  max_extension_m: 1.0
+  extension_max_gap_px: 8
+  brink_unseen_is_drop: true
+  complete_max_steps: 20
+  complete_min_support: 0.5
+  min_nosing_overlap: 0.3
 detector:
   conf_threshold: 0.25
   iou_threshold: 0.45
-  roi_margin: 0.05          # fraction of the box added on each side
+  roi_margin: 0.05
+brink:
+  enabled: true
+  step_px: 4
+  floor_tolerance_m: 0.04
+  max_distance_m: 6.0
+  min_columns: 0.08
+  line_tolerance_px: 12.0
+  margin_px: 20
+  max_hole: 2
+  confirm_angle_deg: 10.0
+gravity:
+  from_scene: true
+  patch_fraction: 0.025
+  min_fill: 0.6
+  max_residual: 0.02
+  prior_cone_deg: 85.0
+  inlier_deg: 8.0
+  min_horizontal_patches: 10
+  min_vertical_patches: 5
+  lone_plane_max_tilt_deg: 30.0
+  max_rival_ratio: 0.8
+  systematic_deg: 1.0
+  max_std_deg: 3.0
+  disagree_warn_deg: 20.0
+  check_given: true

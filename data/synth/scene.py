@@ -190,6 +190,10 @@ def _field_types() -> dict[str, Any]:
     return {f.name: f for f in dataclasses.fields(SynthConfig)}
 
 
+#: Keys a mapping field takes beyond its default's own (the intrinsics' distortion).
+_EXTRA_MAPPING_KEYS = {"intrinsics": ("dist",)}
+
+
 def config_from_dict(data: dict[str, Any], source: str = "config") -> SynthConfig:
     """Validate a parsed YAML mapping into a :class:`SynthConfig`; errors name the field."""
     if not isinstance(data, dict):
@@ -223,7 +227,12 @@ def _convert(key: str, default: Any, value: Any, source: str) -> Any:
     if isinstance(default, dict):
         if not isinstance(value, dict):
             raise ConfigError(f"{where}: expected a mapping")
-        return value
+        allowed = [*default, *_EXTRA_MAPPING_KEYS.get(key, ())]
+        unknown = [k for k in value if k not in allowed]
+        if unknown:
+            raise ConfigError(f"{where}.{unknown[0]}: unknown field (expected "
+                              f"{', '.join(allowed)})")
+        return {**default, **value}
     try:
         if isinstance(default, tuple):
             if isinstance(default[0], str):

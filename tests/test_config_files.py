@@ -1,0 +1,75 @@
+"""The shipped YAML files say what the code does: configs/pipeline.yaml, configs/train.yaml and
+the default bundle's pipeline.yaml equal the code's defaults, the bundle's names every field,
+and every scene YAML loads with no unknown key."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import yaml
+
+from stairloc.inference.config import PipelineConfig, config_mapping, load_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _leaves(mapping: dict, prefix: str = "") -> set[str]:
+    out = set()
+    for k, v in mapping.items():
+        out |= _leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}"}
+    return out
+
+
+def test_the_pipeline_yaml_is_the_code_default():
+    assert load_config(ROOT / "configs" / "pipeline.yaml") == PipelineConfig()
+
+
+def test_the_default_bundle_ships_every_field_resolved():
+    path = ROOT / "bundles" / "default" / "pipeline.yaml"
+    if not path.is_file():
+        pytest.skip("this checkout has no default bundle (make models)")
+    written = yaml.safe_load(path.read_text())
+    assert _leaves(written) == _leaves(config_mapping(PipelineConfig()))
+    assert load_config(path) == PipelineConfig()
+
+
+def test_a_resolved_config_reads_back_equal(tmp_path):
+    from stairloc.inference.config import resolved_config_yaml
+
+    cfg = dataclasses.replace(PipelineConfig(), geometry=dataclasses.replace(
+        PipelineConfig().geometry, rise_range_m=(0.1, 0.2), min_nosings=4))
+    path = tmp_path / "p.yaml"
+    path.write_text(resolved_config_yaml(cfg, "test"))
+    assert load_config(path) == cfg
+
+
+def test_the_train_yaml_is_the_code_default():
+    pytest.importorskip("torch")
+    from stairloc.training.train_config import DEFAULT_TRAIN_CONFIG, TrainConfig, load_train_config
+
+    assert load_train_config(DEFAULT_TRAIN_CONFIG) == TrainConfig()
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "configs" / "synth").glob("*.yaml")),
+                         ids=lambda p: p.name)
+def test_every_scene_yaml_loads_with_no_unknown_key(path):
+    from stairloc.data.synth.scene import load_synth_config
+
+    load_synth_config(path)      # an unknown key is a ConfigError naming it
+
+
+def test_a_scene_yaml_with_an_unknown_nested_key_is_refused(tmp_path):
+    from stairloc.data.synth.scene import load_synth_config
+    from stairloc.inference.common.errors import ConfigError
+
+    data = yaml.safe_load((ROOT / "configs" / "synth" / "indoor.yaml").read_text())
+    data["intrinsics"]["fxx"] = 380.0
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"intrinsics\.fxx: unknown field"):
+        load_synth_config(path)
+    data["intrinsics"] = {"fx": 300.0}              # the others keep their defaults
+    path.write_text(yaml.safe_dump(data))
+    assert load_synth_config(path).camera_intrinsics.fx == 300.0
