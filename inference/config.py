@@ -7,12 +7,20 @@ wrong type, or an out-of-range number is a :class:`ConfigError` naming ``section
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from stairloc.inference.common.dataclass_config import (
+    FRACTION,
+    NON_NEGATIVE,
+    POSITIVE,
+    build_config,
+    check_defaults,
+    choices,
+    limits,
+)
 from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.geometry.brink import BrinkProposalConfig
@@ -31,8 +39,10 @@ class LinesConfig:
     runs: keeping them for the joining changed 0-3 detections of 112 either way and cost
     10-58 % more time per frame)."""
 
+    _limits = POSITIVE   # numeric fields without limits of their own
+
     backend: str = "lsd"
-    min_length_px: float = 15.0
+    min_length_px: float = field(default=15.0, metadata=limits(NON_NEGATIVE))
     merge: bool = True
     merge_angle_deg: float = 2.0
     merge_distance_px: float = 2.0
@@ -49,10 +59,12 @@ class ParallelConfig:
     one does not give a consistent staircase (e.g. a railing's parallel lines outnumber nosings).
     """
 
-    method: str = "vanishing_point"
+    _limits = POSITIVE   # numeric fields without limits of their own
+
+    method: str = field(default="vanishing_point", metadata=choices("angle", "vanishing_point"))
     tolerance_deg: float = 3.0
     iterations: int = 500
-    seed: int = 0
+    seed: int = field(default=0, metadata=limits(NON_NEGATIVE))
     max_hypotheses: int = 2
 
 
@@ -60,13 +72,17 @@ class ParallelConfig:
 class DetectorConfig:
     """Detector stage: thresholds, and the margin (fraction of the box) added around it."""
 
-    conf_threshold: float = 0.25
-    iou_threshold: float = 0.45
-    roi_margin: float = 0.05
+    _limits = POSITIVE   # numeric fields without limits of their own
+
+    conf_threshold: float = field(default=0.25, metadata=limits(FRACTION))
+    iou_threshold: float = field(default=0.45, metadata=limits(FRACTION))
+    roi_margin: float = field(default=0.05, metadata=limits(NON_NEGATIVE))
 
 
 @dataclass(frozen=True)
 class PipelineConfig:
+
+    _limits = POSITIVE   # numeric fields without limits of their own
     depth: DepthSamplingConfig = field(default_factory=DepthSamplingConfig)
     lines: LinesConfig = field(default_factory=LinesConfig)
     parallel: ParallelConfig = field(default_factory=ParallelConfig)
@@ -76,39 +92,20 @@ class PipelineConfig:
     gravity: SceneGravityConfig = field(default_factory=SceneGravityConfig)
 
     def validate(self) -> PipelineConfig:
-        _check_positive(self, "")
-        if self.parallel.method not in ("angle", "vanishing_point"):
-            raise ConfigError(f"parallel.method: expected 'angle' or 'vanishing_point', "
-                              f"got {self.parallel.method!r}")
+        """Every field within its limits (declared on the fields), and the checks across
+        fields; returns self."""
+        check_defaults(self)
         if self.depth.min_range_m >= self.depth.max_range_m:
             raise ConfigError("depth.min_range_m must be below depth.max_range_m")
         for name in ("rise_range_m", "run_range_m"):
             lo, hi = getattr(self.geometry, name)
             if not 0 < lo < hi:
                 raise ConfigError(f"geometry.{name}: expected 0 < low < high, got [{lo}, {hi}]")
-        if not 0 <= self.detector.conf_threshold <= 1 or not 0 <= self.detector.iou_threshold <= 1:
-            raise ConfigError("detector.conf_threshold and detector.iou_threshold must be in "
-                              "[0, 1]")
-        g = self.gravity
-        for name, value, hi in (("prior_cone_deg", g.prior_cone_deg, 90.0),
-                                ("inlier_deg", g.inlier_deg, 45.0),
-                                ("lone_plane_max_tilt_deg", g.lone_plane_max_tilt_deg, 90.0),
-                                ("patch_fraction", g.patch_fraction, 0.5),
-                                ("min_fill", g.min_fill, 1.0),
-                                ("max_rival_ratio", g.max_rival_ratio, 1.0)):
-            if value > hi:
-                raise ConfigError(f"gravity.{name}: expected at most {hi}, got {value}")
-        if self.lines.depth_edges.mode not in ("never", "fallback", "always"):
-            raise ConfigError("lines.depth_edges.mode: expected 'never', 'fallback' or "
-                              f"'always', got {self.lines.depth_edges.mode!r}")
-        if not 0 < self.lines.depth_edges.min_support <= 1:
-            raise ConfigError(f"lines.depth_edges.min_support: expected a fraction in (0, 1], "
-                              f"got {self.lines.depth_edges.min_support}")
-        if not 0 < self.brink.min_columns <= 1:
-            raise ConfigError(f"brink.min_columns: expected a fraction in (0, 1], got "
-                              f"{self.brink.min_columns}")
         return self
 
+
+#: Fields that moved: their old name -> the one to use.
+MOVED_FIELDS = {"brink.drop_min_m": "geometry.brink_drop_min_m (one threshold for both)"}
 
 def config_mapping(cfg: PipelineConfig) -> dict[str, Any]:
     """Every field of a pipeline config as plain YAML-able values (nested dicts, lists): what
@@ -133,77 +130,6 @@ def resolved_config_yaml(cfg: PipelineConfig, source: str) -> str:
             + yaml.safe_dump(config_mapping(cfg), sort_keys=False))
 
 
-#: Fields that moved: their old name -> the one to use.
-MOVED_FIELDS = {"brink.drop_min_m": "geometry.brink_drop_min_m"}
-
-#: Fields that may be zero or negative (everything else numeric must be positive).
-_MAY_BE_ZERO = {"seed", "min_contrast", "min_nosing_overlap",
-                "roi_margin", "conf_threshold", "iou_threshold", "min_depth_fraction",
-                "brink_min_fraction", "score_threshold", "min_length_px", "length_threshold",
-                "min_range_m", "max_extension_m", "complete_max_steps", "snap_px",
-                "systematic_deg", "min_vertical_patches"}
-
-
-def _check_positive(obj: Any, prefix: str) -> None:
-    for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
-        name = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(v):
-            _check_positive(v, name + ".")
-        elif isinstance(v, (int, float)) and not isinstance(v, bool):
-            zero_ok = f.name in _MAY_BE_ZERO
-            if not math.isfinite(v) or (v < 0 if zero_ok else v <= 0):
-                kind = "non-negative" if zero_ok else "positive"
-                raise ConfigError(f"{name}: expected a {kind} number, got {v}")
-
-
-def _build(cls: type, data: Any, where: str) -> Any:
-    if data is None:
-        return cls()
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where or 'config'}: expected a mapping, got {type(data).__name__}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs = {}
-    for key, value in data.items():
-        name = f"{where}.{key}" if where else str(key)
-        if name in MOVED_FIELDS:
-            raise ConfigError(f"{name}: now {MOVED_FIELDS[name]} (one threshold for both)")
-        if key not in fields:
-            raise ConfigError(f"{name}: unknown field (expected one of {', '.join(fields)})")
-        default = getattr(cls(), key)
-        kwargs[key] = _convert(default, value, name)
-    return cls(**kwargs)
-
-
-def _convert(default: Any, value: Any, name: str) -> Any:
-    if dataclasses.is_dataclass(default):
-        return _build(type(default), value, name)
-    try:
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise TypeError
-            return value
-        if isinstance(default, int):
-            if isinstance(value, bool) or float(value) != int(value):
-                raise TypeError
-            return int(value)
-        if isinstance(default, float):
-            if isinstance(value, bool):
-                raise TypeError
-            return float(value)
-        if isinstance(default, tuple):
-            out = tuple(type(d)(v) for d, v in zip(default, value, strict=True))
-            return out
-        if isinstance(default, str):
-            if not isinstance(value, str):
-                raise TypeError
-            return value
-    except (TypeError, ValueError, OverflowError):
-        raise ConfigError(f"{name}: expected {type(default).__name__} like {default!r}, "
-                          f"got {value!r}") from None
-    return value
-
-
 def default_config_path() -> Path:
     return Path(str(resources.files("stairloc") / "configs" / "pipeline.yaml"))
 
@@ -213,6 +139,6 @@ def load_config(path: str | Path | None = None) -> PipelineConfig:
     path = Path(path) if path is not None else default_config_path()
     data = read_yaml_mapping(path, "a pipeline config", ConfigError)
     try:
-        return _build(PipelineConfig, data, "").validate()
+        return build_config(PipelineConfig, data, "", MOVED_FIELDS).validate()
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None

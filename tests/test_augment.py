@@ -136,11 +136,13 @@ def test_polygon_mask_of_a_square_has_its_area():
 
 
 @pytest.mark.parametrize("text, message", [
-    ("augment:\n  blur: {p: 1.5}\n", r"augment.blur.p: expected a probability"),
+    ("augment:\n  blur: {p: 1.5}\n", r"augment.blur.p: expected a fraction in \[0, 1\]"),
     ("optimizer: lion\n", r"optimizer: expected one of sgd, adamw"),
     ("augment:\n  shadow: {strength_min: 0.9, strength_max: 0.2}\n", "strength_min: larger"),
     ("augment:\n  sparkle: {p: 1}\n", r"augment.sparkle: unknown field"),
     ("lr0: fast\n", r"lr0: expected a number"),
+    ("lr0: 0\n", r"lr0: expected a positive number"),
+    ("momentum: -0.5\n", r"momentum: expected a non-negative number"),
     ("loss:\n  assign_unmatched: 1\n", r"loss.assign_unmatched: expected true or false"),
 ])
 def test_bad_training_config_names_the_field(tmp_path, text, message):

@@ -20,13 +20,22 @@ def test_partial_file_overrides_only_its_fields(tmp_path):
 
 @pytest.mark.parametrize("text,field", [
     ("geometry:\n  min_nosing: 3\n", "geometry.min_nosing: unknown field"),
-    ("geometry:\n  min_nosings: three\n", "geometry.min_nosings: expected int"),
+    ("geometry:\n  min_nosings: three\n", "geometry.min_nosings: expected an integer like 3"),
     ("geometry:\n  min_nosings: 0\n", "geometry.min_nosings: expected a positive number"),
     ("depth:\n  max_range_m: -2\n", "depth.max_range_m: expected a positive number"),
     ("geometry:\n  run_range_m: [0.4, 0.2]\n", "geometry.run_range_m: expected 0 < low < high"),
-    ("parallel:\n  method: hough\n", "parallel.method: expected 'angle' or 'vanishing_point'"),
+    ("parallel:\n  method: hough\n", "parallel.method: expected one of angle, vanishing_point"),
     ("lines: 3\n", "lines: expected a mapping"),
     ("depth:\n  max_range_m: .nan\n", "depth.max_range_m"),
+    # Limits declared on the fields.
+    ("gravity:\n  inlier_deg: 50\n", "gravity.inlier_deg: expected a finite number > 0 and <= 45"),
+    ("detector:\n  conf_threshold: 1.5\n",
+     "detector.conf_threshold: expected a fraction in [0, 1]"),
+    ("brink:\n  min_columns: 0\n", "brink.min_columns: expected a fraction in (0, 1]"),
+    ("lines:\n  depth_edges:\n    mode: sometimes\n",
+     "lines.depth_edges.mode: expected one of never, fallback, always"),
+    ("geometry:\n  rise_range_m: [0.1, -0.2]\n", "geometry.rise_range_m: expected a positive"),
+    ("geometry:\n  complete_max_steps: -1\n", "geometry.complete_max_steps: expected a non-neg"),
 ])
 def test_bad_fields_are_named(tmp_path, text, field):
     p = tmp_path / "c.yaml"

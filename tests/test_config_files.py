@@ -73,3 +73,16 @@ def test_a_scene_yaml_with_an_unknown_nested_key_is_refused(tmp_path):
     data["intrinsics"] = {"fx": 300.0}              # the others keep their defaults
     path.write_text(yaml.safe_dump(data))
     assert load_synth_config(path).camera_intrinsics.fx == 300.0
+
+
+def test_limits_hold_for_values_set_in_code_too():
+    """A config changed with dataclasses.replace is checked by the same declared limits."""
+    from stairloc.inference.common.errors import ConfigError
+
+    cfg = PipelineConfig()
+    bad = dataclasses.replace(cfg, lines=dataclasses.replace(
+        cfg.lines, depth_edges=dataclasses.replace(cfg.lines.depth_edges, min_support=1.5)))
+    with pytest.raises(ConfigError, match=r"lines\.depth_edges\.min_support: expected a "
+                                          r"fraction in \(0, 1\]"):
+        bad.validate()
+    assert cfg.validate() is cfg

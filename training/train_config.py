@@ -7,9 +7,15 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from stairloc.data.augment_config import AugmentConfig
+from stairloc.inference.common.dataclass_config import (
+    NON_NEGATIVE,
+    POSITIVE,
+    build_config,
+    choices,
+    limits,
+)
 from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.common.yamlfile import read_yaml_mapping
 
@@ -20,6 +26,8 @@ DEFAULT_TRAIN_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "train.
 class LossConfig:
     """YOLOv5 loss gains (at 640 px, 80 classes, 3 levels; scaled to the run), anchor-ratio
     threshold of the target assignment, label smoothing."""
+
+    _limits = NON_NEGATIVE
 
     box: float = 0.05
     obj: float = 1.0
@@ -34,12 +42,17 @@ class LossConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    optimizer: str = "sgd"
-    lr0: float = 0.01
+    """Optimiser, schedule, EMA, loss and augmentation of a training run; numbers are
+    non-negative unless a field says more."""
+
+    _limits = NON_NEGATIVE
+
+    optimizer: str = field(default="sgd", metadata=choices("sgd", "adamw"))
+    lr0: float = field(default=0.01, metadata=limits(POSITIVE))
     lrf: float = 0.01
     momentum: float = 0.937
     weight_decay: float = 0.0005
-    schedule: str = "cosine"
+    schedule: str = field(default="cosine", metadata=choices("cosine", "linear"))
     warmup_epochs: float = 3.0
     warmup_momentum: float = 0.8
     warmup_bias_lr: float = 0.1
@@ -56,51 +69,15 @@ class TrainConfig:
         return dataclasses.replace(self, augment=off)
 
 
-_CHOICES = {"optimizer": ("sgd", "adamw"), "schedule": ("cosine", "linear")}
-
-
-def _build(cls: type, data: Any, where: str):
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a mapping")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(fields))
-    if unknown:
-        raise ConfigError(f"{where}.{unknown[0]}: unknown field (expected one of "
-                          f"{', '.join(fields)})")
-    kwargs = {}
-    for name, value in data.items():
-        default = fields[name].default_factory() if fields[name].default_factory is not \
-            dataclasses.MISSING else fields[name].default
-        key = f"{where}.{name}"
-        if dataclasses.is_dataclass(default):
-            kwargs[name] = _build(type(default), value, key)
-            continue
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise ConfigError(f"{key}: expected true or false, got {value!r}")
-            kwargs[name] = value
-            continue
-        if isinstance(default, str):
-            if value not in _CHOICES.get(name, (value,)):
-                raise ConfigError(f"{key}: expected one of {', '.join(_CHOICES[name])}, "
-                                  f"got {value!r}")
-            kwargs[name] = value
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{key}: expected a number, got {value!r}")
-        if value < 0 or (name == "p" and value > 1):
-            wanted = "a probability in [0, 1]" if name == "p" else "a non-negative number"
-            raise ConfigError(f"{key}: expected {wanted}, got {value}")
-        if isinstance(default, int) and not float(value).is_integer():
-            raise ConfigError(f"{key}: expected an integer, got {value}")
-        kwargs[name] = int(value) if isinstance(default, int) else float(value)
-    obj = cls(**kwargs)
-    for lo, hi in (("gamma_min", "gamma_max"), ("strength_min", "strength_max"),
-                   ("vertices_min", "vertices_max"), ("motion_min", "motion_max"),
-                   ("defocus_min", "defocus_max")):
-        if hasattr(obj, lo) and getattr(obj, lo) > getattr(obj, hi):
-            raise ConfigError(f"{where}.{lo}: larger than {hi}")
-    return obj
+def _check_ranges(cfg: TrainConfig, where: str) -> None:
+    """Each augmentation's lower bound at most its upper one."""
+    for f in dataclasses.fields(cfg.augment):
+        aug = getattr(cfg.augment, f.name)
+        for lo, hi in (("gamma_min", "gamma_max"), ("strength_min", "strength_max"),
+                       ("vertices_min", "vertices_max"), ("motion_min", "motion_max"),
+                       ("defocus_min", "defocus_max")):
+            if hasattr(aug, lo) and getattr(aug, lo) > getattr(aug, hi):
+                raise ConfigError(f"{where}.augment.{f.name}.{lo}: larger than {hi}")
 
 
 def load_train_config(path: str | Path | None = None) -> TrainConfig:
@@ -108,7 +85,6 @@ def load_train_config(path: str | Path | None = None) -> TrainConfig:
     their defaults; ConfigError naming the field for a bad value."""
     path = Path(path) if path else DEFAULT_TRAIN_CONFIG
     data = read_yaml_mapping(path, "a training config", ConfigError)
-    cfg = _build(TrainConfig, data, path.name)
-    if cfg.lr0 <= 0:
-        raise ConfigError(f"{path.name}.lr0: expected a positive learning rate")
+    cfg = build_config(TrainConfig, data, path.name)
+    _check_ranges(cfg, path.name)
     return cfg

@@ -13,10 +13,11 @@ Pixels (u, v); points in the camera frame (OpenCV optical), metres; heights alon
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from stairloc.inference.common.dataclass_config import OPEN_FRACTION, POSITIVE, limits
 from stairloc.inference.geometry.camera import Intrinsics, normalized_rays, project
 from stairloc.inference.geometry.depth import valid_depth_mask
 from stairloc.inference.geometry.gravity import GroundFrame
@@ -26,11 +27,14 @@ from stairloc.inference.geometry.gravity import GroundFrame
 class BrinkProposalConfig:
     """Depth brink proposals, used where the detector finds nothing (pipeline ``brink``)."""
 
+    _limits = POSITIVE   # numeric fields without limits of their own
+
     enabled: bool = True
     step_px: int = 4               # sample every step_px-th row and column
     floor_tolerance_m: float = 0.04
     max_distance_m: float = 6.0    # a brink further than this is not proposed
-    min_columns: float = 0.08      # fraction of the sampled columns that must end in a drop
+    #: fraction of the sampled columns that must end in a drop
+    min_columns: float = field(default=0.08, metadata=limits(OPEN_FRACTION))
     line_tolerance_px: float = 12.0
     margin_px: int = 20            # added above and below the brink line, and at its ends
     max_hole: int = 2              # samples without depth a floor run may cross

@@ -17,18 +17,22 @@ Pixels: (u, v) = (column, row). Depths: metres along camera z; 0, NaN, inf, or v
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from stairloc.inference.common.dataclass_config import NON_NEGATIVE, POSITIVE, limits
 
 
 @dataclass(frozen=True)
 class DepthSamplingConfig:
     """How depth is read along a segment. Distances in pixels, depths in metres."""
 
+    _limits = POSITIVE   # numeric fields without limits of their own
+
     window_px: int = 5
     min_offset_px: int = 2
-    min_range_m: float = 0.1
+    min_range_m: float = field(default=0.1, metadata=limits(NON_NEGATIVE))
     max_range_m: float = 10.0
     min_side_valid: int = 3
     #: A depth jump is at least this many metres, or this fraction of the depth, or 4 sigma.
@@ -40,7 +44,7 @@ class DepthSamplingConfig:
     #: Samples move up to this many pixels across the segment onto the depth edge (0: off).
     #: Off by default: it helps brinks seen far and level (a pixel of line offset is centimetres
     #: of depth there) but moved samples off nosings of yawed flights in the benchmark.
-    snap_px: int = 0
+    snap_px: int = field(default=0, metadata=limits(NON_NEGATIVE))
 
     def sigma(self, z: np.ndarray | float) -> np.ndarray | float:
         """1-sigma depth noise (metres) at depth z (metres)."""

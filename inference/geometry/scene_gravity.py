@@ -32,11 +32,18 @@ trust it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
+from stairloc.inference.common.dataclass_config import (
+    NON_NEGATIVE,
+    OPEN_FRACTION,
+    POSITIVE,
+    limits,
+    up_to,
+)
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.depth import valid_depth_mask
 
@@ -56,29 +63,31 @@ _VERTICAL_WEIGHT = 0.5
 class SceneGravityConfig:
     """Settings of the scene gravity estimate (section ``gravity`` of the pipeline config)."""
 
+    _limits = POSITIVE   # numeric fields without limits of their own
+
     #: Estimate gravity from the scene when none is given (else camera +y is assumed).
     from_scene: bool = True
     #: Side of a patch as a fraction of the image width (16 px at 640).
-    patch_fraction: float = 0.025
+    patch_fraction: float = field(default=0.025, metadata=limits(up_to(0.5)))
     #: Share of a patch's pixels that need a depth.
-    min_fill: float = 0.6
+    min_fill: float = field(default=0.6, metadata=limits(OPEN_FRACTION))
     #: A patch is flat when the RMS residual of its plane fit is within this fraction of its
     #: depth (inverse depth, relative).
     max_residual: float = 0.02
     #: "Up" lies within this angle of camera -y (degrees; 90 would admit any tilt).
-    prior_cone_deg: float = 85.0
+    prior_cone_deg: float = field(default=85.0, metadata=limits(up_to(90)))
     #: A patch is horizontal (vertical) within this angle (degrees).
-    inlier_deg: float = 8.0
+    inlier_deg: float = field(default=8.0, metadata=limits(up_to(45)))
     #: Fewer horizontal patches than this: no trusted estimate.
     min_horizontal_patches: int = 10
     #: With fewer vertical patches than this (one plane alone), the estimate is trusted only
     #: within ``lone_plane_max_tilt_deg`` of camera +y.
-    min_vertical_patches: int = 5
-    lone_plane_max_tilt_deg: float = 30.0
+    min_vertical_patches: int = field(default=5, metadata=limits(NON_NEGATIVE))
+    lone_plane_max_tilt_deg: float = field(default=30.0, metadata=limits(up_to(90)))
     #: A runner-up hypothesis scoring above this share of the best: no trusted estimate.
-    max_rival_ratio: float = 0.8
+    max_rival_ratio: float = field(default=0.8, metadata=limits(OPEN_FRACTION))
     #: Angle error (degrees, 1 sigma) added to the statistical one: planes bent by the sensor.
-    systematic_deg: float = 1.0
+    systematic_deg: float = field(default=1.0, metadata=limits(NON_NEGATIVE))
     #: An estimate with a larger std (degrees) is not trusted (camera +y is assumed instead).
     max_std_deg: float = 3.0
     #: A given gravity (flag, IMU, extrinsics) farther than this from a trusted scene estimate

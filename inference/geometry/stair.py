@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from stairloc.inference.common.dataclass_config import NON_NEGATIVE, POSITIVE, limits
 from stairloc.inference.geometry.camera import Intrinsics, project, unproject
 from stairloc.inference.geometry.depth import (
     DepthSamplingConfig,
@@ -46,8 +47,10 @@ from stairloc.inference.geometry.steps import StepModel, fit_step_model
 class StairGeometryConfig:
     """Thresholds of the stair geometry. Metres, pixels and degrees as named."""
 
+    _limits = POSITIVE   # numeric fields without limits of their own
+
     min_points_per_segment: int = 8
-    min_depth_fraction: float = 0.3
+    min_depth_fraction: float = field(default=0.3, metadata=limits(NON_NEGATIVE))
     line_outlier_m: float = 0.03
     line_outlier_rel: float = 0.01
     max_tilt_deg: float = 12.0
@@ -62,25 +65,25 @@ class StairGeometryConfig:
     direction_epsilon_m: float = 0.05
     brink_drop_min_m: float = 0.10
     brink_band_px: tuple[int, int] = (4, 24)
-    brink_min_fraction: float = 0.25
+    brink_min_fraction: float = field(default=0.25, metadata=limits(NON_NEGATIVE))
     #: A brink alone (no step model) is reported only with a yaw this certain (1 sigma, deg):
     #: one short edge far away is as likely the side of an opening or the end of the depth.
     brink_max_yaw_std_deg: float = 2.0
     #: Pixel uncertainty of a segment end, for the errors of widths and midpoints.
     endpoint_sigma_px: float = 1.5
     #: How far (metres) a nosing may be grown past its detected ends where depth still shows it.
-    max_extension_m: float = 1.0
+    max_extension_m: float = field(default=1.0, metadata=limits(NON_NEGATIVE))
     #: Unsupported pixels in a row that end the growth of a nosing.
     extension_max_gap_px: int = 8
     #: Beyond a brink, no depth within range counts as "lower than the ray at maximum range".
     brink_unseen_is_drop: bool = True
     #: Nosings the step model predicts past the last detected one that are looked for in depth.
-    complete_max_steps: int = 20
+    complete_max_steps: int = field(default=20, metadata=limits(NON_NEGATIVE))
     #: Share of a predicted nosing's samples that must show an edge for it to be added.
     complete_min_support: float = 0.5
     #: Consecutive nosings of a flight share at least this much of the shorter one's extent
     #: along the nosings (0: not checked).
-    min_nosing_overlap: float = 0.3
+    min_nosing_overlap: float = field(default=0.3, metadata=limits(NON_NEGATIVE))
 
 
 @dataclass

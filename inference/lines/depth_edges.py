@@ -23,11 +23,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
+from stairloc.inference.common.dataclass_config import (
+    NON_NEGATIVE,
+    OPEN_FRACTION,
+    POSITIVE,
+    choices,
+    limits,
+)
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.depth import segments_samples, valid_depth_mask
 from stairloc.inference.lines.base import Segments
@@ -40,18 +47,20 @@ _FILL_SCALES = (5, 15, 45)
 class DepthEdgesConfig:
     """Segments from depth (section ``lines.depth_edges`` of the pipeline config)."""
 
+    _limits = POSITIVE   # numeric fields without limits of their own
+
     #: When the depth image's segments join the line model's: ``fallback`` (only where the
     #: line model's alone give no staircase: most of the recall for a fraction of the time),
     #: ``always`` or ``never``.
-    mode: str = "fallback"
+    mode: str = field(default="fallback", metadata=choices("never", "fallback", "always"))
     #: Side (pixels) of the square over which each pixel's plane is fitted: larger is less
     #: noisy but rounds the boundaries of small steps seen far away.
     window_px: int = 7
     #: Share of a window's pixels that need a depth.
-    min_support: float = 0.5
+    min_support: float = field(default=0.5, metadata=limits(OPEN_FRACTION))
     #: A segment is kept where the levelness a few pixels to either side of it differs by at
     #: least this (mean along it; 0..1) ...
-    min_contrast: float = 0.4
+    min_contrast: float = field(default=0.4, metadata=limits(NON_NEGATIVE))
     #: ... that many pixels out.
     contrast_offset_px: float = 3.0
     #: A region larger than this (pixels, its longer side) is sampled every n-th pixel.
@@ -59,7 +68,7 @@ class DepthEdgesConfig:
     #: Each half of a segment moves by up to this many pixels (times the stride) across itself
     #: onto the break in the depth profile (0: not moved): the levelness image's edge lies up
     #: to half a window off a crease, towards the surface facing the camera.
-    snap_px: int = 6
+    snap_px: int = field(default=6, metadata=limits(NON_NEGATIVE))
     #: LSD's own image scale: the levelness image's edges are sharp and long, and half the
     #: resolution finds them at a third of the time of OpenCV's default 0.8.
     lsd_scale: float = 0.5

@@ -10,12 +10,13 @@ than a threshold (in output-map pixels), then scaled to the input image's pixels
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from stairloc.inference.common.dataclass_config import NON_NEGATIVE, POSITIVE, limits
 from stairloc.inference.common.errors import ModelFormatError
 from stairloc.inference.lines.base import Segments
 from stairloc.inference.onnx_session import metadata, open_session, static_dim
@@ -26,8 +27,11 @@ from stairloc.inference.tensor import nchw_from_uint8
 class MLSDDecodeConfig:
     """Decoding thresholds; the published defaults."""
 
-    score_threshold: float = 0.10
-    length_threshold: float = 20.0   # output-map pixels (256 grid at 512 input)
+    _limits = POSITIVE   # numeric fields without limits of their own
+
+    score_threshold: float = field(default=0.10, metadata=limits(NON_NEGATIVE))
+    #: output-map pixels (256 grid at 512 input)
+    length_threshold: float = field(default=20.0, metadata=limits(NON_NEGATIVE))
     top_k: int = 200
 
 
