@@ -65,38 +65,23 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from stairloc.inference.common.atomic import (
-        check_output_path,
-        write_bytes_atomic,
-        write_json_atomic,
-    )
-    from stairloc.inference.common.errors import InputError
+    from stairloc.inference.common.atomic import write_json_atomic
     from stairloc.inference.frames import (
         check_frame,
         parse_roi,
         read_depth_and_intrinsics,
         read_rgb,
     )
-    from stairloc.inference.visualize import draw_overlay, encode_png
 
-    # Every output before any work.
-    for flag, out in (("--json", args.json), ("--vis", args.vis), ("--top-view", args.top_view),
-                      ("--vis-3d", args.vis_3d)):
-        if out:
-            check_output_path(out, flag)
-    if args.vis_3d and Path(args.vis_3d).suffix.lower() not in (".ply", ".pcd"):
-        raise InputError(f"--vis-3d {args.vis_3d}: expected a .ply or .pcd file name")
+    _check_outputs(args)                # every output before any work
     rgb = read_rgb(args.rgb)
     depth, intr = read_depth_and_intrinsics(args.depth, args.intrinsics, args.depth_scale)
     check_frame(rgb, depth, intr, (f"--rgb {args.rgb}", f"--depth {args.depth}",
                                    f"--intrinsics {args.intrinsics}" if args.intrinsics
                                    else f"the intrinsics fitted to --depth {args.depth}"))
     roi = parse_roi(args.roi, rgb.shape[1], rgb.shape[0]) if args.roi is not None else None
-    frame = frame_from_args(args)
     pipeline = pipeline_from_args(args)
-    result = pipeline.localize(rgb, depth, intr, frame=frame, roi=roi)
+    result = pipeline.localize(rgb, depth, intr, frame=frame_from_args(args), roi=roi)
     record = result.to_json()
     record["models"] = pipeline.models_record()
     record["inputs"] = {"rgb": str(args.rgb), "depth": str(args.depth),
@@ -106,6 +91,38 @@ def cmd_localize(args: argparse.Namespace) -> int:
                                                  ("fx", "fy", "cx", "cy", "width", "height")}
     if args.json:
         write_json_atomic(args.json, record)
+    _write_views(args, rgb, depth, intr, result)
+    if not args.json:
+        print(json.dumps(record, indent=2))
+    elif result.detected:
+        e = result.estimate
+        print(f"stair {e.direction}: first step {[round(v, 3) for v in e.first_step_m]} m, "
+              f"yaw {e.yaw_deg:.1f} deg, {e.n_steps} step(s) [{result.line_backend}]")
+    else:
+        print(f"no stair: {result.reason} [{result.line_backend}]")
+    return 0
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """A one-line error now for any output that cannot be written, so none is written half."""
+    from pathlib import Path
+
+    from stairloc.inference.common.atomic import check_output_path
+    from stairloc.inference.common.errors import InputError
+
+    for flag, out in (("--json", args.json), ("--vis", args.vis), ("--top-view", args.top_view),
+                      ("--vis-3d", args.vis_3d)):
+        if out:
+            check_output_path(out, flag)
+    if args.vis_3d and Path(args.vis_3d).suffix.lower() not in (".ply", ".pcd"):
+        raise InputError(f"--vis-3d {args.vis_3d}: expected a .ply or .pcd file name")
+
+
+def _write_views(args: argparse.Namespace, rgb, depth, intr, result) -> None:
+    """The overlay (--vis), the 3D view (--vis-3d) and the top view (--top-view) asked for."""
+    from stairloc.inference.common.atomic import write_bytes_atomic
+    from stairloc.inference.visualize import draw_overlay, encode_png
+
     if args.vis:
         write_bytes_atomic(args.vis, encode_png(draw_overlay(rgb, result, intr)))
     if args.vis_3d:
@@ -118,15 +135,6 @@ def cmd_localize(args: argparse.Namespace) -> int:
         from stairloc.inference.top_view import frame_top_view
 
         write_bytes_atomic(args.top_view, encode_png(frame_top_view(result, depth, intr)))
-    if not args.json:
-        print(json.dumps(record, indent=2))
-    elif result.detected:
-        e = result.estimate
-        print(f"stair {e.direction}: first step {[round(v, 3) for v in e.first_step_m]} m, "
-              f"yaw {e.yaw_deg:.1f} deg, {e.n_steps} step(s) [{result.line_backend}]")
-    else:
-        print(f"no stair: {result.reason} [{result.line_backend}]")
-    return 0
 
 
 def cmd_lines(args: argparse.Namespace) -> int:

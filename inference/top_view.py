@@ -104,33 +104,38 @@ def draw_top_view(stairs: list[TopViewStair], points_xz: np.ndarray | None = Non
         img[v[inside], u[inside]] = (170, 170, 170)
     cv2.circle(img, origin, 6, (0, 0, 0), -1)                         # the camera
     # Estimates first, thick; truths over them, thin: neither hides the other.
-    for s in sorted(stairs, key=lambda s: s.truth):
-        yaw = math.radians(s.yaw_deg)
-        along = np.array([math.cos(yaw), math.sin(yaw)]) * s.width_m / 2
-        run_dir = np.array([-math.sin(yaw), math.cos(yaw)])
-        if run_dir[1] < 0:          # the run goes away from the camera
-            run_dir = -run_dir
-        first = np.asarray(s.first_step_xz, dtype=np.float64)
-        steps = s.n_steps if s.run_m else 1
-        # A truth: a thin dark line and a ring in its colour, visible on its estimate.
-        line_colour = _TRUTH_LINE if s.truth else s.colour
-        for k in range(steps):
-            mid = first + k * (s.run_m or 0.0) * run_dir
-            thick = (1 if s.truth else 3) if k == 0 else 1
-            cv2.line(img, px(*(mid - along)), px(*(mid + along)), line_colour, thick,
-                     cv2.LINE_AA)
-        if s.truth:
-            cv2.circle(img, px(*first), 8, s.colour, 2, cv2.LINE_AA)
-        else:
-            cv2.circle(img, px(*first), 5, s.colour, -1, cv2.LINE_AA)
-        if steps > 1:
-            cv2.arrowedLine(img, px(*first), px(*(first + (steps - 1) * s.run_m * run_dir)),
-                            s.colour, 1, cv2.LINE_AA, tipLength=0.08)
+    for stair in sorted(stairs, key=lambda st: st.truth):
+        _draw_stair(img, stair, px)
     if title:
         draw_text(img, title, (50, 16), 0.45, (40, 40, 40), (255, 255, 255))
     if legend:
         add_legend_panel(img, size, stairs, points_xz is not None and len(points_xz) > 0)
     return img
+
+
+def _draw_stair(img: np.ndarray, s: TopViewStair, px) -> None:
+    """One staircase: its first nosing (thick for an estimate), the further ones thin, the
+    run as an arrow; ``px`` maps ground (x, z) to plot pixels."""
+    yaw = math.radians(s.yaw_deg)
+    along = np.array([math.cos(yaw), math.sin(yaw)]) * s.width_m / 2
+    run_dir = np.array([-math.sin(yaw), math.cos(yaw)])
+    if run_dir[1] < 0:          # the run goes away from the camera
+        run_dir = -run_dir
+    first = np.asarray(s.first_step_xz, dtype=np.float64)
+    steps = s.n_steps if s.run_m else 1
+    # A truth: a thin dark line and a ring in its colour, visible on its estimate.
+    line_colour = _TRUTH_LINE if s.truth else s.colour
+    for k in range(steps):
+        mid = first + k * (s.run_m or 0.0) * run_dir
+        thick = (1 if s.truth else 3) if k == 0 else 1
+        cv2.line(img, px(*(mid - along)), px(*(mid + along)), line_colour, thick, cv2.LINE_AA)
+    if s.truth:
+        cv2.circle(img, px(*first), 8, s.colour, 2, cv2.LINE_AA)
+    else:
+        cv2.circle(img, px(*first), 5, s.colour, -1, cv2.LINE_AA)
+    if steps > 1:
+        cv2.arrowedLine(img, px(*first), px(*(first + (steps - 1) * s.run_m * run_dir)),
+                        s.colour, 1, cv2.LINE_AA, tipLength=0.08)
 
 
 def add_legend_panel(img: np.ndarray, x0: int, stairs: list[TopViewStair], points: bool

@@ -150,54 +150,57 @@ def merge_collinear(segments: np.ndarray, angle_tolerance_deg: float = 2.0,
 
     Returns (merged (M, 4), label (N,)): input segment k is part of merged segment label[k].
     """
-    arr0 = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
-    segs = arr0.copy()
-    label = np.arange(len(arr0))
-    tol = np.deg2rad(angle_tolerance_deg)
+    segs = np.asarray(segments, dtype=np.float64).reshape(-1, 4).copy()
+    label = np.arange(len(segs))
     while len(segs) > 1:
-        n = len(segs)
-        ang, length = segment_angles(segs), segment_lengths(segs)
-        order = np.argsort(-length, kind="stable").tolist()
-        # A short piece's angle is uncertain: allow what ``distance_px`` at its ends implies.
-        tol_j = np.maximum(tol, np.arctan2(2.0 * distance_px, np.maximum(length, 1e-9)))
-        # Every pair at once: whether piece j may join piece i (angle, and both of j's ends
-        # near i's line; neither depends on the span that grows as pieces join), and where j's
-        # ends lie along i's line.
-        p0 = segs[:, :2]
-        d = (segs[:, 2:] - p0) / np.maximum(length, 1e-9)[:, None]
-        normal = np.column_stack((-d[:, 1], d[:, 0]))
-        rel = segs.reshape(1, n, 2, 2) - p0[:, None, None, :]                # (i, j, end, 2)
-        off = np.abs(np.einsum("ijek,ik->ije", rel, normal)).max(axis=2)
-        along = np.einsum("ijek,ik->ije", rel, d)
-        joinable = (axial_difference(ang[None, :], ang[:, None]) <= tol_j[None, :]) & (
-            off <= distance_px)
-        t_min, t_max = along.min(axis=2).tolist(), along.max(axis=2).tolist()
-        rows, cols = np.nonzero(joinable)
-        candidates = [[] for _ in range(n)]
-        for i, j in zip(rows.tolist(), cols.tolist(), strict=True):
-            candidates[i].append(j)
-        group = [-1] * n
-        out = []
-        for i in order:
-            if group[i] >= 0:
-                continue
-            group[i] = len(out)
-            t_lo, t_hi = 0.0, float(length[i])
-            # The near pieces in index order, the span growing as they join.
-            for j in candidates[i]:
-                if group[j] >= 0:
-                    continue
-                lo, hi = t_min[i][j], t_max[i][j]
-                if lo > t_hi + gap_px or hi < t_lo - gap_px:
-                    continue
-                t_lo, t_hi = min(t_lo, lo), max(t_hi, hi)
-                group[j] = group[i]
-            out.append((i, t_lo, t_hi))
-        label = np.asarray(group)[label]
-        done = len(out) == n
-        idx, lo_hi = np.array([o[0] for o in out]), np.array([o[1:] for o in out])
-        segs = np.concatenate([p0[idx] + lo_hi[:, :1] * d[idx], p0[idx] + lo_hi[:, 1:] * d[idx]],
-                              axis=1)
+        merged, group = _merge_pass(segs, np.deg2rad(angle_tolerance_deg), distance_px, gap_px)
+        label = group[label]
+        done = len(merged) == len(segs)
+        segs = merged
         if done:
             break
     return segs.reshape(-1, 4), label
+
+
+def _merge_pass(segs: np.ndarray, tol: float, distance_px: float, gap_px: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """One round of joining, longest pieces first: (merged (M, 4), group (N,) of each piece)."""
+    n = len(segs)
+    ang, length = segment_angles(segs), segment_lengths(segs)
+    # A short piece's angle is uncertain: allow what ``distance_px`` at its ends implies.
+    tol_j = np.maximum(tol, np.arctan2(2.0 * distance_px, np.maximum(length, 1e-9)))
+    # Every pair at once: whether piece j may join piece i (angle, and both of j's ends near
+    # i's line; neither depends on the span that grows as pieces join), and where j's ends lie
+    # along i's line.
+    p0 = segs[:, :2]
+    d = (segs[:, 2:] - p0) / np.maximum(length, 1e-9)[:, None]
+    normal = np.column_stack((-d[:, 1], d[:, 0]))
+    rel = segs.reshape(1, n, 2, 2) - p0[:, None, None, :]                # (i, j, end, 2)
+    off = np.abs(np.einsum("ijek,ik->ije", rel, normal)).max(axis=2)
+    along = np.einsum("ijek,ik->ije", rel, d)
+    joinable = (axial_difference(ang[None, :], ang[:, None]) <= tol_j[None, :]) & (
+        off <= distance_px)
+    t_min, t_max = along.min(axis=2).tolist(), along.max(axis=2).tolist()
+    candidates: list[list[int]] = [[] for _ in range(n)]
+    for i, j in zip(*(a.tolist() for a in np.nonzero(joinable)), strict=True):
+        candidates[i].append(j)
+    group = [-1] * n
+    out = []
+    for i in np.argsort(-length, kind="stable").tolist():
+        if group[i] >= 0:
+            continue
+        group[i] = len(out)
+        t_lo, t_hi = 0.0, float(length[i])
+        for j in candidates[i]:          # the near pieces in index order, the span growing
+            if group[j] >= 0:
+                continue
+            lo, hi = t_min[i][j], t_max[i][j]
+            if lo > t_hi + gap_px or hi < t_lo - gap_px:
+                continue
+            t_lo, t_hi = min(t_lo, lo), max(t_hi, hi)
+            group[j] = group[i]
+        out.append((i, t_lo, t_hi))
+    idx, lo_hi = np.array([o[0] for o in out]), np.array([o[1:] for o in out])
+    merged = np.concatenate([p0[idx] + lo_hi[:, :1] * d[idx], p0[idx] + lo_hi[:, 1:] * d[idx]],
+                            axis=1)
+    return merged, np.asarray(group)
