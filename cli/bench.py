@@ -20,6 +20,12 @@ from stairloc.inference.common.errors import InputError
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")
     bench = p.add_subparsers(dest="bench", required=True, metavar="WHAT")
+    for add in (_register_localization, _register_latency, _register_real, _register_fuzz,
+                _register_soak, _register_depth, _register_synth):
+        add(bench)
+
+
+def _register_localization(bench: argparse._SubParsersAction) -> None:
     q = bench.add_parser("localization", help="the paper's Table I on synthetic frames")
     q.add_argument("--frames", type=int, default=10, help="frames per configuration (10)")
     q.add_argument("--quick", action="store_true",
@@ -43,6 +49,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write the record here (and OUT.md, OUT.png beside it)")
     q.set_defaults(func=cmd_bench_localization)
 
+
+def _register_latency(bench: argparse._SubParsersAction) -> None:
     q = bench.add_parser("latency", help="per-stage and end-to-end time on 640x480 frames")
     q.add_argument("--bundle", default=None, metavar="DIR",
                    help="default: the default bundle, unless --detector or --lines is given")
@@ -68,6 +76,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_latency)
 
+
+def _register_real(bench: argparse._SubParsersAction) -> None:
     q = bench.add_parser("real", help="real RGB-D frames of a folder, scored against their "
                                       "truth and gravity files where present")
     q.add_argument("--data", required=True, metavar="DIR",
@@ -89,6 +99,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="write the record here (and OUT.md beside it)")
     q.set_defaults(func=cmd_bench_real)
 
+
+def _register_fuzz(bench: argparse._SubParsersAction) -> None:
     q = bench.add_parser("fuzz", help="generated valid and invalid inputs through localize, "
                                       "judged by an oracle")
     q.add_argument("--cases", type=int, default=10000)
@@ -98,6 +110,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_fuzz)
 
+
+def _register_soak(bench: argparse._SubParsersAction) -> None:
     q = bench.add_parser("soak", help="memory and latency over many frames (a long run)")
     q.add_argument("--frames", type=int, default=10000)
     q.add_argument("--distinct", type=int, default=8,
@@ -113,6 +127,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_soak)
 
+
+def _register_depth(bench: argparse._SubParsersAction) -> None:
     q = bench.add_parser("depth", help="hole share, tread roughness and edge width of real "
                                        "and rendered depth, measured alike")
     q.add_argument("--data", action="append", default=[], metavar="DIR",
@@ -126,6 +142,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_depth)
 
+
+def _register_synth(bench: argparse._SubParsersAction) -> None:
     q = bench.add_parser("synth", help="renderer speed (frames/s at the configs' size)")
     q.add_argument("--configs", default="indoor,outdoor", metavar="NAME,...")
     q.add_argument("--frames", type=int, default=20)
