@@ -14,7 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +44,9 @@ from stairloc.inference.lines.base import (
 from stairloc.inference.lines.depth_edges import DepthEdgeDetector
 from stairloc.inference.lines.lsd import LSDLineDetector
 from stairloc.inference.lines.mlsd import MLSDOnnxLineDetector
+
+if TYPE_CHECKING:
+    from stairloc.inference.bundle import Bundle
 
 log = logging.getLogger(__name__)
 
@@ -243,12 +246,13 @@ class Pipeline:
     whole_image_on_miss: bool = False
 
     def __init__(self, config: PipelineConfig | None = None, lines: LineDetector | None = None,
-                 detector: YoloOnnxDetector | None = None) -> None:
+                 detector: YoloOnnxDetector | None = None, bundle: Bundle | None = None
+                 ) -> None:
         self.config = config or PipelineConfig()
         self.lines = lines or LSDLineDetector(self.config.lines.min_length_px)
         self.detector = detector
         self.depth_edges = DepthEdgeDetector()
-        self.bundle = None  # set by from_bundle
+        self.bundle = bundle  # the verified bundle the models came from, if any
 
     @classmethod
     def from_files(cls, config: str | Path | None = None, lines: str | None = None,
@@ -291,9 +295,7 @@ class Pipeline:
             det = YoloOnnxDetector(bundle.detector, cfg.detector.conf_threshold,
                                    cfg.detector.iou_threshold, threads=threads)
             check_model_kind(det.session, "detector", bundle.detector)
-        pipeline = cls(cfg, line_det, det)
-        pipeline.bundle = bundle
-        return pipeline
+        return cls(cfg, line_det, det, bundle)
 
     @classmethod
     def open(cls, bundle: str | Path | None = None, detector: str | Path | None = None,
