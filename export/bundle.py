@@ -231,9 +231,6 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
     detector models (every precision) are copied as they are, e.g. to add M-LSD to the default
     bundle. ``int8`` / ``half`` then apply to M-LSD only, and ``requantize`` (with ``int8``)
     makes the copied detector's int8 model anew from its fp32 one."""
-    from stairloc.export.mlsd import build_mlsd_onnx
-    from stairloc.export.precision import quantize_int8, simplify, to_fp16
-
     out = Path(out)
     if int8 and not calib:
         raise InputError("--int8 needs --calib IMAGES_DIR (static quantisation is calibrated)")
@@ -254,31 +251,7 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
 
     mlsd_meta = None
     if mlsd:
-        size = 512
-        blob, rep = build_mlsd_onnx(mlsd, size, out="mlsd.onnx")
-        blob = simplify(blob)
-        files["mlsd.onnx"] = blob
-        models["lines"] = {"backend": "mlsd", "fp32": "mlsd.onnx", "input_size": size}
-        mlsd_meta = {"source_weights": Path(mlsd).name, "license": "Apache-2.0 (M-LSD, NAVER)"}
-        parity["lines"] = {"fp32": {"torch_vs_onnxruntime": {
-            "max_abs_diff": rep.max_abs_diff, "relative_diff": rep.relative_diff,
-            "segments_torch": rep.segments_torch, "segments_onnx": rep.segments_onnx}}}
-        line_inputs = [mlsd_preprocess(im, size) for im in images]
-        ref_lines = _session_outputs(blob, "image", line_inputs) if line_inputs else []
-        if int8:
-            q = quantize_int8(blob, "image", line_inputs, float_head_convs=1)
-            files["mlsd.int8.onnx"] = q
-            models["lines"]["int8"] = "mlsd.int8.onnx"
-            got = _session_outputs(q, "image", line_inputs)
-            parity["lines"]["int8"] = (_compare_lines(ref_lines, got, size)
-                                       if not isinstance(got, str) else {"error": got})
-        if half:
-            h = to_fp16(blob)
-            files["mlsd.fp16.onnx"] = h
-            models["lines"]["fp16"] = "mlsd.fp16.onnx"
-            got = _session_outputs(h, "image", line_inputs[:2]) if line_inputs else []
-            parity["lines"]["fp16"] = ({"runs_on_cpu": False, "error": got}
-                                       if isinstance(got, str) else {"runs_on_cpu": True})
+        mlsd_meta = _add_mlsd(mlsd, images, int8, half, files, models, parity)
     self_check = _self_check(files, det, images, conf, pipeline_cfg.lines.mlsd, parity)
     if self_check:
         files[SELF_CHECK_FILE] = references_bytes(self_check)
@@ -289,14 +262,61 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
         elif name.startswith("mlsd"):
             MLSDOnnxLineDetector(blob)
 
+    manifest = _manifest(out.name, models, det, mlsd_meta, pipeline_cfg, self_check)
+    extra = dict(extra_files or {})
+    if det.card is not None:
+        extra.setdefault("MODEL_CARD.md", det.card)
+    return _write_bundle(out, files, resolved_config_yaml(pipeline_cfg, config_path.name), parity,
+                         manifest, extra)
+
+
+def _add_mlsd(weights: str | Path, images: list, int8: bool, half: bool, files: dict,
+              models: dict, parity: dict) -> dict:
+    """Export the official M-LSD-tiny (512) into ``files`` with its int8 / fp16 variants,
+    recording them in ``models`` and their parity in ``parity``; its manifest entry."""
+    from stairloc.export.mlsd import build_mlsd_onnx
+    from stairloc.export.precision import quantize_int8, simplify, to_fp16
+
+    size = 512
+    blob, rep = build_mlsd_onnx(weights, size, out="mlsd.onnx")
+    blob = simplify(blob)
+    files["mlsd.onnx"] = blob
+    models["lines"] = {"backend": "mlsd", "fp32": "mlsd.onnx", "input_size": size}
+    parity["lines"] = {"fp32": {"torch_vs_onnxruntime": {
+        "max_abs_diff": rep.max_abs_diff, "relative_diff": rep.relative_diff,
+        "segments_torch": rep.segments_torch, "segments_onnx": rep.segments_onnx}}}
+    line_inputs = [mlsd_preprocess(im, size) for im in images]
+    ref_lines = _session_outputs(blob, "image", line_inputs) if line_inputs else []
+    if int8:
+        q = quantize_int8(blob, "image", line_inputs, float_head_convs=1)
+        files["mlsd.int8.onnx"] = q
+        models["lines"]["int8"] = "mlsd.int8.onnx"
+        got = _session_outputs(q, "image", line_inputs)
+        parity["lines"]["int8"] = (_compare_lines(ref_lines, got, size)
+                                   if not isinstance(got, str) else {"error": got})
+    if half:
+        h = to_fp16(blob)
+        files["mlsd.fp16.onnx"] = h
+        models["lines"]["fp16"] = "mlsd.fp16.onnx"
+        got = _session_outputs(h, "image", line_inputs[:2]) if line_inputs else []
+        parity["lines"]["fp16"] = ({"runs_on_cpu": False, "error": got}
+                                   if isinstance(got, str) else {"runs_on_cpu": True})
+    return {"source_weights": Path(weights).name, "license": "Apache-2.0 (M-LSD, NAVER)"}
+
+
+def _manifest(name: str, models: dict, det, mlsd_meta: dict | None, pipeline_cfg,
+              self_check) -> dict:
+    """The bundle's manifest (its files and digest are added as it is written)."""
     import onnx
     import onnxruntime
     import torch
 
     # The default precision: int8 where both models have it (LSD runs at any precision).
-    both = set(models["detector"]) & (set(models["lines"]) if mlsd else set(models["detector"]))
-    manifest = {
-        "format": FORMAT, "version": 2, "name": out.name,
+    lines = models["lines"]
+    both = set(models["detector"]) & (set(lines) if lines.get("backend") == "mlsd"
+                                      else set(models["detector"]))
+    return {
+        "format": FORMAT, "version": 2, "name": name,
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "default_precision": "int8" if "int8" in both else "fp32",
         "models": models,
@@ -311,11 +331,6 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
                      "python": platform.python_version()},
         "files": {},
     }
-    extra = dict(extra_files or {})
-    if det.card is not None:
-        extra.setdefault("MODEL_CARD.md", det.card)
-    return _write_bundle(out, files, resolved_config_yaml(pipeline_cfg, config_path.name), parity,
-                         manifest, extra)
 
 
 def _self_check(files: dict[str, bytes], det: _DetectorPart, images: list[np.ndarray],
