@@ -272,37 +272,8 @@ def snap_to_break(depth: np.ndarray, xyxy: np.ndarray, reach_px: float,
     cum = [np.concatenate([np.zeros((len(pts), 1)), np.cumsum(m, axis=1)], axis=1)
            for m in moments]
 
-    def sse(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
-        """Squared error of the least-squares line over offsets [lo, hi) and its count."""
-        s0, s1, s2, sw, swo, sww = (c[:, hi] - c[:, lo] for c in cum)
-        var_o = s2 - s1 * s1 / np.maximum(s0, 1)
-        cov = swo - s1 * sw / np.maximum(s0, 1)
-        var_w = sww - sw * sw / np.maximum(s0, 1)
-        err = var_w - np.divide(cov * cov, var_o, out=np.zeros_like(cov), where=var_o > 1e-9)
-        return np.maximum(err, 0.0), s0
-
-    m = len(offsets)
-    cuts = np.arange(3, m - 2)          # a break between offsets[c-1] and offsets[c]
-    costs, enough = [], []
-    for c in cuts:
-        e0, n0 = sse(0, c)
-        e1, n1 = sse(c, m)
-        costs.append(e0 + e1)
-        enough.append((n0 >= 3) & (n1 >= 3))
-    cost = np.stack(costs, axis=1)                      # (samples, cuts)
-    fit = np.stack(enough, axis=1)
     group = owner * 2 + half
-    total = np.zeros((2 * n, len(cuts)))
-    np.add.at(total, group, np.where(fit, cost, 0.0))
-    support = np.zeros((2 * n, len(cuts)))
-    np.add.at(support, group, fit.astype(np.float64))
-    samples = np.bincount(group, minlength=2 * n).astype(np.float64)
-    # A break judged on most of the half's samples; the least error per sample judged.
-    usable = support >= 0.5 * samples[:, None]
-    per = np.where(usable, total / np.maximum(support, 1), np.inf)
-    best = np.argmin(per, axis=1)
-    moved = np.isfinite(per[np.arange(2 * n), best])
-    shift = np.where(moved, 0.5 * (offsets[cuts[best] - 1] + offsets[cuts[best]]), 0.0)
+    shift = _best_breaks(cum, offsets, group, 2 * n)
     shift = shift.reshape(n, 2)
     # Each end moves by its half's shift, extrapolated from the halves' centres (1/4, 3/4).
     s0 = 1.5 * shift[:, 0] - 0.5 * shift[:, 1]
@@ -311,3 +282,42 @@ def snap_to_break(depth: np.ndarray, xyxy: np.ndarray, reach_px: float,
     out[:, :2] += s0[:, None] * normal
     out[:, 2:] += s1[:, None] * normal
     return out.astype(np.float32)
+
+
+def _line_sse(cum: list[np.ndarray], lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per profile, the squared error of the least-squares line over offsets [lo, hi) and its
+    count, from the running sums ``cum`` of (w, w o, w o^2, w v, w v o, w v^2)."""
+    s0, s1, s2, sw, swo, sww = (c[:, hi] - c[:, lo] for c in cum)
+    var_o = s2 - s1 * s1 / np.maximum(s0, 1)
+    cov = swo - s1 * sw / np.maximum(s0, 1)
+    var_w = sww - sw * sw / np.maximum(s0, 1)
+    err = var_w - np.divide(cov * cov, var_o, out=np.zeros_like(cov), where=var_o > 1e-9)
+    return np.maximum(err, 0.0), s0
+
+
+def _best_breaks(cum: list[np.ndarray], offsets: np.ndarray, group: np.ndarray,
+                 n_groups: int) -> np.ndarray:
+    """Per group of profiles (a segment's half), the offset (pixels, between two samples) of
+    the two-line break of least error per profile judged; 0 where most of its profiles leave
+    fewer than three pixels on a side of every break."""
+    m = len(offsets)
+    cuts = np.arange(3, m - 2)          # a break between offsets[c-1] and offsets[c]
+    costs, enough = [], []
+    for c in cuts:
+        e0, n0 = _line_sse(cum, 0, c)
+        e1, n1 = _line_sse(cum, c, m)
+        costs.append(e0 + e1)
+        enough.append((n0 >= 3) & (n1 >= 3))
+    cost = np.stack(costs, axis=1)                      # (samples, cuts)
+    fit = np.stack(enough, axis=1)
+    total = np.zeros((n_groups, len(cuts)))
+    np.add.at(total, group, np.where(fit, cost, 0.0))
+    support = np.zeros((n_groups, len(cuts)))
+    np.add.at(support, group, fit.astype(np.float64))
+    samples = np.bincount(group, minlength=n_groups).astype(np.float64)
+    # A break judged on most of the half's samples; the least error per sample judged.
+    usable = support >= 0.5 * samples[:, None]
+    per = np.where(usable, total / np.maximum(support, 1), np.inf)
+    best = np.argmin(per, axis=1)
+    moved = np.isfinite(per[np.arange(n_groups), best])
+    return np.where(moved, 0.5 * (offsets[cuts[best] - 1] + offsets[cuts[best]]), 0.0)
