@@ -157,9 +157,10 @@ def test_a_given_gravity_far_from_the_scene_is_kept_with_a_warning(caplog):
 
 
 @pytest.mark.parametrize("yaml_text, message", [
-    ("gravity:\n  prior_cone_deg: 120\n", "gravity.prior_cone_deg: expected at most 90"),
-    ("gravity:\n  inlier_deg: 0\n", "gravity.inlier_deg: expected a positive number"),
-    ("gravity:\n  from_scene: maybe\n", "gravity.from_scene: expected bool"),
+    ("gravity:\n  prior_cone_deg: 120\n",
+     "gravity.prior_cone_deg: expected a finite number > 0 and <= 90"),
+    ("gravity:\n  inlier_deg: 0\n", "gravity.inlier_deg: expected a finite number > 0"),
+    ("gravity:\n  from_scene: maybe\n", "gravity.from_scene: expected true or false"),
 ])
 def test_bad_gravity_config_is_one_line(tmp_path, yaml_text, message):
     path = tmp_path / "p.yaml"

@@ -152,21 +152,7 @@ def patch_planes(depth: np.ndarray, intr: Intrinsics, patch_px: int, min_fill: f
     full = count >= min_fill * patch_px * patch_px
     if not full.any():
         return np.zeros((0, 3)), np.zeros(0)
-    n1, su, sv, suu, suv, svv, suw, svw, sw, sww = sums[full].T
-    # The normal equations of 1/z = A u + B v + C per patch, solved in closed form.
-    rhs = np.column_stack((suw, svw, sw))
-    adj = np.stack((svv * n1 - sv * sv, sv * su - suv * n1, suv * sv - svv * su,
-                    suu * n1 - su * su, suv * su - suu * sv, suu * svv - suv * suv), axis=1)
-    det = suu * adj[:, 0] + suv * adj[:, 1] + su * adj[:, 2]
-    solvable = det > 1e-6 * suu * svv * n1
-    safe = np.where(solvable, det, 1.0)
-    coef = np.column_stack((adj[:, 0] * suw + adj[:, 1] * svw + adj[:, 2] * sw,
-                            adj[:, 1] * suw + adj[:, 3] * svw + adj[:, 4] * sw,
-                            adj[:, 2] * suw + adj[:, 4] * svw + adj[:, 5] * sw)) / safe[:, None]
-    n_pts, mean_inv = n1, sw / n1
-    # RMS residual from the sums: sum r^2 = sum w^2 - coef . rhs (least squares identity).
-    sq = sww - np.sum(coef * rhs, axis=1)
-    flat = solvable & (np.sqrt(np.maximum(sq, 0.0) / n_pts) <= max_residual * mean_inv)
+    coef, flat, n_pts = _inverse_depth_planes(sums[full], max_residual)
     A, B = coef[:, 0], coef[:, 1]
     C = coef[:, 2] - A * u0[full] - B * v0[full]
     normals = np.column_stack((A * intr.fx, B * intr.fy, C + A * intr.cx + B * intr.cy))
@@ -176,6 +162,28 @@ def patch_planes(depth: np.ndarray, intr: Intrinsics, patch_px: int, min_fill: f
     # n.X = d with d = 1/|coef scaled| > 0 for this orientation: X on the plane has n.X > 0, so
     # turn every normal to face the camera (n.X < 0).
     return -normals, n_pts[flat]
+
+
+def _inverse_depth_planes(sums: np.ndarray, max_residual: float
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per patch, from its sums (n, u, v, uu, uv, vv, uw, vw, w, ww) with w = 1/z: the
+    least-squares (A, B, C) of 1/z = A u + B v + C (normal equations in closed form), whether
+    the patch is flat (RMS residual within ``max_residual`` of its mean inverse depth), and its
+    count of points."""
+    n1, su, sv, suu, suv, svv, suw, svw, sw, sww = sums.T
+    rhs = np.column_stack((suw, svw, sw))
+    adj = np.stack((svv * n1 - sv * sv, sv * su - suv * n1, suv * sv - svv * su,
+                    suu * n1 - su * su, suv * su - suu * sv, suu * svv - suv * suv), axis=1)
+    det = suu * adj[:, 0] + suv * adj[:, 1] + su * adj[:, 2]
+    solvable = det > 1e-6 * suu * svv * n1
+    safe = np.where(solvable, det, 1.0)
+    coef = np.column_stack((adj[:, 0] * suw + adj[:, 1] * svw + adj[:, 2] * sw,
+                            adj[:, 1] * suw + adj[:, 3] * svw + adj[:, 4] * sw,
+                            adj[:, 2] * suw + adj[:, 4] * svw + adj[:, 5] * sw)) / safe[:, None]
+    # RMS residual from the sums: sum r^2 = sum w^2 - coef . rhs (least squares identity).
+    sq = sww - np.sum(coef * rhs, axis=1)
+    flat = solvable & (np.sqrt(np.maximum(sq, 0.0) / n1) <= max_residual * (sw / n1))
+    return coef, flat, n1
 
 
 def _support(hypotheses: np.ndarray, normals: np.ndarray, weights: np.ndarray,
