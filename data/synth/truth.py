@@ -75,35 +75,8 @@ def frame_truth(scene, exact_depth: np.ndarray, stair_pixels: np.ndarray
                 pts.append(vis.points)
         nosings.append(entry)
 
-    # Yaw on the ground, from the scene's own axes: nosing direction (stair x) in W, against the
-    # camera's x made horizontal.
-    d_w = stair.R[:, 0]
-    x_h = R_wc[:, 0] - np.array([0.0, 0.0, R_wc[2, 0]])
-    x_h /= np.linalg.norm(x_h)
-    z_h = np.cross(x_h, np.array([0.0, 0.0, -1.0]))          # x_G x gravity: forward
-    yaw = math.degrees(math.atan2(d_w @ z_h, d_w @ x_h))
-    yaw = wrap_axial_deg(yaw)
-    if yaw == -90.0:
-        yaw = 90.0
-    x_c = R_wc.T @ d_w
-    if x_c @ (R_wc.T @ x_h) < 0:
-        x_c = -x_c
-    rot = np.column_stack((x_c, g_cam, np.cross(x_c, g_cam)))
-
-    ys, xs = np.nonzero(stair_pixels)
-    boxes = [np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], float)] if len(xs) else []
-    boxes += [np.array([min(s[0], s[2]), min(s[1], s[3]), max(s[0], s[2]) + 1,
-                        max(s[1], s[3]) + 1]) for s in segs]
-    bbox = None
-    if boxes:
-        bb = np.stack(boxes)
-        bbox = [float(bb[:, 0].min()), float(bb[:, 1].min()), float(bb[:, 2].max()),
-                float(bb[:, 3].max())]
-        if bbox[3] - bbox[1] < 12:                # a lone brink: give the box some height
-            c = (bbox[1] + bbox[3]) / 2
-            bbox[1], bbox[3] = max(0.0, c - 6), min(float(intr.height), c + 6)
-        bbox = [max(0.0, bbox[0]), max(0.0, bbox[1]), min(float(intr.width), bbox[2]),
-                min(float(intr.height), bbox[3])]
+    yaw, rot = _stair_yaw_and_rotation(stair, R_wc, g_cam)
+    bbox = _stair_box(stair_pixels, segs, intr.width, intr.height)
     mean_point = np.concatenate(pts).mean(axis=0).tolist() if pts else None
     record["stair"] = {
         "direction": stair.direction,
@@ -120,3 +93,40 @@ def frame_truth(scene, exact_depth: np.ndarray, stair_pixels: np.ndarray
         "class_name": "stair_up" if stair.direction == "up" else "stair_down",
     }
     return record, nos_c, segs, pts
+
+
+def _stair_yaw_and_rotation(stair, R_wc: np.ndarray, g_cam: np.ndarray
+                            ) -> tuple[float, np.ndarray]:
+    """The stair's yaw on the ground (degrees, (-90, 90]) and camera_R_stair, from the scene's
+    own axes: the nosing direction (stair x) in W against the camera's x made horizontal."""
+    d_w = stair.R[:, 0]
+    x_h = R_wc[:, 0] - np.array([0.0, 0.0, R_wc[2, 0]])
+    x_h /= np.linalg.norm(x_h)
+    z_h = np.cross(x_h, np.array([0.0, 0.0, -1.0]))          # x_G x gravity: forward
+    yaw = wrap_axial_deg(math.degrees(math.atan2(d_w @ z_h, d_w @ x_h)))
+    if yaw == -90.0:
+        yaw = 90.0
+    x_c = R_wc.T @ d_w
+    if x_c @ (R_wc.T @ x_h) < 0:
+        x_c = -x_c
+    return yaw, np.column_stack((x_c, g_cam, np.cross(x_c, g_cam)))
+
+
+def _stair_box(stair_pixels: np.ndarray, segs: list[np.ndarray], width: int, height: int
+               ) -> list[float] | None:
+    """The detector's box of the stair (image pixels): its pixels and visible nosings, at least
+    12 px high (a lone brink), clipped to the image; None where nothing of it is seen."""
+    ys, xs = np.nonzero(stair_pixels)
+    boxes = [np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], float)] if len(xs) else []
+    boxes += [np.array([min(s[0], s[2]), min(s[1], s[3]), max(s[0], s[2]) + 1,
+                        max(s[1], s[3]) + 1]) for s in segs]
+    if not boxes:
+        return None
+    bb = np.stack(boxes)
+    bbox = [float(bb[:, 0].min()), float(bb[:, 1].min()), float(bb[:, 2].max()),
+            float(bb[:, 3].max())]
+    if bbox[3] - bbox[1] < 12:                # a lone brink: give the box some height
+        c = (bbox[1] + bbox[3]) / 2
+        bbox[1], bbox[3] = max(0.0, c - 6), min(float(height), c + 6)
+    return [max(0.0, bbox[0]), max(0.0, bbox[1]), min(float(width), bbox[2]),
+            min(float(height), bbox[3])]
