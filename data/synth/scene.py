@@ -479,32 +479,11 @@ def sample_scene(cfg: SynthConfig, seed: int, direction: str | None = None,
     stair = None
     near_y = _u(rng, cfg.distance_m) if distance_m is None else distance_m
     if has_stairs:
-        d = direction or str(rng.choice(cfg.direction))
-        yaw = math.radians(_u(rng, cfg.yaw_deg))
-        lip = _u(rng, cfg.lip_m) if rng.random() < cfg.lip_probability else 0.0
-        width = _u(rng, cfg.width_m)
-        lateral = _u(rng, cfg.lateral_m) if lateral_m is None else lateral_m
-        # Place the flight so that its first nosing's middle is ``near_y`` ahead and
-        # ``lateral`` to the side (the level camera's z and x; pitch does not move it).
-        stair = StairSpec(d, _u(rng, cfg.rise_m), _u(rng, cfg.run_m), width,
-                          int(rng.integers(cfg.steps[0], cfg.steps[1] + 1)), (0.0, 0.0), yaw, lip,
-                          _u(rng, cfg.landing_m), stair_surf, riser_surf, floor_surf)
-        first_mid = stair.nosings_world()[0].mean(axis=0)
-        stair = dataclasses.replace(stair, origin_xy=(lateral - first_mid[0],
-                                                      near_y - first_mid[1]))
-        boxes = stair.boxes()
-        if rng.random() < cfg.side_walls_probability:
-            boxes += _side_walls(stair, wall_surf)
-        groups.append(stair.frame_group(boxes))
-        if rng.random() < cfg.railing_probability:
-            groups += _railings(stair, rng, "metal")
+        stair, flight = _sample_flight(cfg, rng, direction, near_y, lateral_m,
+                                       (stair_surf, riser_surf, floor_surf, wall_surf))
+        groups += flight
     if cfg.scene == "indoor":
-        top = 2.8 + (stair.n_steps * stair.rise if stair and stair.direction == "up" else 0.0)
-        groups.append(BoxGroup(np.eye(3), np.zeros(3), (
-            Box((-30, -30, top), (30, 30, top + 0.1), "plaster", "ceiling"),
-            Box((-30, 25, -10), (30, 25.2, top), wall_surf, "wall"),
-            Box((-6.2, -30, -10), (-6.0, 30, top), wall_surf, "wall"),
-            Box((6.0, -30, -10), (6.2, 30, top), wall_surf, "wall"))))
+        groups.append(_room(stair, wall_surf))
     groups += _distractors(cfg, rng, stair, near_y)
     if lookalike is not None:
         own = np.random.default_rng([int(seed), 11])
@@ -516,17 +495,58 @@ def sample_scene(cfg: SynthConfig, seed: int, direction: str | None = None,
     # Distractors drawn over the camera or the flight's first steps are dropped, not the scene.
     groups = [g for g in groups if not _blocks_camera(g, camera)]
 
-    sun = None
-    if rng.random() < cfg.sun_probability:
-        el, az = math.radians(_u(rng, cfg.sun_elevation_deg)), _u(rng, (-math.pi, math.pi))
-        sun = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-    light = Light(sun, 0.9 if sun is not None else 0.0, _u(rng, cfg.ambient),
-                  _u(rng, cfg.exposure))
+    light = _sample_light(cfg, rng)
     floor_plane = stair is None or stair.direction == "up"
     s = cfg.sensor
     return Scene(stair, tuple(groups), floor_plane, floor_surf, light, camera, s,
                  _u(rng, cfg.dirt), int(seed), _u(rng, s.blur_sigma_px), _u(rng, s.noise_sigma),
                  _u(rng, s.vignetting), cfg.scene, lookalike)
+
+
+def _sample_flight(cfg: SynthConfig, rng: np.random.Generator, direction: str | None,
+                   near_y: float, lateral_m: float | None, surfaces: tuple[str, str, str, str]
+                   ) -> tuple[StairSpec, list[BoxGroup]]:
+    """A flight (and its side walls and railings) whose first nosing's middle is ``near_y``
+    ahead and ``lateral`` to the side (the level camera's z and x; pitch does not move it).
+    ``surfaces``: stair, riser, floor and wall materials."""
+    stair_surf, riser_surf, floor_surf, wall_surf = surfaces
+    d = direction or str(rng.choice(cfg.direction))
+    yaw = math.radians(_u(rng, cfg.yaw_deg))
+    lip = _u(rng, cfg.lip_m) if rng.random() < cfg.lip_probability else 0.0
+    width = _u(rng, cfg.width_m)
+    lateral = _u(rng, cfg.lateral_m) if lateral_m is None else lateral_m
+    stair = StairSpec(d, _u(rng, cfg.rise_m), _u(rng, cfg.run_m), width,
+                      int(rng.integers(cfg.steps[0], cfg.steps[1] + 1)), (0.0, 0.0), yaw, lip,
+                      _u(rng, cfg.landing_m), stair_surf, riser_surf, floor_surf)
+    first_mid = stair.nosings_world()[0].mean(axis=0)
+    stair = dataclasses.replace(stair, origin_xy=(lateral - first_mid[0], near_y - first_mid[1]))
+    boxes = stair.boxes()
+    if rng.random() < cfg.side_walls_probability:
+        boxes += _side_walls(stair, wall_surf)
+    groups = [stair.frame_group(boxes)]
+    if rng.random() < cfg.railing_probability:
+        groups += _railings(stair, rng, "metal")
+    return stair, groups
+
+
+def _room(stair: StairSpec | None, wall_surf: str) -> BoxGroup:
+    """An indoor scene's ceiling (above an ascending flight's top) and walls."""
+    top = 2.8 + (stair.n_steps * stair.rise if stair and stair.direction == "up" else 0.0)
+    return BoxGroup(np.eye(3), np.zeros(3), (
+        Box((-30, -30, top), (30, 30, top + 0.1), "plaster", "ceiling"),
+        Box((-30, 25, -10), (30, 25.2, top), wall_surf, "wall"),
+        Box((-6.2, -30, -10), (-6.0, 30, top), wall_surf, "wall"),
+        Box((6.0, -30, -10), (6.2, 30, top), wall_surf, "wall")))
+
+
+def _sample_light(cfg: SynthConfig, rng: np.random.Generator) -> Light:
+    """The sun (with ``sun_probability``; a direction in W) and the ambient light, exposure."""
+    sun = None
+    if rng.random() < cfg.sun_probability:
+        el, az = math.radians(_u(rng, cfg.sun_elevation_deg)), _u(rng, (-math.pi, math.pi))
+        sun = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    return Light(sun, 0.9 if sun is not None else 0.0, _u(rng, cfg.ambient),
+                 _u(rng, cfg.exposure))
 
 
 def _blocks_camera(grp: BoxGroup, camera: Camera) -> bool:
