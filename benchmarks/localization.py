@@ -276,6 +276,25 @@ def run_benchmark(variants: list[Variant], spec: BenchSpec,
             configs[k].append(summarize(name, scene_name, direction, cam_name, scores[k]))
             every[k].extend(scores[k])
     bar.close()
+    fp, n_free = _false_positives(variants, spec, scene_configs, scenes, cameras, seed)
+    wall = time.perf_counter() - t0
+    machine = machine_record()
+    return [{"label": v.label, "configs": configs[k], "overall": overall(every[k]),
+             "no_stair_frames": n_free,
+             "false_positive_rate": (sum(t[0] for t in fp[k].values()) / n_free
+                                     if n_free else None),
+             "false_positives": {kind: {"reported": t[0], "frames": t[1]}
+                                 for kind, t in fp[k].items()},
+             "gt_roi": spec.gt_roi, "sensor": spec.sensor or "analytic", "models": v.models,
+             "wall_s": wall, "machine": machine,
+             "version": __version__} for k, v in enumerate(variants)]
+
+
+def _false_positives(variants: list[Variant], spec: BenchSpec,
+                     scene_configs: dict[str, SynthConfig], scenes: tuple[str, ...],
+                     cameras: tuple, seed: int) -> tuple[list[dict[str, list[int]]], int]:
+    """Per variant, per kind of stair-free frame ("plain" or a look-alike), [reported,
+    frames]; and how many stair-free frames there were. Seeds go on from ``seed``."""
     n_plain = spec.no_stair_frames if spec.no_stair_frames is not None else (
         2 if spec.quick else 2 * spec.frames * len(scenes))
     n_each = spec.lookalike_frames if spec.lookalike_frames is not None else (
@@ -295,18 +314,7 @@ def run_benchmark(variants: list[Variant], spec: BenchSpec,
             tally = fp[k].setdefault(kind or "plain", [0, 0])
             tally[0] += score_frame(v.pipeline, frame, False).reported
             tally[1] += 1
-    wall = time.perf_counter() - t0
-    machine = machine_record()
-    n_free = len(free)
-    return [{"label": v.label, "configs": configs[k], "overall": overall(every[k]),
-             "no_stair_frames": n_free,
-             "false_positive_rate": (sum(t[0] for t in fp[k].values()) / n_free
-                                     if n_free else None),
-             "false_positives": {kind: {"reported": t[0], "frames": t[1]}
-                                 for kind, t in fp[k].items()},
-             "gt_roi": spec.gt_roi, "sensor": spec.sensor or "analytic", "models": v.models,
-             "wall_s": wall, "machine": machine,
-             "version": __version__} for k, v in enumerate(variants)]
+    return fp, len(free)
 
 
 def _fmt(v: float | None, scale: float = 1.0, digits: int = 1) -> str:

@@ -100,29 +100,37 @@ def import_voc(xml_dir: str | Path, image_dir: str | Path, out: str | Path,
         if w <= 0 or h <= 0:
             report.add("annotations without an image size", f)
             continue
-        rows = []
-        for obj in root.iter("object"):
-            name = (obj.findtext("name") or "").strip()
-            if name not in index:
-                report.add("objects of classes not in --names (skipped)", f)
-                continue
-            try:
-                box = [float(obj.findtext(f"bndbox/{k}")) for k in ("xmin", "ymin", "xmax", "ymax")]
-            except (TypeError, ValueError):
-                report.add("objects without a numeric bndbox", f)
-                continue
-            # VOC pixel coordinates are 1-based and inclusive.
-            row = _yolo_row(index[name], box[0] - 1, box[1] - 1, box[2], box[3], w, h)
-            if row is None:
-                report.add("boxes without area (skipped)", f)
-                continue
-            rows.append(row)
+        rows = _voc_rows(root, f, index, w, h, report)
         labels[image.stem] = (image, rows)
         report.boxes += len(rows)
     report.images = len(labels)
     if not labels:
         raise InputError(f"{xml_dir}: no usable annotations ({'; '.join(report.lines())})")
     return _write_dataset(out, split, labels, names), report
+
+
+def _voc_rows(root, f: Path, index: dict[str, int], w: int, h: int, report: LabelReport
+              ) -> list[str]:
+    """The YOLO label rows of one VOC annotation's objects (an image ``w`` x ``h`` pixels);
+    objects of other classes, without a numeric box or without area go into ``report``."""
+    rows = []
+    for obj in root.iter("object"):
+        name = (obj.findtext("name") or "").strip()
+        if name not in index:
+            report.add("objects of classes not in --names (skipped)", f)
+            continue
+        try:
+            box = [float(obj.findtext(f"bndbox/{k}")) for k in ("xmin", "ymin", "xmax", "ymax")]
+        except (TypeError, ValueError):
+            report.add("objects without a numeric bndbox", f)
+            continue
+        # VOC pixel coordinates are 1-based and inclusive.
+        row = _yolo_row(index[name], box[0] - 1, box[1] - 1, box[2], box[3], w, h)
+        if row is None:
+            report.add("boxes without area (skipped)", f)
+            continue
+        rows.append(row)
+    return rows
 
 
 def import_coco(json_path: str | Path, image_dir: str | Path, out: str | Path,

@@ -228,6 +228,25 @@ def _is_oom(exc: BaseException) -> bool:
         or "can't allocate memory" in text
 
 
+def _check_run_args(args: TrainArgs, world: int) -> None:
+    """One-line errors for a batch that the processes cannot share, an image size that is no
+    multiple of the largest stride, or no epoch."""
+    if args.batch < world or args.batch % world:
+        raise InputError(f"--batch {args.batch}: expected a multiple of the {world} processes")
+    if args.img % 32:
+        raise InputError(f"--img {args.img}: expected a multiple of 32 (the largest stride)")
+    if args.epochs < 1:
+        raise InputError(f"--epochs {args.epochs}: expected at least 1")
+
+
+def _checked_split(spec, split: str) -> list:
+    """A split's labelled images, each problem its check found logged as a warning."""
+    items, report = check_split(spec, split)
+    for line in report.lines():
+        log.warning("%s %s: %s", spec.yaml_path, split, line)
+    return items
+
+
 class Trainer:
     """Holds one run's state; :meth:`fit` trains and writes ``last.pt``, ``best.pt``,
     ``results.csv``, ``results.png``, TensorBoard events and validation plots in ``out``."""
@@ -250,26 +269,13 @@ class Trainer:
         cv2.setNumThreads(0)
         self.device = setup_distributed(args.device)
         self.rank, self.world = _rank(), _world()
-        if args.batch < self.world or args.batch % self.world:
-            raise InputError(f"--batch {args.batch}: expected a multiple of the {self.world} "
-                             "processes")
-        if args.img % 32:
-            raise InputError(f"--img {args.img}: expected a multiple of 32 (the largest stride)")
-        if args.epochs < 1:
-            raise InputError(f"--epochs {args.epochs}: expected at least 1")
+        _check_run_args(args, self.world)
         self.cfg = load_train_config(args.hyp)
         self.out = Path(args.out)
         seed_everything(args.seed + self.rank)
-
         self.spec = load_data_yaml(args.data)
-        self.train_items, report = check_split(self.spec, "train")
-        for line in report.lines():
-            log.warning("%s train: %s", self.spec.yaml_path, line)
-        self.val_items = None
-        if "val" in self.spec.splits:
-            self.val_items, vreport = check_split(self.spec, "val")
-            for line in vreport.lines():
-                log.warning("%s val: %s", self.spec.yaml_path, line)
+        self.train_items = _checked_split(self.spec, "train")
+        self.val_items = _checked_split(self.spec, "val") if "val" in self.spec.splits else None
 
         self.model, self.pretrained = build_model(args, self.spec.nc, self.spec.names)
         self.model.to(self.device, memory_format=torch.channels_last)
