@@ -21,6 +21,7 @@ from stairloc.data.synth.lookalikes import lookalike_groups
 from stairloc.data.synth.raycast import Box, BoxGroup, all_boxes, box_corners
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.data.synth.textures import MATERIALS
+from stairloc.inference.common.dataclass_config import build_config
 from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.geometry.camera import Intrinsics
@@ -92,7 +93,8 @@ class SynthConfig:
     pitch_deg: Range = (0.0, 15.0)
     roll_deg: Range = (-3.0, 3.0)
     intrinsics: dict = field(default_factory=lambda: {
-        "fx": 382.0, "fy": 382.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480})
+        "fx": 382.0, "fy": 382.0, "cx": 320.0, "cy": 240.0, "width": 640, "height": 480},
+        metadata={"extra_keys": ("dist",)})
     sensor: SensorConfig = field(default_factory=SensorConfig)
 
     @property
@@ -186,75 +188,18 @@ class Scene:
 # --------------------------------------------------------------------------------- config
 
 
-def _field_types() -> dict[str, Any]:
-    return {f.name: f for f in dataclasses.fields(SynthConfig)}
-
-
-#: Keys a mapping field takes beyond its default's own (the intrinsics' distortion).
-_EXTRA_MAPPING_KEYS = {"intrinsics": ("dist",)}
-
-
 def config_from_dict(data: dict[str, Any], source: str = "config") -> SynthConfig:
-    """Validate a parsed YAML mapping into a :class:`SynthConfig`; errors name the field."""
+    """Validate a parsed YAML mapping into a :class:`SynthConfig`; errors name the field
+    (the shared loader, :func:`~stairloc.inference.common.dataclass_config.build_config`, then
+    the scene's own checks of ranges, names and intrinsics)."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a mapping of synth fields")
-    defaults = SynthConfig()
-    fields = _field_types()
-    kwargs: dict[str, Any] = {}
-    for key, value in data.items():
-        if key not in fields:
-            raise ConfigError(f"{source}: {key}: unknown field (expected one of "
-                              f"{', '.join(fields)})")
-        default = getattr(defaults, key)
-        kwargs[key] = _convert(key, default, value, source)
-    cfg = SynthConfig(**kwargs)
+    try:
+        cfg = build_config(SynthConfig, data)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
     _validate(cfg, source)
     return cfg
-
-
-def _convert(key: str, default: Any, value: Any, source: str) -> Any:
-    where = f"{source}: {key}"
-    if isinstance(default, SensorConfig):
-        if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping")
-        sf = {f.name for f in dataclasses.fields(SensorConfig)}
-        out = {}
-        for k, v in value.items():
-            if k not in sf:
-                raise ConfigError(f"{where}.{k}: unknown field")
-            out[k] = _convert(f"{key}.{k}", getattr(default, k), v, source)
-        return SensorConfig(**out)
-    if isinstance(default, dict):
-        if not isinstance(value, dict):
-            raise ConfigError(f"{where}: expected a mapping")
-        allowed = [*default, *_EXTRA_MAPPING_KEYS.get(key, ())]
-        unknown = [k for k in value if k not in allowed]
-        if unknown:
-            raise ConfigError(f"{where}.{unknown[0]}: unknown field (expected "
-                              f"{', '.join(allowed)})")
-        return {**default, **value}
-    try:
-        if isinstance(default, tuple):
-            if isinstance(default[0], str):
-                items = [value] if isinstance(value, str) else list(value)
-                if not items or not all(isinstance(v, str) for v in items):
-                    raise TypeError
-                return tuple(items)
-            lo, hi = value if isinstance(value, (list, tuple)) else (value, value)
-            kind = int if isinstance(default[0], int) else float
-            if kind is int and (float(lo) != int(lo) or float(hi) != int(hi)):
-                raise TypeError
-            return (kind(lo), kind(hi))
-        if isinstance(default, str):
-            if not isinstance(value, str):
-                raise TypeError
-            return value
-        if isinstance(value, bool):
-            raise TypeError
-        return float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where}: expected {type(default).__name__} like {default!r}, "
-                          f"got {value!r}") from None
 
 
 def _validate(cfg: SynthConfig, source: str) -> None:

@@ -1,13 +1,16 @@
 """One way from a YAML mapping to a frozen dataclass config, with the limits on the fields.
 
-Used by the pipeline config (:mod:`stairloc.inference.config`) and the training config
-(:mod:`stairloc.training.train_config`). A field's value is converted to its default's type
-(bool, int, float, str, a tuple like the default's, or a nested config); a field left out keeps
+Used by the pipeline config (:mod:`stairloc.inference.config`), the training config
+(:mod:`stairloc.training.train_config`) and the synthetic scenes'
+(:mod:`stairloc.data.synth.scene`). A field's value is converted to its default's type: bool,
+int, float, str; a tuple like the default's (names, any count; numbers, where one number stands
+for a range [v, v]); a mapping with its default's keys; a nested config. A field left out keeps
 its default; an unknown field, a wrong type or a value outside the field's limits is a
 :class:`~stairloc.inference.common.errors.ConfigError` naming ``section.field``.
 
 Limits live on the fields: ``field(default=..., metadata=limits(...))``; a class's
-``_limits`` is the rule for its numeric fields that declare none.
+``_limits`` is the rule for its numeric fields that declare none. Checks across fields stay
+with each config (``PipelineConfig.validate``, the scenes' ``_validate``).
 """
 
 from __future__ import annotations
@@ -98,6 +101,10 @@ def build_config(cls: type, data: Any, where: str = "",
         if dataclasses.is_dataclass(default):
             kwargs[key] = build_config(type(default), value, name, moved)
             continue
+        if isinstance(default, dict):
+            kwargs[key] = _mapping(default, value, name, fields[key].metadata.get("extra_keys",
+                                                                                  ()))
+            continue
         converted = _convert(default, value, name)
         field_rule = fields[key].metadata.get("limits", rule)
         for item in converted if isinstance(converted, tuple) else (converted,):
@@ -135,7 +142,15 @@ def _convert(default: Any, value: Any, name: str) -> Any:
             if isinstance(value, bool) or isinstance(value, str):
                 raise TypeError
             return float(value)
+        if isinstance(default, tuple) and default and isinstance(default[0], str):
+            # Names (any count, one alone given as itself).
+            items = [value] if isinstance(value, str) else list(value)
+            if not items or not all(isinstance(v, str) for v in items):
+                raise TypeError
+            return tuple(items)
         if isinstance(default, tuple):
+            if len(default) == 2 and isinstance(value, (int, float)):
+                value = (value, value)          # a range given as one value
             if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
                 raise TypeError
             items = list(value)
@@ -150,6 +165,17 @@ def _convert(default: Any, value: Any, name: str) -> Any:
         raise ConfigError(f"{name}: expected {_kind(default)} like {default!r}, "
                           f"got {value!r}") from None
     return value
+
+
+def _mapping(default: dict, value: Any, name: str, extra_keys: tuple[str, ...]) -> dict:
+    """A mapping field: the keys its default has (and ``extra_keys``), the rest defaulted."""
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{name}: expected a mapping")
+    allowed = [*default, *extra_keys]
+    unknown = [k for k in value if k not in allowed]
+    if unknown:
+        raise ConfigError(f"{name}.{unknown[0]}: unknown field (expected {', '.join(allowed)})")
+    return {**default, **value}
 
 
 def _kind(default: Any) -> str:
