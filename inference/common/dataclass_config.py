@@ -61,12 +61,12 @@ POSITIVE = Limits(lo=0, lo_open=True)
 NON_NEGATIVE = Limits(lo=0)
 FRACTION = Limits(lo=0, hi=1)
 OPEN_FRACTION = Limits(lo=0, hi=1, lo_open=True)
+ANY = Limits()
 
 
 def up_to(hi: float) -> Limits:
     """Positive and at most ``hi``."""
     return Limits(lo=0, hi=hi, lo_open=True)
-ANY = Limits()
 
 
 def limits(rule: Limits) -> dict[str, Limits]:
