@@ -83,9 +83,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise InputError("--data: give the dataset YAML (or --resume)")
     logging.getLogger("stairloc.training").setLevel(logging.INFO)  # one line per epoch
     result = train(targs)
-    m = result["metrics"]
-    summary = (f"mAP@0.5 {m['map50']:.3f}, mAP@0.5:0.95 {m['map50_95']:.3f}" if m else
-               "no val split: best.pt is the lowest training loss")
+    m, best = result["metrics"], result.get("best")
+    if m and best:
+        summary = (f"last epoch mAP@0.5 {m['map50']:.3f}, mAP@0.5:0.95 {m['map50_95']:.3f}; "
+                   f"best.pt is epoch {best['epoch']}: mAP@0.5 {best['map50']:.3f}, "
+                   f"mAP@0.5:0.95 {best['map50_95']:.3f}")
+    else:
+        summary = "no val split: best.pt is the lowest training loss"
     print(f"trained -> {result['out']}/last.pt, best.pt ({summary})")
     return 0
 

@@ -60,6 +60,13 @@ def test_resume_gives_the_weights_of_an_uninterrupted_run(tmp_path):
             assert torch.equal(value, b[key][name]), f"{key}.{name} differs after resume"
     assert a["optimizer"]["state"].keys() == b["optimizer"]["state"].keys()
     assert full["history"][1]["box_loss"] == resumed["history"][1]["box_loss"]
+    # The result names best.pt's epoch: the one of the highest fitness, whose metrics it holds.
+    from stairloc.training.trainer import detection_fitness
+
+    best = full["best"]
+    assert best == max(full["history"], key=detection_fitness)
+    saved = torch.load(tmp_path / "full" / "best.pt", weights_only=False)["info"]["metrics"]
+    assert saved["map50"] == best["map50"] and saved["map50_95"] == best["map50_95"]
     # results.csv has the validation losses beside the training ones, every epoch.
     import csv
 

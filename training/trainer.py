@@ -228,6 +228,11 @@ def _is_oom(exc: BaseException) -> bool:
         or "can't allocate memory" in text
 
 
+def detection_fitness(metrics: dict) -> float:
+    """What best.pt is chosen by (YOLOv5's): 0.1 mAP@0.5 + 0.9 mAP@0.5:0.95."""
+    return 0.1 * metrics["map50"] + 0.9 * metrics["map50_95"]
+
+
 def _check_run_args(args: TrainArgs, world: int) -> None:
     """One-line errors for a batch that the processes cannot share, an image size that is no
     multiple of the largest stride, or no epoch."""
@@ -462,7 +467,10 @@ class Trainer:
                 dist.barrier()
         if tb is not None:
             tb.close()
-        return {"out": str(self.out), "metrics": last_metrics, "history": self.history}
+        scored = [h for h in self.history if h.get("map50") is not None]
+        best = max(scored, key=detection_fitness) if scored else None
+        return {"out": str(self.out), "metrics": last_metrics, "best": best,
+                "history": self.history}
 
     def _end_epoch(self, epoch: int, losses: list[float], seconds: float, images: int,
                    tb) -> dict | None:
@@ -474,7 +482,7 @@ class Trainer:
                          batch_size=max(1, self.args.batch // self.world),
                          loss_fn=self.loss_fn if self.world == 1 else None)
             metrics = public_metrics(m, self.spec.names)
-            fitness = 0.1 * m["map50"] + 0.9 * m["map50_95"]
+            fitness = detection_fitness(m)
         else:
             fitness = -sum(losses)
         row = {"epoch": epoch + 1, "box_loss": losses[0], "obj_loss": losses[1],
