@@ -1,0 +1,167 @@
+"""Stair nodes: per-frame estimates fused over a sequence into the staircases a planner uses.
+
+The paper's last stage. Each frame's :class:`~stairloc.inference.geometry.stair.StairEstimate`
+(camera frame) is moved into the world frame by the frame's pose ``world_T_camera`` (4 x 4,
+metres; world z up, as TUM trajectories and ROS odometry give it) and associated with the
+nearest node of the same flight: first steps within ``gate_m`` on the ground, nosing
+directions within ``gate_deg``, and directions that do not contradict. A node's first step and
+yaw are the inverse-variance weighted means of its observations (each first step's own 1-sigma
+error, floored at ``min_sigma_m``), its direction the majority of its non-ambiguous
+observations; it is *confirmed* once ``min_observations`` frames saw it, so that one wrong frame
+never becomes a staircase on the map.
+
+Points in the world frame, metres; yaw in degrees in the world's x-y plane, (-90, 90] (the
+nosing direction is a line: yaw and yaw + 180 are one).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stairloc.inference.common.dataclass_config import NON_NEGATIVE, POSITIVE, limits
+from stairloc.inference.geometry.fitting import wrap_axial, wrap_axial_deg
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """How observations become nodes. Metres and degrees."""
+
+    _limits = POSITIVE
+
+    #: An observation joins a node whose first step is this close on the ground ...
+    gate_m: float = 0.6
+    #: ... and whose nosings run within this angle of its own.
+    gate_deg: float = 15.0
+    #: Frames that must see a node before it is confirmed.
+    min_observations: int = 3
+    #: The least 1-sigma error an observation's first step is weighted by (metres).
+    min_sigma_m: float = 0.03
+    #: A node not seen for this long (seconds) is kept but no longer matched (0: never).
+    forget_after_s: float = field(default=0.0, metadata=limits(NON_NEGATIVE))
+
+
+@dataclass(frozen=True)
+class StairObservation:
+    """One frame's estimate in the world frame."""
+
+    time_s: float
+    first_step_w: np.ndarray        # (3,) metres, world frame
+    yaw_rad: float                  # nosing direction in the world x-y plane, axial
+    direction: str                  # up, down or ambiguous
+    sigma_m: float                  # 1-sigma error of the first step (metres)
+    rise_m: float | None
+    run_m: float | None
+    width_m: float
+
+
+@dataclass
+class StairNode:
+    """A staircase on the map: world frame, metres, degrees."""
+
+    node_id: int
+    first_step_w: np.ndarray        # (3,) weighted mean of the observations' first steps
+    yaw_deg: float                  # weighted axial mean of their nosing directions
+    direction: str                  # majority of the non-ambiguous observations
+    n_observations: int
+    first_seen_s: float
+    last_seen_s: float
+    std_m: float                    # 1-sigma error of the mean first step (metres)
+    rise_m: float | None = None     # medians of the observations that have them
+    run_m: float | None = None
+    width_m: float | None = None
+    confirmed: bool = False
+    _obs: list[StairObservation] = field(default_factory=list, repr=False)
+
+    def to_json(self) -> dict:
+        """The node as a record (world frame, metres, degrees)."""
+        return {"id": self.node_id, "first_step_w_m": [float(v) for v in self.first_step_w],
+                "yaw_deg": self.yaw_deg, "direction": self.direction,
+                "observations": self.n_observations, "confirmed": self.confirmed,
+                "first_seen_s": self.first_seen_s, "last_seen_s": self.last_seen_s,
+                "std_m": self.std_m, "rise_m": self.rise_m, "run_m": self.run_m,
+                "width_m": self.width_m}
+
+
+def observe(estimate, world_T_camera: np.ndarray, time_s: float,
+            min_sigma_m: float = 0.03) -> StairObservation:
+    """A :class:`StairEstimate` (camera frame) as a world-frame observation, given the frame's
+    pose ``world_T_camera`` (4 x 4: camera-frame points to world points, metres)."""
+    T = np.asarray(world_T_camera, dtype=np.float64).reshape(4, 4)
+    R, t = T[:3, :3], T[:3, 3]
+    first = R @ np.asarray(estimate.first_step_m, dtype=np.float64) + t
+    nosing = R @ np.asarray(estimate.rotation, dtype=np.float64)[:, 0]
+    yaw = float(wrap_axial(math.atan2(nosing[1], nosing[0])))
+    se = np.asarray((estimate.std or {}).get("first_step_m") or [0.0, 0.0, 0.0], dtype=float)
+    sigma = max(float(np.linalg.norm(se)), min_sigma_m)
+    return StairObservation(float(time_s), first, yaw, estimate.direction, sigma,
+                            estimate.rise_m, estimate.run_m, float(estimate.width_m))
+
+
+class StairNodeTracker:
+    """Fuses observations into nodes (see the module docstring). One per map; not thread-safe.
+    """
+
+    def __init__(self, cfg: NodeConfig = NodeConfig()) -> None:
+        self.cfg = cfg
+        self.nodes: list[StairNode] = []
+
+    def update(self, estimate, world_T_camera: np.ndarray, time_s: float) -> StairNode | None:
+        """Add one frame's estimate (None: nothing seen, which changes nothing); the node it
+        joined or started."""
+        if estimate is None:
+            return None
+        obs = observe(estimate, world_T_camera, time_s, self.cfg.min_sigma_m)
+        node = self._match(obs)
+        if node is None:
+            node = StairNode(len(self.nodes), obs.first_step_w.copy(),
+                             math.degrees(obs.yaw_rad), obs.direction, 0, obs.time_s,
+                             obs.time_s, obs.sigma_m)
+            self.nodes.append(node)
+        node._obs.append(obs)
+        _refresh(node, self.cfg)
+        return node
+
+    @property
+    def confirmed(self) -> list[StairNode]:
+        """The nodes seen often enough to plan with."""
+        return [n for n in self.nodes if n.confirmed]
+
+    def _match(self, obs: StairObservation) -> StairNode | None:
+        """The node an observation joins: within the gates and not contradicting its
+        direction; a confirmed node before an unconfirmed one, then the nearest."""
+        best, best_key = None, (True, math.inf)
+        for node in self.nodes:
+            if self.cfg.forget_after_s and obs.time_s - node.last_seen_s > self.cfg.forget_after_s:
+                continue
+            d = float(np.linalg.norm((obs.first_step_w - node.first_step_w)[:2]))
+            turn = abs(float(wrap_axial_deg(math.degrees(obs.yaw_rad) - node.yaw_deg)))
+            contradicts = {obs.direction, node.direction} == {"up", "down"}
+            key = (not node.confirmed, d)
+            if d <= self.cfg.gate_m and turn <= self.cfg.gate_deg and not contradicts \
+                    and key < best_key:
+                best, best_key = node, key
+        return best
+
+
+def _refresh(node: StairNode, cfg: NodeConfig) -> None:
+    """Recompute a node's estimate from its observations."""
+    obs = node._obs
+    w = np.array([1.0 / o.sigma_m**2 for o in obs])
+    pts = np.stack([o.first_step_w for o in obs])
+    node.first_step_w = (w[:, None] * pts).sum(axis=0) / w.sum()
+    doubled = np.sum(w * np.exp(2j * np.array([o.yaw_rad for o in obs])))
+    node.yaw_deg = float(wrap_axial_deg(math.degrees(0.5 * np.angle(doubled))))
+    votes = {d: sum(o.direction == d for o in obs) for d in ("up", "down")}
+    node.direction = ("ambiguous" if votes["up"] == votes["down"]
+                      else max(votes, key=votes.get))
+    node.n_observations = len(obs)
+    node.first_seen_s = min(o.time_s for o in obs)
+    node.last_seen_s = max(o.time_s for o in obs)
+    node.std_m = float(1.0 / math.sqrt(w.sum()))
+    for name in ("rise_m", "run_m", "width_m"):
+        values = [getattr(o, name) for o in obs if getattr(o, name) is not None]
+        setattr(node, name, float(np.median(values)) if values else None)
+    node.confirmed = node.n_observations >= cfg.min_observations

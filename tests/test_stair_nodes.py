@@ -1,0 +1,131 @@
+"""Stair nodes: estimates from a moving camera fuse into one node per flight, in the world
+frame, confirmed only after several frames; transforms checked against exact truth."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from stairloc.inference.geometry.fitting import wrap_axial_deg
+from stairloc.inference.stair_nodes import NodeConfig, StairNodeTracker, observe
+
+
+def pose(position, heading_rad: float) -> np.ndarray:
+    """world_T_camera of a level camera at ``position`` (world, z up) looking along
+    ``heading_rad`` (from world x towards y): camera x right, y down, z forward."""
+    forward = np.array([math.cos(heading_rad), math.sin(heading_rad), 0.0])
+    down = np.array([0.0, 0.0, -1.0])
+    right = np.cross(down, forward)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack((right, down, forward))
+    T[:3, 3] = position
+    return T
+
+
+def seen_from(T: np.ndarray, first_w, yaw_deg: float, direction="up", noise=None, sigma=0.02):
+    """The estimate a camera at world_T_camera ``T`` reports for a flight whose first step is
+    ``first_w`` (world) and whose nosings run at ``yaw_deg`` (world), plus ``noise`` (m)."""
+    R, t = T[:3, :3], T[:3, 3]
+    yaw = math.radians(yaw_deg)
+    x = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    y = np.array([0.0, 0.0, -1.0])
+    world_R_stair = np.column_stack((x, y, np.cross(x, y)))
+    first_c = R.T @ (np.asarray(first_w, float) - t) + (0 if noise is None else noise)
+    return SimpleNamespace(first_step_m=first_c.tolist(), rotation=(R.T @ world_R_stair).tolist(),
+                           direction=direction, std={"first_step_m": [sigma] * 3},
+                           rise_m=0.17, run_m=0.28, width_m=1.2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-5, 5), st.floats(-5, 5), st.floats(-89, 89), st.floats(-math.pi, math.pi),
+       st.floats(0.5, 4.0))
+def test_an_exact_estimate_comes_back_to_its_world_position_and_yaw(x, y, yaw, heading, dist):
+    first = np.array([x, y, 0.0])
+    cam = first - dist * np.array([math.cos(heading), math.sin(heading), 0.0]) + [0, 0, 0.7]
+    obs = observe(seen_from(pose(cam, heading), first, yaw), pose(cam, heading), 1.0)
+    np.testing.assert_allclose(obs.first_step_w, first, atol=1e-9)
+    assert abs(wrap_axial_deg(math.degrees(obs.yaw_rad) - yaw)) < 1e-7
+
+
+def test_a_flight_seen_from_a_moving_camera_is_one_confirmed_node():
+    rng = np.random.default_rng(0)
+    first, yaw = np.array([4.0, 1.0, 0.0]), 20.0
+    tracker = StairNodeTracker()
+    for k in range(30):                      # walking towards it, turning a little
+        cam = np.array([0.1 * k, 0.02 * k, 0.7])
+        T = pose(cam, math.atan2(first[1] - cam[1], first[0] - cam[0]) + 0.1 * math.sin(k))
+        est = seen_from(T, first, yaw, noise=rng.normal(0, 0.05, 3), sigma=0.05)
+        tracker.update(est if k % 5 else None, T, 0.1 * k)   # every fifth frame: a miss
+    assert len(tracker.nodes) == 1 and len(tracker.confirmed) == 1
+    node = tracker.confirmed[0]
+    assert node.n_observations == 24 and node.direction == "up"
+    # 24 observations of 5 cm noise per axis: the mean within a few of its 1-sigma errors.
+    assert np.linalg.norm(node.first_step_w - first) < 0.05
+    assert 0.005 < node.std_m < 0.02
+    assert abs(node.yaw_deg - yaw) < 0.5
+    assert node.rise_m == 0.17 and node.to_json()["confirmed"] is True
+
+
+def test_two_flights_stay_two_nodes_and_one_stray_frame_is_never_confirmed():
+    tracker = StairNodeTracker(NodeConfig(min_observations=3))
+    up, down = np.array([3.0, 0.0, 0.0]), np.array([3.0, 2.5, 0.0])
+    for k in range(6):
+        T = pose([0.0, 0.0, 0.7], 0.3)
+        tracker.update(seen_from(T, up, 0.0, "up"), T, k)
+        tracker.update(seen_from(T, down, 0.0, "down"), T, k)
+    T = pose([0.0, 0.0, 0.7], 0.0)
+    tracker.update(seen_from(T, [6.0, -3.0, 0.0], 45.0), T, 7)           # a stray
+    # Same place, nosings 40 degrees off, or the opposite direction: other nodes.
+    tracker.update(seen_from(T, up, 40.0, "up"), T, 8)
+    tracker.update(seen_from(T, up, 0.0, "down"), T, 9)
+    assert len(tracker.nodes) == 5
+    confirmed = sorted(tracker.confirmed, key=lambda n: n.first_step_w[1])
+    assert [n.direction for n in confirmed] == ["up", "down"]
+    np.testing.assert_allclose(confirmed[0].first_step_w, up, atol=1e-9)
+    np.testing.assert_allclose(confirmed[1].first_step_w, down, atol=1e-9)
+    assert all(n.n_observations == 1 and not n.confirmed for n in tracker.nodes[2:])
+    # An ambiguous frame does not contradict: it joins the up node.
+    assert tracker.update(seen_from(T, up, 1.0, "ambiguous"), T, 10) is confirmed[0]
+
+
+def test_yaw_averages_across_the_wrap_at_90_degrees():
+    tracker = StairNodeTracker()
+    T = pose([0.0, 0.0, 0.7], 0.0)
+    for k, yaw in enumerate((89.0, -89.0, 88.0, -88.0)):
+        tracker.update(seen_from(T, [3.0, 0.0, 0.0], yaw), T, k)
+    assert len(tracker.nodes) == 1
+    assert abs(abs(tracker.nodes[0].yaw_deg) - 90.0) < 0.6
+
+
+def test_rendered_frames_from_several_poses_fuse_into_the_true_staircase():
+    """The pipeline on clean renders from six camera poses, fused with their exact poses: one
+    confirmed node at the flight's true first step (world frame)."""
+    from stairloc.data.synth.render import CameraSpec, render
+    from stairloc.data.synth.staircase import StairSpec
+    from stairloc.inference.geometry.gravity import ground_frame_from_gravity
+    from stairloc.inference.pipeline import Pipeline
+
+    stair = StairSpec("up", origin_xy=(0.3, 2.6), yaw_rad=math.radians(12))
+    pipeline, tracker, truth = Pipeline(), StairNodeTracker(), []
+    for k, (x, yaw, pitch) in enumerate([(-0.4, -8, 0), (-0.2, -4, 8), (0.0, 0, 0),
+                                         (0.2, 4, 8), (0.4, 8, 0), (0.1, 2, 12)]):
+        cam = CameraSpec(pitch_down_deg=pitch, yaw_deg=yaw, x_m=x)
+        f = render(stair, cam)
+        gframe = ground_frame_from_gravity(f.gravity_camera, cam.height_m)
+        res = pipeline.localize(f.rgb, f.depth, f.intrinsics, frame=gframe)
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = cam.world_R_camera, cam.position
+        truth.append(cam.world_R_camera @ np.asarray(f.truth["stair"]["first_step_m"])
+                     + cam.position)
+        tracker.update(res.estimate, T, float(k))
+    np.testing.assert_allclose(np.asarray(truth) - truth[0], 0.0, atol=1e-9)  # one flight
+    assert len(tracker.confirmed) == 1
+    node = tracker.confirmed[0]
+    assert node.n_observations >= 5 and node.direction == "up"
+    assert np.linalg.norm(node.first_step_w - truth[0]) < 0.05
+    nosing = stair.R[:, 0]
+    assert abs(wrap_axial_deg(node.yaw_deg - math.degrees(math.atan2(nosing[1], nosing[0])))) < 1.0
