@@ -25,6 +25,7 @@ from stairloc.cli import (
     export,
     localize,
     models,
+    nodes,
     synth,
     train,
 )
@@ -32,7 +33,8 @@ from stairloc.inference.common.errors import StairlocError
 
 #: Command groups in the order ``stairloc --help`` lists them: the robot's commands first, then
 #: the renderer and benchmarks, then the detector's training and export.
-COMMAND_GROUPS = (localize, demo, synth, bench, train, detect, convert, export, bundle, models)
+COMMAND_GROUPS = (localize, nodes, demo, synth, bench, train, detect, convert, export, bundle,
+                  models)
 
 
 class _OneLineParser(argparse.ArgumentParser):

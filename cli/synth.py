@@ -11,8 +11,11 @@ from stairloc.inference.common.errors import InputError
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("synth", help="render synthetic RGB-D staircases with exact truth")
-    p.add_argument("--config", required=True, metavar="configs/synth/NAME.yaml",
+    p.add_argument("--config", default=None, metavar="configs/synth/NAME.yaml",
                    help="synth config: a YAML path, or a packaged name (indoor, outdoor)")
+    p.add_argument("--sequence", default=None, choices=("approach", "walk-by"),
+                   help="instead of single frames: a sequence folder with exact poses "
+                        "(poses.txt, TUM format) and truth.json, for stairloc nodes")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--n", type=int, default=10, help="frames to render (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first frame (then +1 each)")
@@ -33,6 +36,17 @@ def cmd_synth(args: argparse.Namespace) -> int:
     from stairloc.data.synth.writers import DatasetWriter
 
     positive(args.n, "--n")
+    if args.sequence:
+        from stairloc.data.synth.sequence import write_sequence
+
+        truth = write_sequence(args.out, args.sequence, args.n, seed=args.seed)
+        s = truth["stairs"][0]
+        print(f"{args.n} frame(s) of '{args.sequence}' -> {args.out} (rgb/ depth/ poses.txt "
+              f"truth.json); the flight: {s['direction']}, first step "
+              f"{[round(v, 3) for v in s['first_step_w_m']]} m (world)")
+        return 0
+    if args.config is None:
+        raise InputError("--config: give a synth config (or --sequence for a sequence)")
     if not 0 <= args.val_fraction < 1:
         raise InputError(f"--val-fraction: expected a fraction in [0, 1), got {args.val_fraction}")
     cfg = load_synth_config(args.config, args.sensor)

@@ -1,0 +1,72 @@
+"""``stairloc nodes``: localize every frame of a sequence folder and fuse the estimates into
+stair nodes in the world frame (:mod:`stairloc.inference.stair_nodes`)."""
+
+from __future__ import annotations
+
+import argparse
+
+from stairloc.cli.args import add_bundle_args, pipeline_from_args
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("nodes", help="stair nodes from a sequence of RGB-D frames with poses")
+    p.add_argument("--sequence", required=True, metavar="SEQ/",
+                   help="intrinsics.yaml, rgb/<stem>, depth/<stem>.png, poses.txt (TUM)")
+    p.add_argument("--floor-z", type=float, default=None, metavar="Z",
+                   help="the floor's height in the poses' world frame (metres; gives each frame "
+                        "its camera height, and so the direction from it)")
+    p.add_argument("--depth-scale", type=float, default=0.001,
+                   help="metres per depth unit (default 0.001: millimetres)")
+    p.add_argument("--detector", default=None, metavar="DET.onnx|none")
+    p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
+    add_bundle_args(p)
+    p.add_argument("--config", default=None, help="pipeline YAML")
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--json", required=True, metavar="OUT.json")
+    p.set_defaults(func=cmd_nodes)
+
+
+def cmd_nodes(args: argparse.Namespace) -> int:
+    import sys
+
+    import numpy as np
+    from tqdm import tqdm
+
+    from stairloc import __version__
+    from stairloc.inference.common.atomic import check_output_path, write_json_atomic
+    from stairloc.inference.geometry.gravity import ground_frame_from_gravity
+    from stairloc.inference.sequence import FolderSequence
+    from stairloc.inference.stair_nodes import StairNodeTracker
+
+    check_output_path(args.json, "--json")
+    seq = FolderSequence(args.sequence, args.depth_scale)
+    pipeline = pipeline_from_args(args)
+    tracker = StairNodeTracker()
+    frames = []
+    for f in tqdm(seq, total=len(seq), desc="nodes", unit="frame",
+                  disable=not sys.stderr.isatty()):
+        frame = None
+        if f.world_T_camera is not None:   # gravity (and height) from the pose: world z up
+            R, z = f.world_T_camera[:3, :3], float(f.world_T_camera[2, 3])
+            height = z - args.floor_z if args.floor_z is not None else None
+            frame = ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), height, "pose")
+        result = pipeline.localize(f.rgb, f.depth, seq.intrinsics, frame=frame)
+        node = (tracker.update(result.estimate, f.world_T_camera, f.time_s)
+                if f.world_T_camera is not None else None)
+        frames.append({"stem": f.stem, "time_s": f.time_s, "pose": f.world_T_camera is not None,
+                       "detected": result.detected, "reason": result.reason,
+                       "direction": result.estimate.direction if result.estimate else None,
+                       "node": node.node_id if node is not None else None})
+    nodes = [n.to_json() for n in tracker.nodes]
+    write_json_atomic(args.json, {"sequence": str(args.sequence), "frames": frames,
+                                  "nodes": nodes, "models": pipeline.models_record(),
+                                  "world_frame": "the poses' (z up); metres, degrees",
+                                  "stairloc_version": __version__})
+    confirmed = tracker.confirmed
+    print(f"{len(frames)} frame(s), {sum(f['detected'] for f in frames)} with a staircase; "
+          f"{len(confirmed)} confirmed node(s) of {len(nodes)} -> {args.json}")
+    for n in confirmed:
+        p = ", ".join(f"{v:.2f}" for v in n.first_step_w)
+        print(f"  node {n.node_id}: {n.direction}, first step ({p}) m, yaw {n.yaw_deg:.1f} deg, "
+              f"{n.n_observations} observation(s)")
+    return 0

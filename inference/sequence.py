@@ -1,0 +1,123 @@
+"""A folder of RGB-D frames with poses, read frame by frame.
+
+Layout: ``SEQ/intrinsics.yaml``, ``SEQ/rgb/<stem>.png|jpg``, ``SEQ/depth/<stem>.png`` (16-bit,
+depth units; colour and depth share a stem), optional ``SEQ/poses.txt`` in the TUM format
+(``timestamp tx ty tz qx qy qz qw`` per line: world_T_camera, metres, world z up; ``#``
+comments). Frames are taken in stem order; a stem that parses as a number is its timestamp in
+seconds, otherwise the n-th frame is the n-th pose line's time. A frame gets the pose whose
+timestamp is nearest within ``max_dt_s`` (TUM's own association rule: 20 ms), else none (it is
+localized but cannot be fused).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stairloc.inference.common.errors import InputError
+from stairloc.inference.frames import IMAGE_SUFFIXES, read_depth, read_intrinsics, read_rgb
+from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.gravity import quaternion_to_matrix
+
+#: TUM's association window (seconds).
+MAX_DT_S = 0.02
+
+
+@dataclass(frozen=True)
+class SequenceFrame:
+    """One frame of a sequence: its images (RGB uint8, depth metres), time and pose."""
+
+    stem: str
+    time_s: float
+    rgb: np.ndarray
+    depth: np.ndarray
+    world_T_camera: np.ndarray | None  # noqa: N815 - (4, 4), metres, world z up; None: none near
+
+
+def read_tum_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(timestamps (N,) seconds, world_T_camera (N, 4, 4)) of a TUM trajectory file; one-line
+    errors naming the file and line."""
+    path = Path(path)
+    times, poses = [], []
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        text = line.split("#", 1)[0].strip()
+        if not text:
+            continue
+        try:
+            v = [float(x) for x in text.split()]
+        except ValueError:
+            raise InputError(f"{path}: line {number}: expected 8 numbers (timestamp tx ty tz "
+                             f"qx qy qz qw), got {text!r}") from None
+        if len(v) != 8 or not np.all(np.isfinite(v)):
+            raise InputError(f"{path}: line {number}: expected 8 finite numbers (timestamp tx "
+                             f"ty tz qx qy qz qw), got {len(v)}")
+        q = np.asarray(v[4:8])
+        if not 0.5 < np.linalg.norm(q) < 2.0:
+            raise InputError(f"{path}: line {number}: the quaternion {v[4:8]} is not a rotation")
+        T = np.eye(4)
+        T[:3, :3] = quaternion_to_matrix(q / np.linalg.norm(q))
+        T[:3, 3] = v[1:4]
+        times.append(v[0])
+        poses.append(T)
+    if not times:
+        raise InputError(f"{path}: no poses")
+    return np.asarray(times), np.stack(poses)
+
+
+def _stem_time(stem: str) -> float | None:
+    try:
+        t = float(stem)
+    except ValueError:
+        return None
+    return t if np.isfinite(t) else None
+
+
+class FolderSequence:
+    """The frames of a sequence folder (see the module docstring), in stem order."""
+
+    def __init__(self, root: str | Path, depth_scale: float = 0.001,
+                 max_dt_s: float = MAX_DT_S) -> None:
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise InputError(f"{self.root}: not a folder (expected SEQ/ with rgb/, depth/ and "
+                             "intrinsics.yaml)")
+        for need in ("rgb", "depth", "intrinsics.yaml"):
+            if not (self.root / need).exists():
+                raise InputError(f"{self.root}: no {need} in it (expected rgb/, depth/ and "
+                                 "intrinsics.yaml)")
+        self.intrinsics: Intrinsics = read_intrinsics(self.root / "intrinsics.yaml")
+        self.depth_scale, self.max_dt_s = depth_scale, max_dt_s
+        rgb = {p.stem: p for p in (self.root / "rgb").iterdir()
+               if p.suffix.lower() in IMAGE_SUFFIXES}
+        depth = {p.stem: p for p in (self.root / "depth").iterdir() if p.suffix.lower() == ".png"}
+        self.stems = sorted(set(rgb) & set(depth),
+                            key=lambda s: (_stem_time(s) is None, _stem_time(s) or 0.0, s))
+        if not self.stems:
+            raise InputError(f"{self.root}: no frame has both rgb/<stem> and depth/<stem>.png")
+        self._rgb, self._depth = rgb, depth
+        poses = self.root / "poses.txt"
+        self.pose_times, self.poses = read_tum_poses(poses) if poses.is_file() else (None, None)
+
+    def __len__(self) -> int:
+        return len(self.stems)
+
+    def _time_and_pose(self, k: int, stem: str) -> tuple[float, np.ndarray | None]:
+        t = _stem_time(stem)
+        if self.pose_times is None:
+            return (float(k) if t is None else t), None
+        if t is None:                          # the n-th frame is the n-th pose's time
+            if k >= len(self.pose_times):
+                return float(k), None
+            t = float(self.pose_times[k])
+        i = int(np.argmin(np.abs(self.pose_times - t)))
+        near = abs(self.pose_times[i] - t) <= self.max_dt_s
+        return t, (self.poses[i] if near else None)
+
+    def __iter__(self) -> Iterator[SequenceFrame]:
+        for k, stem in enumerate(self.stems):
+            t, pose = self._time_and_pose(k, stem)
+            yield SequenceFrame(stem, t, read_rgb(self._rgb[stem]),
+                                read_depth(self._depth[stem], self.depth_scale), pose)

@@ -1,0 +1,83 @@
+"""Sequence folders with TUM poses, synthetic sequences with exact poses, and stairloc nodes:
+frames localized, fused into one node per flight at its true place in the world."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from stairloc.cli import main
+from stairloc.inference.common.errors import InputError
+from stairloc.inference.sequence import FolderSequence, read_tum_poses
+
+from conftest import one_line_error
+
+
+def _folder(root, stems, poses_text=None):
+    (root / "rgb").mkdir(parents=True)
+    (root / "depth").mkdir()
+    for s in stems:
+        cv2.imwrite(str(root / "rgb" / f"{s}.png"), np.full((8, 10, 3), 100, np.uint8))
+        cv2.imwrite(str(root / "depth" / f"{s}.png"), np.full((8, 10), 1500, np.uint16))
+    (root / "intrinsics.yaml").write_text(yaml.safe_dump(
+        {"fx": 10.0, "fy": 10.0, "cx": 5.0, "cy": 4.0, "width": 10, "height": 8}))
+    if poses_text is not None:
+        (root / "poses.txt").write_text(poses_text)
+    return root
+
+
+def test_frames_get_the_pose_nearest_in_time_within_20_ms(tmp_path):
+    poses = ("# t tx ty tz qx qy qz qw\n"
+             "1.000 1 2 3 0 0 0 1\n1.105 4 5 6 0 0 0 1\n1.300 7 8 9 0 0 0 1\n")
+    seq = FolderSequence(_folder(tmp_path / "s", ["1.010", "1.100", "1.200"], poses))
+    frames = list(seq)
+    assert [f.stem for f in frames] == ["1.010", "1.100", "1.200"]
+    np.testing.assert_allclose(frames[0].world_T_camera[:3, 3], [1, 2, 3])   # 10 ms
+    np.testing.assert_allclose(frames[1].world_T_camera[:3, 3], [4, 5, 6])   # 5 ms
+    assert frames[2].world_T_camera is None                                  # 100 ms off
+    assert frames[0].depth[0, 0] == pytest.approx(1.5)
+
+
+def test_stems_that_are_not_times_take_the_poses_in_order(tmp_path):
+    poses = "5.0 1 0 0 0 0 0 1\n6.0 2 0 0 0 0 0 1\n"
+    frames = list(FolderSequence(_folder(tmp_path / "s", ["b", "a", "c"], poses)))
+    assert [f.stem for f in frames] == ["a", "b", "c"]
+    assert [f.time_s for f in frames] == [5.0, 6.0, 2.0]
+    assert frames[1].world_T_camera[0, 3] == 2.0 and frames[2].world_T_camera is None
+
+
+@pytest.mark.parametrize("text, message", [
+    ("1 2 3\n", "line 1: expected 8 finite numbers"),
+    ("# ok\n1 0 0 0 0 0 0 1\n1 0 0 x 0 0 0 1\n", "line 3: expected 8 numbers"),
+    ("1 0 0 0 0 0 0 0\n", "line 1: the quaternion"),
+    ("# nothing\n", "no poses"),
+])
+def test_bad_trajectories_are_one_line_naming_the_line(tmp_path, text, message):
+    path = tmp_path / "poses.txt"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message):
+        read_tum_poses(path)
+
+
+def test_a_synthetic_approach_becomes_one_node_at_the_true_first_step(tmp_path, capsys):
+    seq, out = tmp_path / "seq", tmp_path / "nodes.json"
+    assert main(["synth", "--sequence", "approach", "--out", str(seq), "--n", "5"]) == 0
+    truth = json.loads((seq / "truth.json").read_text())["stairs"][0]
+    assert main(["nodes", "--sequence", str(seq), "--floor-z", "0", "--lines", "lsd",
+                 "--json", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    assert len(rec["frames"]) == 5 and sum(f["detected"] for f in rec["frames"]) >= 4
+    confirmed = [n for n in rec["nodes"] if n["confirmed"]]
+    assert len(confirmed) == 1 and confirmed[0]["direction"] == "up"
+    assert np.linalg.norm(np.subtract(confirmed[0]["first_step_w_m"],
+                                      truth["first_step_w_m"])) < 0.05
+    assert abs(confirmed[0]["yaw_deg"] - truth["yaw_deg"]) < 1.0
+    assert math.isclose(truth["yaw_deg"], 10.0, abs_tol=1e-6)
+    capsys.readouterr()
+    assert main(["nodes", "--sequence", str(tmp_path / "nowhere"), "--json", str(out)]) == 2
+    assert "nowhere: not a folder" in one_line_error(capsys)
