@@ -27,6 +27,22 @@ def add_bundle_args(p: argparse.ArgumentParser, several: bool = False) -> None:
                        help="which of the bundle's models (default: the bundle's own)")
 
 
+def add_model_args(p: argparse.ArgumentParser) -> None:
+    """The models a command runs, as :func:`pipeline_from_args` reads them: --detector,
+    --lines, --bundle / --precision, --config and --threads."""
+    p.add_argument("--detector", default=None, metavar="DET.onnx|none",
+                   help="YOLOv5-format stair detector ONNX giving the ROI (default: the default "
+                        "bundle's; none: no detector, lines over the whole image)")
+    p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd",
+                   help="line backend in place of the bundle's (only the lines change: the default "
+                        "bundle's detector and config stay)")
+    add_bundle_args(p)
+    p.add_argument("--config", default=None,
+                   help="pipeline YAML (default: the bundle's; configs/pipeline.yaml with "
+                        "--detector DET.onnx)")
+    p.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
+
+
 def precision_list(arg: str) -> list[str]:
     """A comma-separated --precision value, each one checked."""
     from stairloc.inference.bundle import PRECISIONS

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from stairloc.cli.args import (
     add_bundle_args,
+    add_model_args,
     add_sensor_arg,
     needs_torch,
     pipeline_from_args,
@@ -83,11 +84,7 @@ def _register_real(bench: argparse._SubParsersAction) -> None:
     q.add_argument("--data", required=True, metavar="DIR",
                    help="NNNN_rgb.png, NNNN_depth.png, intrinsics.yaml; optional "
                         "NNNN_gravity.txt, truth.json")
-    q.add_argument("--detector", default=None, metavar="DET.onnx|none")
-    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
-    add_bundle_args(q)
-    q.add_argument("--config", default=None, help="pipeline YAML")
-    q.add_argument("--threads", type=int, default=None)
+    add_model_args(q)
     q.add_argument("--depth-scale", type=float, default=0.001,
                    help="metres per depth unit (default 0.001: millimetres)")
     q.add_argument("--camera-height", type=float, default=None, metavar="H",
@@ -118,11 +115,7 @@ def _register_soak(bench: argparse._SubParsersAction) -> None:
                    help="distinct synthetic frames, cycled (default 8)")
     q.add_argument("--window", type=int, default=1000,
                    help="frames of the first and last windows compared (default 1000)")
-    q.add_argument("--detector", default=None, metavar="DET.onnx|none")
-    q.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
-    add_bundle_args(q)
-    q.add_argument("--config", default=None, help="pipeline YAML")
-    q.add_argument("--threads", type=int, default=None)
+    add_model_args(q)
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_soak)

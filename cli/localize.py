@@ -10,6 +10,7 @@ from stairloc import __version__
 from stairloc.cli.args import (
     add_bundle_args,
     add_frame_args,
+    add_model_args,
     frame_from_args,
     pipeline_from_args,
 )
@@ -28,18 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="metres per depth unit of a PNG (default 0.001: millimetres)")
     p.add_argument("--roi", default=None, metavar="X0,Y0,X1,Y1",
                    help="region of interest in pixels (x1, y1 exclusive); overrides --detector")
-    p.add_argument("--detector", default=None, metavar="DET.onnx|none",
-                   help="YOLOv5-format stair detector ONNX giving the ROI (default: the default "
-                        "bundle's; none: no detector, lines over the whole image)")
-    p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd",
-                   help="line backend in place of the bundle's (only the lines change: the default "
-                        "bundle's detector and config stay)")
-    add_bundle_args(p)
+    add_model_args(p)
     add_frame_args(p)
-    p.add_argument("--config", default=None,
-                   help="pipeline YAML (default: the bundle's; configs/pipeline.yaml with "
-                        "--detector DET.onnx)")
-    p.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
     p.add_argument("--json", default=None, metavar="OUT.json", help="write the result here")
     p.add_argument("--vis", default=None, metavar="OUT.png", help="write an overlay image here")
     p.add_argument("--vis-3d", default=None, metavar="OUT.ply|OUT.pcd",

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from stairloc.cli.args import add_bundle_args, pipeline_from_args
+from stairloc.cli.args import add_model_args, pipeline_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,11 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "its camera height, and so the direction from it)")
     p.add_argument("--depth-scale", type=float, default=0.001,
                    help="metres per depth unit (default 0.001: millimetres)")
-    p.add_argument("--detector", default=None, metavar="DET.onnx|none")
-    p.add_argument("--lines", default=None, metavar="MLSD.onnx|lsd")
-    add_bundle_args(p)
-    p.add_argument("--config", default=None, help="pipeline YAML")
-    p.add_argument("--threads", type=int, default=None)
+    add_model_args(p)
     p.add_argument("--json", required=True, metavar="OUT.json")
     p.set_defaults(func=cmd_nodes)
 
