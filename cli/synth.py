@@ -27,13 +27,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_synth(args: argparse.Namespace) -> int:
-    import dataclasses
 
     from tqdm import tqdm
 
     from stairloc.data.synth.render import render_scene
     from stairloc.data.synth.scene import find_synth_config, load_synth_config, sample_scene
     from stairloc.data.synth.writers import DatasetWriter
+    from stairloc.inference.common.dataclass_config import plain_mapping
 
     positive(args.n, "--n")
     if args.sequence:
@@ -58,16 +58,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
         writer.write(k, render_scene(scene), args.seed + k)
     writer.close({"config_file": str(find_synth_config(args.config)), "seed": args.seed,
                   "n": args.n, "sensor": cfg.sensor.model,
-                  "synth": _jsonable(dataclasses.asdict(cfg))})
+                  "synth": plain_mapping(cfg)})
     print(f"{args.n} frame(s) -> {args.out} (rgb/ depth/ gt/ lines/ yolo/"
           f"{'' if args.no_pcd else ' pcd/'})")
     return 0
-
-
-def _jsonable(obj):
-    """Tuples (from frozen dataclasses) as lists, recursively, for JSON."""
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    return obj

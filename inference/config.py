@@ -6,7 +6,6 @@ wrong type, or an out-of-range number is a :class:`ConfigError` naming ``section
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -20,6 +19,7 @@ from stairloc.inference.common.dataclass_config import (
     check_defaults,
     choices,
     limits,
+    plain_mapping,
 )
 from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.common.yamlfile import read_yaml_mapping
@@ -110,15 +110,7 @@ MOVED_FIELDS = {"brink.drop_min_m": "geometry.brink_drop_min_m (one threshold fo
 def config_mapping(cfg: PipelineConfig) -> dict[str, Any]:
     """Every field of a pipeline config as plain YAML-able values (nested dicts, lists): what
     :func:`load_config` reads back to an equal config."""
-
-    def plain(v: Any) -> Any:
-        if dataclasses.is_dataclass(v):
-            return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
-        if isinstance(v, tuple):
-            return [plain(x) for x in v]
-        return v
-
-    return plain(cfg)
+    return plain_mapping(cfg)
 
 
 def resolved_config_yaml(cfg: PipelineConfig, source: str) -> str:

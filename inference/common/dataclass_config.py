@@ -113,6 +113,18 @@ def build_config(cls: type, data: Any, where: str = "",
     return cls(**kwargs)
 
 
+def plain_mapping(obj: Any) -> Any:
+    """A config (nested dataclasses, tuples, mappings) as plain YAML / JSON values: dicts and
+    lists; what :func:`build_config` reads back to an equal config."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: plain_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, Mapping):
+        return {k: plain_mapping(v) for k, v in obj.items()}
+    if isinstance(obj, (tuple, list)):
+        return [plain_mapping(v) for v in obj]
+    return obj
+
+
 def check_defaults(obj: Any, where: str = "") -> None:
     """Every field of ``obj`` (a built config, nested ones too) within its limits: for values
     set in code, e.g. by :func:`dataclasses.replace`."""
