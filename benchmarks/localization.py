@@ -71,6 +71,8 @@ MISS_STAGES = (
     ("no parallel segments", "lines: no parallel set"),
     ("no segment gave a horizontal 3D line", "depth: no horizontal 3D line"),
     ("only a brink, and its yaw is uncertain", "brink: yaw uncertain"),
+    ("only a brink in the image lines, and depth shows no", "brink: no edge in depth"),
+    ("the floor edge in depth has too small a drop", "brink: drop too small"),
     ("nosings spaced like steps that do not overlap", "step model: nosings not side by side"),
     ("only ", "step model: too few nosings"),
 )

@@ -82,6 +82,14 @@ brink:                      # where the detector finds nothing: a floor edge wit
   margin_px: 20             # region: the line plus this above, below and at its ends
   max_hole: 2               # samples without depth a floor run may cross
   confirm_angle_deg: 10.0   # an estimate counts only on the line and running along it
+  edge_from_depth: true     # a lone brink in a region: measured along its whole floor edge in depth
+  edge_step_px: 2           # every 2nd column of the region
+  edge_beyond_px: 8         # rows above a column's floor end: half a drop, none floor
+  edge_min_columns: 0.3     # fraction of the region's columns that end their floor on the edge
+  edge_min_seen: 0.05       # share of those rows with depth (the drop is measured on what is seen)
+  edge_line_tolerance_px: 3.0  # the columns' floor ends (and segments added) lie this close to one line
+  edge_refine_px: 3         # each column's edge moved to the grey image's step within this many rows
+  edge_max_gap_m: 1.0       # wider gaps along the edge split it (unless something stands in front)
 
 gravity:                    # when none is given (--gravity, --imu, --extrinsics): from the scene
   from_scene: true          # false: camera +y is assumed (and trusted)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import cv2
 import numpy as np
 
 from stairloc import __version__
@@ -24,7 +25,8 @@ from stairloc.inference.config import LinesConfig, PipelineConfig, load_config
 from stairloc.inference.detector import YoloOnnxDetector
 from stairloc.inference.frames import check_frame, check_roi
 from stairloc.inference.geometry.brink import BrinkProposal, confirms, propose_brink_roi
-from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.brink_edge import measure_brink_edge
+from stairloc.inference.geometry.camera import Intrinsics, project
 from stairloc.inference.geometry.depth import valid_depth_mask
 from stairloc.inference.geometry.gravity import (
     GroundFrame,
@@ -33,7 +35,13 @@ from stairloc.inference.geometry.gravity import (
 )
 from stairloc.inference.geometry.parallel import merge_collinear, select_parallel
 from stairloc.inference.geometry.scene_gravity import estimate_scene_gravity
-from stairloc.inference.geometry.stair import SegmentLineMemo, StairEstimate, estimate_stair
+from stairloc.inference.geometry.stair import (
+    GeometryResult,
+    SegmentLineMemo,
+    StairEstimate,
+    estimate_brink,
+    estimate_stair,
+)
 from stairloc.inference.lines.base import (
     LineDetector,
     Segments,
@@ -229,6 +237,20 @@ class FrameWork:
 
 #: The stages of :attr:`LocalizationResult.timings_ms` (ms); "total" is their sum.
 STAGES = ("pre", "detector", "lines", "geometry")
+
+
+def _band_around(brink: StairEstimate, intr: Intrinsics, margin: int,
+                 roi: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """The part of ``roi`` (pixels) within ``margin`` of a brink's image segment (its nosing
+    from end to end, camera frame, projected)."""
+    c, d = np.asarray(brink.first_step_m), np.asarray(brink.nosing_direction)
+    ends = project(np.stack([c - 0.5 * brink.width_m * d, c + 0.5 * brink.width_m * d]), intr)
+    if not np.all(np.isfinite(ends)):
+        return roi
+    x0, y0 = np.floor(ends.min(axis=0)) - margin
+    x1, y1 = np.ceil(ends.max(axis=0)) + margin
+    return (int(max(roi[0], x0)), int(max(roi[1], y0)), int(min(roi[2], x1)),
+            int(min(roi[3], y1)))
 
 
 def _stage_sum(timings: dict[str, float]) -> float:
@@ -520,6 +542,15 @@ class Pipeline:
                 work.segments = merge_segments(more, self.config.lines)
                 estimate, reason, kept, parallel, counts = self._geometry(
                     work.segments, work.depth, work.intrinsics, work.frame, work.roi, memo)
+        if (self.config.brink.edge_from_depth and work.roi is not None
+                and (estimate is None or estimate.kind == "brink")):
+            # No step model: a lone brink, measured along its whole edge in depth; one the
+            # image lines gave counts only where depth shows its edge and the drop beyond.
+            edge = self._brink_edge(work, estimate)
+            if edge.estimate is not None or estimate is not None:
+                estimate, kept = edge.estimate, edge.kept_segments
+                reason = edge.reason
+                counts = {**counts, **edge.counts}
         if estimate is not None and not work.gravity_trusted:
             estimate = dataclasses.replace(estimate, direction="ambiguous",
                                            direction_from_height=None, direction_from_trend=None)
@@ -539,6 +570,29 @@ class Pipeline:
             extra={"diagnostics": {"segments": len(work.segments),
                                    "depth_segments": work.depth_segments, **counts}},
             net_ms=work.net_ms, frame=work.frame)
+
+    def _brink_edge(self, work: FrameWork, from_lines: StairEstimate | None) -> GeometryResult:
+        """A lone brink from the floor edge that depth shows, or None and the reason
+        (:mod:`stairloc.inference.geometry.brink_edge`): along the brink the image lines gave
+        (``from_lines``), where depth shows it there; else the nearest one in the frame's
+        region."""
+        cfg = self.config
+        regions = [work.roi]
+        if from_lines is not None:
+            regions.insert(0, _band_around(from_lines, work.intrinsics, cfg.brink.margin_px,
+                                           work.roi))
+        for roi in regions:
+            edge = measure_brink_edge(work.depth, work.intrinsics, work.frame, roi, cfg.brink,
+                                      cfg.geometry.brink_drop_min_m, cfg.depth.min_range_m,
+                                      cfg.depth.max_range_m, work.segments.xyxy,
+                                      cv2.cvtColor(work.rgb, cv2.COLOR_RGB2GRAY))
+            if edge is not None:
+                return estimate_brink(edge, work.depth, work.intrinsics, work.frame,
+                                      cfg.geometry, cfg.depth)
+        if from_lines is not None:
+            return GeometryResult(None, "only a brink in the image lines, and depth shows no "
+                                        "floor edge with a drop seen beyond it there")
+        return GeometryResult(None, "no floor edge with a drop behind it in the region")
 
     def _with_depth_edges(self, work: FrameWork, segments: Segments) -> Segments:
         """``segments`` (the line model's) and those of the depth image's level surfaces in the

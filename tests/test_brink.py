@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import floor_scenes
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -13,50 +14,13 @@ from hypothesis import strategies as st
 
 from stairloc.inference.config import PipelineConfig
 from stairloc.inference.geometry.brink import BrinkProposalConfig, confirms, propose_brink_roi
-from stairloc.inference.geometry.camera import Intrinsics, project
+from stairloc.inference.geometry.camera import project
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 
-INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
-
-
-def _frame(pitch_deg: float, height_m: float):
-    """Camera pitched down by ``pitch_deg``, ``height_m`` above the floor."""
-    t = math.radians(pitch_deg)
-    return ground_frame_from_gravity(np.array([0.0, math.cos(t), math.sin(t)]), height_m)
-
-
-def _depth(frame, edge_m: float, beyond: str, drop_m: float = 0.5, yaw_deg: float = 0.0,
-           max_range_m: float = 10.0) -> np.ndarray:
-    """z-depth of a floor (the camera ``frame.camera_height_m`` above it) whose edge is the
-    ground line at ``edge_m`` ahead, turned by ``yaw_deg``. Beyond the edge: a floor
-    ``drop_m`` lower ("drop"), nothing ("void"), or a wall ("wall")."""
-    h = frame.camera_height_m
-    v, u = np.mgrid[0:INTR.height, 0:INTR.width].astype(np.float64)
-    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], -1)
-    g = frame.to_ground(rays.reshape(-1, 3)).reshape(rays.shape)      # x right, y down, z fwd
-    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    ahead = lambda t: (g[..., 2] * c - g[..., 0] * s) * t            # noqa: E731
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_floor = np.where(g[..., 1] > 0, h / g[..., 1], np.inf)
-        z = np.where(ahead(t_floor) <= edge_m, t_floor, np.nan)
-        if beyond == "drop":
-            t_low = np.where(g[..., 1] > 0, (h + drop_m) / g[..., 1], np.inf)
-            z = np.where(np.isnan(z), t_low, z)
-        elif beyond == "wall":
-            t_wall = edge_m / (g[..., 2] * c - g[..., 0] * s)
-            z = np.where(np.isnan(z) & (t_wall > 0), t_wall, z)
-    z = np.where(np.isfinite(z) & (z <= max_range_m), z, 0.0)
-    return z.astype(np.float32)
-
-
-def _edge_row(frame, edge_m: float, u: float) -> float:
-    """Image row of the floor edge's point seen in column ``u`` (no yaw)."""
-    h = frame.camera_height_m
-    for x in np.linspace(-3, 3, 601):
-        p = frame.to_camera(np.array([[x, h, edge_m]]))
-        if abs(project(p, INTR)[0, 0] - u) < 1.0:
-            return float(project(p, INTR)[0, 1])
-    raise AssertionError("column not on the edge")
+INTR = floor_scenes.INTR
+_frame = floor_scenes.camera_frame
+_depth = floor_scenes.floor_depth
+_edge_row = floor_scenes.edge_row
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -167,7 +131,7 @@ def test_without_a_camera_height_the_floor_is_the_commonest_low_height():
     assert b.roi == a.roi and b.slope == pytest.approx(a.slope)
 
 
-def _floor_ends_by_walking(on_floor, valid, near, drop, max_hole):
+def _floor_ends_by_walking(on_floor, valid, near, drop, max_hole, beyond=2, need=2):
     """The column walk written plainly, one column and one sample at a time (the oracle)."""
     n_rows, n_cols = on_floor.shape
     out = np.full(n_cols, -1)
@@ -186,22 +150,27 @@ def _floor_ends_by_walking(on_floor, valid, near, drop, max_hole):
             i = nxt
         if i == 0 or not near[i, j]:
             continue
-        if drop[max(0, i - 2):i, j].all():
+        window = slice(max(0, i - beyond), i)
+        if (drop[window, j].sum() >= min(need, i - window.start)
+                and not on_floor[window, j].any()):
             out[j] = i
     return out
 
 
 @settings(max_examples=200, deadline=None)
 @given(seed=st.integers(0, 10_000), rows=st.integers(2, 40), cols=st.integers(1, 30),
-       p_valid=st.floats(0.3, 1.0), p_floor=st.floats(0.0, 1.0), max_hole=st.integers(0, 4))
+       p_valid=st.floats(0.3, 1.0), p_floor=st.floats(0.0, 1.0), max_hole=st.integers(0, 4),
+       beyond=st.integers(1, 9), need_share=st.floats(0.0, 1.0))
 def test_the_vectorised_floor_walk_matches_the_plain_one(seed, rows, cols, p_valid, p_floor,
-                                                         max_hole):
+                                                         max_hole, beyond, need_share):
     from stairloc.inference.geometry.brink import _floor_ends
 
     rng = np.random.default_rng(seed)
     valid = rng.random((rows, cols)) < p_valid
     on_floor = valid & (rng.random((rows, cols)) < p_floor)
     near = rng.random((rows, cols)) < 0.8
-    drop = rng.random((rows, cols)) < 0.5
-    np.testing.assert_array_equal(_floor_ends(on_floor, valid, near, drop, max_hole),
-                                  _floor_ends_by_walking(on_floor, valid, near, drop, max_hole))
+    drop = ~on_floor & (rng.random((rows, cols)) < 0.7)
+    need = max(1, round(need_share * beyond))
+    np.testing.assert_array_equal(
+        _floor_ends(on_floor, valid, near, drop, max_hole, beyond, need),
+        _floor_ends_by_walking(on_floor, valid, near, drop, max_hole, beyond, need))

@@ -81,6 +81,14 @@ brink:
   margin_px: 20
   max_hole: 2
   confirm_angle_deg: 10.0
+  edge_from_depth: true
+  edge_step_px: 2
+  edge_beyond_px: 8
+  edge_min_columns: 0.3
+  edge_min_seen: 0.05
+  edge_line_tolerance_px: 3.0
+  edge_refine_px: 3
+  edge_max_gap_m: 1.0
 gravity:
   from_scene: true
   patch_fraction: 0.025

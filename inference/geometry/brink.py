@@ -17,7 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stairloc.inference.common.dataclass_config import OPEN_FRACTION, POSITIVE, limits
+from stairloc.inference.common.dataclass_config import (
+    NON_NEGATIVE,
+    OPEN_FRACTION,
+    POSITIVE,
+    limits,
+)
 from stairloc.inference.geometry.camera import Intrinsics, normalized_rays, project
 from stairloc.inference.geometry.depth import valid_depth_mask
 from stairloc.inference.geometry.gravity import GroundFrame
@@ -25,7 +30,8 @@ from stairloc.inference.geometry.gravity import GroundFrame
 
 @dataclass(frozen=True)
 class BrinkProposalConfig:
-    """Depth brink proposals, used where the detector finds nothing (pipeline ``brink``)."""
+    """Brinks from depth (pipeline ``brink``): proposals where the detector finds nothing, and
+    the measure of a lone brink's edge."""
 
     _limits = POSITIVE   # numeric fields without limits of their own
 
@@ -39,6 +45,20 @@ class BrinkProposalConfig:
     margin_px: int = 20            # added above and below the brink line, and at its ends
     max_hole: int = 2              # samples without depth a floor run may cross
     confirm_angle_deg: float = 10.0  # the estimated nosing must run along the proposed line
+    #: A lone brink (no step model in a region) is measured along its whole floor edge in
+    #: depth (:mod:`~stairloc.inference.geometry.brink_edge`) rather than from its image lines.
+    edge_from_depth: bool = True
+    edge_step_px: int = 2            # every edge_step_px-th column of the region
+    edge_beyond_px: int = 8          # rows above a floor end, half of which must be a drop
+    #: fraction of the region's columns that must end their floor on the edge (its brink
+    #: spans most of a flight's region; the top of a riser seen past holes does not)
+    edge_min_columns: float = field(default=0.3, metadata=limits(OPEN_FRACTION))
+    #: share of the pixels just beyond the edge that must have depth (the drop is measured
+    #: on what is seen: a hole is as often a dark riser as a drop)
+    edge_min_seen: float = field(default=0.05, metadata=limits(OPEN_FRACTION))
+    edge_line_tolerance_px: float = 3.0
+    edge_refine_px: int = field(default=3, metadata=limits(NON_NEGATIVE))  # rows searched
+    edge_max_gap_m: float = 1.0      # wider gaps along the edge split it (the widest part kept)
 
 
 @dataclass(frozen=True)
@@ -126,14 +146,15 @@ def _nearest_line(u: np.ndarray, v: np.ndarray, need: float, tol: float, max_lin
 
 
 def _floor_ends(on_floor: np.ndarray, valid: np.ndarray, near: np.ndarray, drop: np.ndarray,
-                max_hole: int) -> np.ndarray:
+                max_hole: int, beyond: int = 2, need: int = 2) -> np.ndarray:
     """Per sampled column (rows top to bottom): the row where the floor run that starts at the
     robot's feet ends with a drop beyond it, or -1.
 
     The run starts at the bottom-most floor sample of the last two rows and goes up while the
     next valid sample is floor, crossing at most ``max_hole`` samples without depth; it must end
-    below the top row, within range (``near``), with the next one or two samples beyond it a
-    ``drop``. All columns walk together, one row at a time."""
+    below the top row, within range (``near``), with at least ``need`` of the ``beyond``
+    samples above its end a ``drop`` (all of them where fewer are left). All columns walk
+    together, one row at a time."""
     n_rows, n_cols = on_floor.shape
     starts = on_floor[-2:].any(axis=0)
     start = np.where(on_floor[-1], n_rows - 1, n_rows - 2)
@@ -149,9 +170,52 @@ def _floor_ends(on_floor: np.ndarray, valid: np.ndarray, near: np.ndarray, drop:
         walking &= ~(seen & ~on_floor[r]) & (holes <= max_hole)
     cols = np.arange(n_cols)
     ok = starts & (end > 0) & near[end, cols]
-    beyond = drop[np.maximum(end - 1, 0), cols] & np.where(end >= 2, drop[np.maximum(end - 2, 0),
-                                                                           cols], True)
-    return np.where(ok & beyond, end, -1)
+    above = end[None, :] - np.arange(1, beyond + 1)[:, None]          # (beyond, n_cols)
+    inside = above >= 0
+    n_drop = (drop[np.maximum(above, 0), cols[None, :]] & inside).sum(axis=0)
+    enough = n_drop >= np.minimum(need, inside.sum(axis=0))
+    # Floor again just beyond the end: holes in the floor (a dark patch, speckle), no drop.
+    floor_again = (on_floor[np.maximum(above, 0), cols[None, :]] & inside).any(axis=0)
+    return np.where(ok & enough & ~floor_again, end, -1)
+
+
+@dataclass(frozen=True)
+class _Heights:
+    """Depth samples on a grid of rows and columns seen on the ground: their z (metres), which
+    are in range, how far each ray points down (per unit of z), the height of what each sees
+    (metres, up, relative to the camera; NaN without depth) and each ray's length per unit
+    of z."""
+
+    z: np.ndarray
+    valid: np.ndarray
+    down: np.ndarray
+    height: np.ndarray
+    ray_len: np.ndarray
+
+
+def _grid_heights(depth: np.ndarray, rows: np.ndarray, cols: np.ndarray, intr: Intrinsics,
+                  frame: GroundFrame, min_range_m: float, max_range_m: float) -> _Heights:
+    """:class:`_Heights` of ``depth`` (z, metres) at the pixels rows x cols."""
+    z = depth[np.ix_(rows, cols)].astype(np.float64)
+    valid = valid_depth_mask(z, min_range_m, max_range_m)
+    uu, vv = np.meshgrid(cols.astype(np.float64), rows.astype(np.float64))
+    rays = normalized_rays(np.column_stack((uu.ravel(), vv.ravel())), intr)
+    rays = np.column_stack((rays, np.ones(len(rays))))
+    down = frame.to_ground(rays)[:, 1].reshape(z.shape)     # > 0: the ray points downwards
+    height = -down * np.where(valid, z, np.nan)
+    return _Heights(z, valid, down, height, np.linalg.norm(rays, axis=1).reshape(z.shape))
+
+
+def _edge_rows(g: _Heights, floor: float, cfg: BrinkProposalConfig, drop_min_m: float,
+               beyond: int = 2, need: int = 2) -> np.ndarray:
+    """Per column of ``g``, the row where the floor (height ``floor``, metres, up) that starts
+    at the bottom ends in a drop (at least ``drop_min_m`` lower, or a downward ray that sees
+    nothing), within ``cfg.max_distance_m``; -1 where it does not (see :func:`_floor_ends`)."""
+    on_floor = np.abs(g.height - floor) <= cfg.floor_tolerance_m
+    below = g.height < floor - drop_min_m
+    unseen_down = ~g.valid & (g.down > 0.02)
+    near = np.where(g.valid, g.z * g.ray_len, np.inf) <= cfg.max_distance_m
+    return _floor_ends(on_floor, g.valid, near, below | unseen_down, cfg.max_hole, beyond, need)
 
 
 def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
@@ -170,24 +234,13 @@ def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     h_img, w_img = depth.shape
     s = max(1, int(cfg.step_px))
     rows, cols = np.arange(s // 2, h_img, s), np.arange(s // 2, w_img, s)
-    z = depth[np.ix_(rows, cols)].astype(np.float64)
-    valid = valid_depth_mask(z, min_range_m, max_range_m)
-    uu, vv = np.meshgrid(cols.astype(np.float64), rows.astype(np.float64))
-    rays = normalized_rays(np.column_stack((uu.ravel(), vv.ravel())), intr)
-    rays = np.column_stack((rays, np.ones(len(rays))))
-    down = frame.to_ground(rays)[:, 1].reshape(z.shape)     # > 0: the ray points downwards
-    height = -down * np.where(valid, z, np.nan)             # up, relative to the camera
+    g = _grid_heights(depth, rows, cols, intr, frame, min_range_m, max_range_m)
+    vv = np.broadcast_to(rows[:, None].astype(np.float64), g.height.shape)
     floor = (-frame.camera_height_m if frame.camera_height_m is not None
-             else _floor_height(height, vv >= h_img / 2, cfg.floor_tolerance_m))
+             else _floor_height(g.height, vv >= h_img / 2, cfg.floor_tolerance_m))
     if floor is None:
         return None
-    on_floor = np.abs(height - floor) <= cfg.floor_tolerance_m
-    below = height < floor - drop_min_m
-    unseen_down = ~valid & (down > 0.02)
-    ray_len = np.linalg.norm(rays, axis=1).reshape(z.shape)
-    near = np.where(valid, z * ray_len, np.inf) <= cfg.max_distance_m
-
-    brink_rows = _floor_ends(on_floor, valid, near, below | unseen_down, cfg.max_hole)
+    brink_rows = _edge_rows(g, floor, cfg, drop_min_m)
     found = np.nonzero(brink_rows >= 0)[0]
     if len(found) < max(3, cfg.min_columns * len(cols)):
         return None

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from stairloc.inference.common.dataclass_config import NON_NEGATIVE, POSITIVE, limits
+from stairloc.inference.geometry.brink_edge import BrinkEdge
 from stairloc.inference.geometry.camera import Intrinsics, project, unproject
 from stairloc.inference.geometry.depth import (
     DepthSamplingConfig,
@@ -843,3 +844,31 @@ def _estimate(flight: _Flight, frame: GroundFrame, intr: Intrinsics, nosing_dir_
         kind=flight.kind,
         rotation=R.tolist(),
     )
+
+
+def estimate_brink(edge: BrinkEdge, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
+                   cfg: StairGeometryConfig = StairGeometryConfig(),
+                   depth_cfg: DepthSamplingConfig = DepthSamplingConfig()) -> GeometryResult:
+    """A descending flight's estimate from its brink measured in depth (a lone brink, no step
+    model), or None and the reason: when the drop beyond it is below ``brink_drop_min_m`` or
+    its yaw is less certain than ``brink_max_yaw_std_deg``. Camera frame, metres.
+
+    The edge's ends are grown along its line while depth shows an edge there
+    (:func:`_extend_by_depth`): seen at an angle, the flight's outer end looks onto the
+    stairwell's side wall, hardly below the floor, where no column shows a drop."""
+    counts = {"brink_columns": edge.columns}
+    if edge.drop_m < cfg.brink_drop_min_m:
+        return _no_stair(f"the floor edge in depth has too small a drop behind it "
+                         f"({edge.drop_m:.2f} m < {cfg.brink_drop_min_m:g})", counts)
+    if math.degrees(edge.yaw_se) > cfg.brink_max_yaw_std_deg:
+        return _no_stair(f"only a brink, and its yaw is uncertain (std "
+                         f"{math.degrees(edge.yaw_se):.1f} deg > {cfg.brink_max_yaw_std_deg:g})",
+                         counts)
+    nosing_dir_g = np.array([math.cos(edge.yaw), 0.0, math.sin(edge.yaw)])
+    run_axis_g = np.array([-math.sin(edge.yaw), 0.0, math.cos(edge.yaw)])
+    nosing = Nosing.from_points(edge.points, [], edge.line, frame, run_axis_g)
+    chain = _extend_by_depth([nosing], depth, intr, cfg, depth_cfg)
+    flight = _Flight(chain, None, "brink", edge.drop_m, 1)
+    estimate = _estimate(flight, frame, intr, nosing_dir_g, edge.yaw, edge.yaw_se, cfg)
+    counts["step_model"] = 1
+    return GeometryResult(estimate, None, np.zeros(0, dtype=int), counts)

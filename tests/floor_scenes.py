@@ -1,0 +1,80 @@
+"""Analytic depth images of a floor that ends in an edge, for the brink tests.
+
+Camera frame: OpenCV optical (x right, y down, z forward), metres; the ground frame is the
+camera's gravity-aligned frame (x right, y down, z forward). A floor edge is the ground line
+``ahead = edge_m``, where ``ahead = z cos(yaw) - x sin(yaw)``: its direction on the ground is
+(cos yaw, sin yaw) in (x, z), the stair yaw's convention. ``along = x cos(yaw) + z sin(yaw)``
+measures positions along it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from stairloc.inference.geometry.camera import Intrinsics, project
+from stairloc.inference.geometry.gravity import ground_frame_from_gravity
+
+INTR = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
+
+
+def camera_frame(pitch_deg: float, height_m: float | None):
+    """Camera pitched down by ``pitch_deg``, ``height_m`` above the floor."""
+    t = math.radians(pitch_deg)
+    return ground_frame_from_gravity(np.array([0.0, math.cos(t), math.sin(t)]), height_m)
+
+
+def _ground_rays(frame) -> np.ndarray:
+    """Every pixel's ray (z = 1 in the camera) in ground coordinates, (H, W, 3)."""
+    v, u = np.mgrid[0:INTR.height, 0:INTR.width].astype(np.float64)
+    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], -1)
+    return frame.to_ground(rays.reshape(-1, 3)).reshape(rays.shape)
+
+
+def floor_depth(frame, edge_m: float, beyond: str, drop_m: float = 0.5, yaw_deg: float = 0.0,
+                max_range_m: float = 10.0, width_m: float | None = None,
+                centre_m: float = 0.0) -> np.ndarray:
+    """z-depth of a floor (the camera ``frame.camera_height_m`` above it) whose edge is the
+    ground line at ``edge_m`` ahead, turned by ``yaw_deg``. Beyond the edge: a floor
+    ``drop_m`` lower ("drop"), nothing ("void"), or a wall ("wall"). With ``width_m``, the
+    edge is an opening that wide centred at ``centre_m`` along it (a stairwell): beside it the
+    floor goes on."""
+    h = frame.camera_height_m
+    g = _ground_rays(frame)
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_floor = np.where(g[..., 1] > 0, h / g[..., 1], np.inf)
+        ahead = (g[..., 2] * c - g[..., 0] * s) * t_floor
+        past = ahead > edge_m
+        if width_m is not None:
+            along = (g[..., 0] * c + g[..., 2] * s) * t_floor
+            past &= np.abs(along - centre_m) <= width_m / 2
+        z = np.where(past, np.nan, t_floor)
+        if beyond == "drop":
+            t_low = np.where(g[..., 1] > 0, (h + drop_m) / g[..., 1], np.inf)
+            z = np.where(np.isnan(z), t_low, z)
+        elif beyond == "wall":
+            t_wall = edge_m / (g[..., 2] * c - g[..., 0] * s)
+            z = np.where(np.isnan(z) & (t_wall > 0), t_wall, z)
+    z = np.where(np.isfinite(z) & (z <= max_range_m), z, 0.0)
+    return z.astype(np.float32)
+
+
+def edge_points(frame, edge_m: float, yaw_deg: float, along_m: np.ndarray) -> np.ndarray:
+    """Points of the floor edge at positions ``along_m`` along it, camera frame (N, 3)."""
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    a = np.asarray(along_m, dtype=np.float64)
+    g = np.column_stack((a * c - edge_m * s, np.full(len(a), frame.camera_height_m),
+                         a * s + edge_m * c))
+    return frame.to_camera(g)
+
+
+def edge_row(frame, edge_m: float, u: float) -> float:
+    """Image row of the floor edge's point seen in column ``u`` (no yaw)."""
+    h = frame.camera_height_m
+    for x in np.linspace(-3, 3, 601):
+        p = frame.to_camera(np.array([[x, h, edge_m]]))
+        if abs(project(p, INTR)[0, 0] - u) < 1.0:
+            return float(project(p, INTR)[0, 1])
+    raise AssertionError("column not on the edge")
