@@ -55,3 +55,36 @@ def test_a_moved_field_says_where_it_went(tmp_path):
         load_config(path)
     path.write_text("geometry:\n  brink_drop_min_m: 0.2\n")
     assert load_config(path).geometry.brink_drop_min_m == 0.2
+
+
+def test_every_switch_of_the_pipeline_config_can_be_flipped_in_yaml(tmp_path):
+    # A switch under a section whose numbers must be positive: false (0) is no number.
+    import dataclasses
+
+    import yaml
+
+    from stairloc.inference.config import PipelineConfig, load_config
+
+    def switches(obj, where=()):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                yield from switches(value, (*where, f.name))
+            elif isinstance(value, bool):
+                yield (*where, f.name), value
+
+    found = list(switches(PipelineConfig()))
+    assert len(found) >= 7
+    doc: dict = {}
+    for path, value in found:
+        node = doc
+        for key in path[:-1]:
+            node = node.setdefault(key, {})
+        node[path[-1]] = not value
+    (tmp_path / "flipped.yaml").write_text(yaml.safe_dump(doc))
+    cfg = load_config(tmp_path / "flipped.yaml")
+    for path, value in found:
+        node = cfg
+        for key in path:
+            node = getattr(node, key)
+        assert node is (not value), ".".join(path)

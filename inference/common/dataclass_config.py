@@ -107,8 +107,9 @@ def build_config(cls: type, data: Any, where: str = "",
             continue
         converted = _convert(default, value, name)
         field_rule = fields[key].metadata.get("limits", rule)
-        for item in converted if isinstance(converted, tuple) else (converted,):
-            field_rule.check(item, name)
+        if not isinstance(converted, bool):      # a switch has no numeric limits (false is 0)
+            for item in converted if isinstance(converted, tuple) else (converted,):
+                field_rule.check(item, name)
         kwargs[key] = converted
     return cls(**kwargs)
 
