@@ -20,6 +20,7 @@ run's frames/s over the reference's sequential frames/s at the same thread count
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 from pathlib import Path
@@ -144,7 +145,8 @@ def bench_latency(make_pipeline, precisions: list[str], threads: list[int], fram
         for n_threads in threads:
             pipeline = make_pipeline(precision, n_threads)
             # Every stage on every frame: the whole image where no region is found.
-            pipeline.whole_image_on_miss = True
+            pipeline.config = dataclasses.replace(pipeline.config, detector=dataclasses.replace(
+                pipeline.config.detector, whole_image_on_miss=True))
             for k in range(2):  # warm-up: sessions, caches
                 pipeline.localize(*scenes[k % len(scenes)])
             tries: dict[str, list[dict[str, Any]]] = {m: [] for m in modes}

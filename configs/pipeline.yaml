@@ -71,6 +71,7 @@ detector:
   conf_threshold: 0.25
   iou_threshold: 0.45
   roi_margin: 0.05          # fraction of the box added on each side
+  whole_image_on_miss: false  # true: no box and no depth brink -> the whole image (8x slower there)
 
 brink:                      # where the detector finds nothing: a floor edge with a drop beyond
   enabled: true             # it, from depth (a descending flight's brink), becomes the region

@@ -70,13 +70,21 @@ class ParallelConfig:
 
 @dataclass(frozen=True)
 class DetectorConfig:
-    """Detector stage: thresholds, and the margin (fraction of the box) added around it."""
+    """Detector stage: thresholds, the margin (fraction of the box) added around it, and what
+    happens where it finds nothing."""
 
     _limits = POSITIVE   # numeric fields without limits of their own
 
     conf_threshold: float = field(default=0.25, metadata=limits(FRACTION))
     iou_threshold: float = field(default=0.45, metadata=limits(FRACTION))
     roi_margin: float = field(default=0.05, metadata=limits(NON_NEGATIVE))
+    #: Where neither the detector nor the depth brink proposal gives a region, look at the whole
+    #: image (the geometry's checks decide). Off by default: measured 2026-12-17 on the
+    #: localization benchmark's frames (seed 9001, default bundle) it finds 67 of 112 instead
+    #: of 62 (analytic depth; stereo 29 instead of 27) with no false staircase in 82 stair-free
+    #: renders, but a frame without a detection then takes ~8x as long (lines and geometry
+    #: over hundreds of whole-image segments), and most frames a robot sees have no stair.
+    whole_image_on_miss: bool = False
 
 
 @dataclass(frozen=True)

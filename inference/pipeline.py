@@ -260,12 +260,9 @@ def _stage_sum(timings: dict[str, float]) -> float:
 class Pipeline:
     """The cascade, configured once. Thread-compatible: one instance per thread.
 
-    ``whole_image_on_miss``: where the detector (and the brink proposal) find no region, run
-    the lines and the geometry on the whole image anyway, depth's segments included: the
-    latency benchmark's worst case, every stage on every frame.
+    Where the detector (and the brink proposal) find no region, ``detector.whole_image_on_miss``
+    of the config runs the lines and the geometry on the whole image anyway.
     """
-
-    whole_image_on_miss: bool = False
 
     def __init__(self, config: PipelineConfig | None = None, lines: LineDetector | None = None,
                  detector: YoloOnnxDetector | None = None, bundle: Bundle | None = None
@@ -455,9 +452,9 @@ class Pipeline:
                                                self.config.geometry.brink_drop_min_m)
                 if work.brink is not None:
                     work.roi, work.detection = work.brink.roi, work.brink.as_dict()
-            if work.roi is None and self.whole_image_on_miss:
+            if work.roi is None and self.config.detector.whole_image_on_miss:
                 h, w = work.depth.shape
-                work.roi = (0, 0, w, h)
+                work.roi, work.detection = (0, 0, w, h), {"source": "whole-image"}
             work.timings["detector"] = (time.perf_counter() - t) * 1e3
             work.net_ms["detector"] = self.detector.last_net_ms if self.detector else 0.0
         return work
@@ -561,6 +558,8 @@ class Pipeline:
             estimate = None
             reason = ("the detector found no staircase, and the floor edge that depth shows "
                       "was not confirmed as a descending flight's brink")
+        if estimate is None and work.detection == {"source": "whole-image"}:
+            reason = f"the detector found no staircase; over the whole image: {reason}"
         timings["geometry"] = (time.perf_counter() - t) * 1e3
         timings["total"] = _stage_sum(timings)
         return LocalizationResult(

@@ -102,8 +102,10 @@ def test_a_descending_flight_the_detector_misses_is_found_from_depth():
     assert res.estimate.direction == "down"
     truth = f.truth["stair"]["first_step_m"]
     assert np.linalg.norm(np.subtract(res.estimate.first_step_m, truth)) < 0.05
-    pipeline.config = replace(pipeline.config, brink=replace(pipeline.config.brink,
-                                                             enabled=False))
+    pipeline.config = replace(pipeline.config,
+                              brink=replace(pipeline.config.brink, enabled=False),
+                              detector=replace(pipeline.config.detector,
+                                               whole_image_on_miss=False))
     off = pipeline.localize(f.rgb, f.depth, f.intrinsics, frame=g)
     assert not off.detected and off.reason == "the detector found no staircase"
 

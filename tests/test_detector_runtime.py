@@ -125,8 +125,18 @@ def test_pipeline_reports_when_the_detector_finds_nothing(tmp_path):
     frame = render(StairSpec("up"), CameraSpec(intrinsics=CameraSpec().intrinsics))
     path = tmp_path / "empty.onnx"
     path.write_bytes(constant_output_model((1, 3, 320, 320), np.zeros((1, 10, 7), np.float32)))
-    res = Pipeline.from_files(detector=path).localize(frame.rgb, frame.depth, frame.intrinsics)
+    pipe = Pipeline.from_files(detector=path)
+    res = pipe.localize(frame.rgb, frame.depth, frame.intrinsics)
     assert not res.detected and "detector found no staircase" in res.reason
+    import dataclasses
+
+    # With detector.whole_image_on_miss the whole image is the region then, and this plain
+    # flight is found in it.
+    pipe.config = dataclasses.replace(pipe.config, detector=dataclasses.replace(
+        pipe.config.detector, whole_image_on_miss=True))
+    res = pipe.localize(frame.rgb, frame.depth, frame.intrinsics)
+    assert res.detected and res.detection == {"source": "whole-image"}
+    assert res.estimate.direction == "up"
 
 
 def test_nchw_from_uint8_matches_the_obvious_conversion():

@@ -127,15 +127,18 @@ def test_whole_image_on_miss_runs_every_stage_where_the_detector_finds_nothing(f
         def detect(self, rgb):
             return Detections(np.zeros((0, 4)), np.zeros(0), np.zeros(0, int))
 
-    cfg = dataclasses.replace(Pipeline().config, brink=dataclasses.replace(
-        Pipeline().config.brink, enabled=False))
+    base = Pipeline().config
+    assert not base.detector.whole_image_on_miss                       # off by default
+    cfg = dataclasses.replace(base, brink=dataclasses.replace(base.brink, enabled=False))
     plain = Pipeline(cfg, detector=Blind())
     missed = plain.localize(*frames[0])
     assert not missed.detected and missed.reason == "the detector found no staircase"
     assert len(missed.segments) == 0
-    plain.whole_image_on_miss = True
+    plain.config = dataclasses.replace(cfg, detector=dataclasses.replace(
+        cfg.detector, whole_image_on_miss=True))
     everything = plain.localize(*frames[0])
     h, w = frames[0][1].shape
     assert everything.roi == (0, 0, w, h) and len(everything.segments) > 0
+    assert everything.detection == {"source": "whole-image"}
     assert everything.reason != "the detector found no staircase"
     assert everything.timings_ms["geometry"] > 0

@@ -71,6 +71,7 @@ detector:
   conf_threshold: 0.25
   iou_threshold: 0.45
   roi_margin: 0.05
+  whole_image_on_miss: false
 brink:
   enabled: true
   step_px: 4
