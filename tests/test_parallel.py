@@ -113,3 +113,21 @@ def test_merge_collinear_rejoins_lines_cut_into_pieces(angle_deg, n_pieces, n_li
         assert len(labels) == 1
         seg = merged[labels.pop()]
         assert abs(float(np.hypot(*(seg[2:] - seg[:2]))) - (b - a)) < 1e-6
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 120), spread=st.sampled_from([0.01, 0.3, 3.2]),
+       max_tol_deg=st.floats(0.1, 30.0))
+def test_pairs_of_similar_angles_are_every_pair_a_brute_force_comparison_finds(seed, n, spread,
+                                                                              max_tol_deg):
+    # merge_collinear's pairs come from sorted angles, not from every pair: the same pairs, in
+    # the same order (the joining's result depends on it), angles wrapping at pi included.
+    from stairloc.inference.geometry.parallel import _similar_angles, axial_difference
+
+    rng = np.random.default_rng(seed)
+    ang = rng.normal(rng.uniform(-math.pi, math.pi), spread, n)
+    tol = rng.uniform(0.0, math.radians(max_tol_deg), n)
+    ii, jj = _similar_angles(ang, tol)
+    want_i, want_j = np.nonzero(axial_difference(ang[None, :], ang[:, None]) <= tol[None, :])
+    np.testing.assert_array_equal(ii, want_i)
+    np.testing.assert_array_equal(jj, want_j)

@@ -162,6 +162,27 @@ def merge_collinear(segments: np.ndarray, angle_tolerance_deg: float = 2.0,
     return segs.reshape(-1, 4), label
 
 
+def _similar_angles(ang: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair (i, j) with axial_difference(ang[j], ang[i]) <= tol[j] (radians, tol below
+    pi / 2), ordered by i then j: a window around each angle in the sorted angles (repeated
+    at -pi and +pi for the wrap), then the exact test on the pairs it gives."""
+    n = len(ang)
+    a = np.mod(ang, np.pi)
+    order = np.argsort(a, kind="stable")
+    ext = np.concatenate((a[order] - np.pi, a[order], a[order] + np.pi))
+    owner = np.tile(order, 3)
+    lo = np.searchsorted(ext, a - tol - 1e-9, side="left")
+    hi = np.searchsorted(ext, a + tol + 1e-9, side="right")
+    counts = hi - lo
+    jj = np.repeat(np.arange(n), counts)
+    starts = np.repeat(lo - np.concatenate(([0], np.cumsum(counts)[:-1])), counts)
+    ii = owner[starts + np.arange(len(jj))]
+    ok = axial_difference(ang[jj], ang[ii]) <= tol[jj]
+    ii, jj = ii[ok], jj[ok]
+    first = np.lexsort((jj, ii))
+    return ii[first], jj[first]
+
+
 def _merge_pass(segs: np.ndarray, tol: float, distance_px: float, gap_px: float
                 ) -> tuple[np.ndarray, np.ndarray]:
     """One round of joining, longest pieces first: (merged (M, 4), group (N,) of each piece)."""
@@ -169,21 +190,23 @@ def _merge_pass(segs: np.ndarray, tol: float, distance_px: float, gap_px: float
     ang, length = segment_angles(segs), segment_lengths(segs)
     # A short piece's angle is uncertain: allow what ``distance_px`` at its ends implies.
     tol_j = np.maximum(tol, np.arctan2(2.0 * distance_px, np.maximum(length, 1e-9)))
-    # Every pair at once: whether piece j may join piece i (angle, and both of j's ends near
-    # i's line; neither depends on the span that grows as pieces join), and where j's ends lie
-    # along i's line.
+    # The pairs whose angles agree (found by sorting, not by comparing every pair); for those
+    # only, whether
+    # both of j's ends lie near i's line (neither depends on the span that grows as pieces
+    # join) and where they lie along it.
+    ii, jj = _similar_angles(ang, tol_j)
     p0 = segs[:, :2]
     d = (segs[:, 2:] - p0) / np.maximum(length, 1e-9)[:, None]
     normal = np.column_stack((-d[:, 1], d[:, 0]))
-    rel = segs.reshape(1, n, 2, 2) - p0[:, None, None, :]                # (i, j, end, 2)
-    off = np.abs(np.einsum("ijek,ik->ije", rel, normal)).max(axis=2)
-    along = np.einsum("ijek,ik->ije", rel, d)
-    joinable = (axial_difference(ang[None, :], ang[:, None]) <= tol_j[None, :]) & (
-        off <= distance_px)
-    t_min, t_max = along.min(axis=2).tolist(), along.max(axis=2).tolist()
-    candidates: list[list[int]] = [[] for _ in range(n)]
-    for i, j in zip(*(a.tolist() for a in np.nonzero(joinable)), strict=True):
-        candidates[i].append(j)
+    rel = segs[jj].reshape(-1, 2, 2) - p0[ii][:, None, :]                # (pair, end, 2)
+    off = np.abs(np.einsum("pek,pk->pe", rel, normal[ii])).max(axis=1)
+    along = np.einsum("pek,pk->pe", rel, d[ii])
+    near = off <= distance_px
+    candidates: list[list[tuple[int, float, float]]] = [[] for _ in range(n)]
+    for i, j, lo, hi in zip(ii[near].tolist(), jj[near].tolist(),
+                            along.min(axis=1)[near].tolist(), along.max(axis=1)[near].tolist(),
+                            strict=True):
+        candidates[i].append((j, lo, hi))     # j in index order (np.nonzero is row-major)
     group = [-1] * n
     out = []
     for i in np.argsort(-length, kind="stable").tolist():
@@ -191,10 +214,9 @@ def _merge_pass(segs: np.ndarray, tol: float, distance_px: float, gap_px: float
             continue
         group[i] = len(out)
         t_lo, t_hi = 0.0, float(length[i])
-        for j in candidates[i]:          # the near pieces in index order, the span growing
+        for j, lo, hi in candidates[i]:  # the near pieces in index order, the span growing
             if group[j] >= 0:
                 continue
-            lo, hi = t_min[i][j], t_max[i][j]
             if lo > t_hi + gap_px or hi < t_lo - gap_px:
                 continue
             t_lo, t_hi = min(t_lo, lo), max(t_hi, hi)
