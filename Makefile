@@ -5,11 +5,12 @@ BIN    := $(VENV)/bin
 
 .PHONY: install install-base demo test test-oldest lint clean models
 
-# Full development install: runtime + [train] (torch, from this machine's local wheels) + [dev].
+# Full development install: runtime + [train] (torch, from this machine's local wheels) + [ros]
+# (rosbags, for ROS bags) + [dev].
 $(BIN)/.stamp-full: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[train,dev]"
+	$(BIN)/python -m pip install --quiet -e ".[train,ros,dev]"
 	touch $@ $(BIN)/.stamp-base
 
 # Runtime only (numpy, opencv-python-headless, onnxruntime, pyyaml, tqdm): enough for the demo.

@@ -1,5 +1,5 @@
-"""``stairloc nodes``: localize every frame of a sequence folder and fuse the estimates into
-stair nodes in the world frame (:mod:`stairloc.inference.stair_nodes`)."""
+"""``stairloc nodes``: localize every frame of a sequence folder or a ROS bag and fuse the
+estimates into stair nodes in the world frame (:mod:`stairloc.inference.stair_nodes`)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,25 @@ from stairloc.cli.args import add_model_args, pipeline_from_args
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("nodes", help="stair nodes from a sequence of RGB-D frames with poses")
-    p.add_argument("--sequence", required=True, metavar="SEQ/",
-                   help="intrinsics.yaml, rgb/<stem>, depth/<stem>.png, poses.txt (TUM)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--sequence", metavar="SEQ/",
+                     help="intrinsics.yaml, rgb/<stem>, depth/<stem>.png, poses.txt (TUM)")
+    src.add_argument("--bag", metavar="BAG",
+                     help="a ROS 1 .bag or a ROS 2 bag folder (SQLite or MCAP); needs the [ros] "
+                          "extra; the topics below")
+    p.add_argument("--rgb-topic", default="/camera/color/image_raw",
+                   help="colour Image or CompressedImage (default: %(default)s)")
+    p.add_argument("--depth-topic", default="/camera/aligned_depth_to_color/image_raw",
+                   help="depth aligned to the colour image (default: %(default)s)")
+    p.add_argument("--info-topic", default="/camera/color/camera_info",
+                   help="the colour CameraInfo (default: %(default)s; unused with "
+                        "--intrinsics)")
+    p.add_argument("--pose-topic", default=None,
+                   help="PoseStamped, PoseWithCovarianceStamped, TransformStamped or Odometry: "
+                        "the colour optical frame's pose, world z up (default: none, nothing "
+                        "is fused)")
+    p.add_argument("--intrinsics", default=None, metavar="YAML",
+                   help="with --bag: intrinsics instead of the camera info")
     p.add_argument("--floor-z", type=float, default=None, metavar="Z",
                    help="the floor's height in the poses' world frame (metres; gives each frame "
                         "its camera height, and so the direction from it)")
@@ -35,7 +52,16 @@ def cmd_nodes(args: argparse.Namespace) -> int:
     from stairloc.inference.stair_nodes import StairNodeTracker
 
     check_output_path(args.json, "--json")
-    seq = FolderSequence(args.sequence, args.depth_scale)
+    if args.bag:
+        from stairloc.inference.frames import read_intrinsics
+        from stairloc.rosio.bag import BagSequence, BagTopics
+
+        topics = BagTopics(args.rgb_topic, args.depth_topic,
+                           None if args.intrinsics else args.info_topic, args.pose_topic)
+        intr = read_intrinsics(args.intrinsics) if args.intrinsics else None
+        seq = BagSequence(args.bag, topics, intr, args.depth_scale)
+    else:
+        seq = FolderSequence(args.sequence, args.depth_scale)
     pipeline = pipeline_from_args(args)
     tracker = StairNodeTracker()
     frames = []
@@ -54,7 +80,7 @@ def cmd_nodes(args: argparse.Namespace) -> int:
                        "direction": result.estimate.direction if result.estimate else None,
                        "node": node.node_id if node is not None else None})
     nodes = [n.to_json() for n in tracker.nodes]
-    write_json_atomic(args.json, {"sequence": str(args.sequence), "frames": frames,
+    write_json_atomic(args.json, {"sequence": str(args.bag or args.sequence), "frames": frames,
                                   "nodes": nodes, "models": pipeline.models_record(),
                                   "world_frame": "the poses' (z up); metres, degrees",
                                   "stairloc_version": __version__})

@@ -17,6 +17,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="instead of single frames: a sequence folder with exact poses "
                         "(poses.txt, TUM format) and truth.json, for stairloc nodes")
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--bag", default=None, metavar="OUT.bag|OUT_DIR",
+                   help="with --sequence: also write it as a ROS bag (RealSense and pose "
+                        "topics; .bag: ROS 1, else a ROS 2 MCAP folder; needs the [ros] extra)")
     p.add_argument("--n", type=int, default=10, help="frames to render (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first frame (then +1 each)")
     p.add_argument("--val-fraction", type=float, default=0.1,
@@ -44,7 +47,14 @@ def cmd_synth(args: argparse.Namespace) -> int:
         print(f"{args.n} frame(s) of '{args.sequence}' -> {args.out} (rgb/ depth/ poses.txt "
               f"truth.json); the flight: {s['direction']}, first step "
               f"{[round(v, 3) for v in s['first_step_w_m']]} m (world)")
+        if args.bag:
+            from stairloc.rosio.write import write_bag
+
+            fmt = "ros1" if str(args.bag).endswith(".bag") else "ros2-mcap"
+            print(f"-> {write_bag(args.out, args.bag, fmt)} ({fmt})")
         return 0
+    if args.bag:
+        raise InputError("--bag: only with --sequence")
     if args.config is None:
         raise InputError("--config: give a synth config (or --sequence for a sequence)")
     if not 0 <= args.val_fraction < 1:

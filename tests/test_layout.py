@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-TOP = ("inference", "data", "training", "export", "benchmarks", "cli")
+TOP = ("inference", "data", "training", "export", "benchmarks", "cli", "rosio")
 #: What the robot's runtime may import besides the standard library (the base install).
 RUNTIME_THIRD_PARTY = {"numpy", "cv2", "onnxruntime", "yaml", "tqdm"}
 
@@ -103,6 +103,7 @@ def test_no_import_cycle_between_the_top_level_packages():
     assert graph["data"] <= {"inference"}
     assert graph["training"] <= {"inference", "data"}
     assert graph["export"] <= {"inference", "data", "training"}
+    assert graph["rosio"] <= {"inference"}          # robot I/O: frames in, nothing above
     assert "cli" not in set().union(*(graph[t] for t in TOP if t != "cli"))
 
 

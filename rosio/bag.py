@@ -1,0 +1,254 @@
+"""A ROS bag's colour, aligned depth, camera info and pose topics as a sequence of frames.
+
+One reader for ROS 1 bags (``.bag``) and ROS 2 bags (a folder with ``metadata.yaml``, SQLite or
+MCAP storage): ``rosbags``' AnyReader (the ``[ros]`` extra), imported when a bag is opened.
+
+- Colour: ``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8) or
+  ``sensor_msgs/CompressedImage`` (JPEG, PNG).
+- Depth, aligned to the colour image (a RealSense's ``aligned_depth_to_color``): ``Image``
+  16UC1 / mono16 (depth units, ``depth_scale`` metres each) or 32FC1 (metres), or
+  ``CompressedImage`` in the ``compressedDepth`` PNG format.
+- Camera info (optional where ``intrinsics`` are given): the first ``sensor_msgs/CameraInfo``;
+  its K and its plumb-bob / rational-polynomial D (OpenCV's order).
+- Pose (optional): ``geometry_msgs/PoseStamped``, ``PoseWithCovarianceStamped``,
+  ``TransformStamped`` or ``nav_msgs/Odometry``: world_T_camera, the pose of the *colour
+  camera's optical frame* (OpenCV optical: x right, y down, z forward) in a world whose z is up
+  (REP 103), metres.
+
+Times are the messages' header stamps (seconds). Each depth image is paired with the colour
+image nearest in time within ``max_dt_s`` and gets the pose nearest within it (TUM's rule,
+20 ms); a depth image without a colour partner is skipped, one without a pose is localized but
+cannot be fused into stair nodes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from stairloc.inference.common.errors import InputError
+from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.gravity import quaternion_to_matrix
+from stairloc.inference.sequence import MAX_DT_S, SequenceFrame
+
+POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
+              "geometry_msgs/msg/TransformStamped", "nav_msgs/msg/Odometry")
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+
+
+@dataclass(frozen=True)
+class BagTopics:
+    """The topics to read: colour, aligned depth, and optionally camera info and pose."""
+
+    rgb: str
+    depth: str
+    info: str | None = None
+    pose: str | None = None
+
+
+def _stamp(msg: Any) -> float:
+    """A message's header stamp in seconds (ROS 1 and ROS 2 alike)."""
+    stamp = msg.header.stamp
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def _nearest(times: np.ndarray, t: float, max_dt: float) -> int | None:
+    """Index of the time in sorted ``times`` nearest ``t``, if within ``max_dt``."""
+    if not len(times):
+        return None
+    k = int(np.searchsorted(times, t))
+    best = min((i for i in (k - 1, k) if 0 <= i < len(times)), key=lambda i: abs(times[i] - t))
+    return best if abs(times[best] - t) <= max_dt else None
+
+
+def decode_colour(msg: Any, topic: str) -> np.ndarray:
+    """(H, W, 3) uint8 RGB of a colour Image or CompressedImage."""
+    if hasattr(msg, "format"):                                   # CompressedImage
+        img = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_COLOR)
+        if img is None:
+            raise InputError(f"{topic}: a compressed image ({msg.format!r}) that OpenCV cannot "
+                             "decode")
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    enc = msg.encoding.lower()
+    channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1}.get(enc)
+    if channels is None:
+        raise InputError(f"{topic}: colour encoding {msg.encoding!r} (expected rgb8, bgr8, "
+                         "rgba8, bgra8 or mono8)")
+    rows = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)
+    img = rows[:, :msg.width * channels].reshape(msg.height, msg.width, channels)
+    convert = {"bgr8": cv2.COLOR_BGR2RGB, "rgba8": cv2.COLOR_RGBA2RGB,
+               "bgra8": cv2.COLOR_BGRA2RGB, "mono8": cv2.COLOR_GRAY2RGB}.get(enc)
+    return np.ascontiguousarray(cv2.cvtColor(img, convert) if convert is not None else img)
+
+
+def decode_depth(msg: Any, topic: str, depth_scale: float) -> np.ndarray:
+    """(H, W) float32 depth in metres (0 where none) of a depth Image or compressedDepth."""
+    if hasattr(msg, "format"):                                   # compressedDepth: 12-byte
+        raw = bytes(msg.data)                                    # header, then a 16-bit PNG
+        img = cv2.imdecode(np.frombuffer(raw[12:], np.uint8), cv2.IMREAD_UNCHANGED)
+        if img is None or img.dtype != np.uint16:
+            raise InputError(f"{topic}: expected compressedDepth PNG (16-bit), got "
+                             f"{msg.format!r}")
+        return img.astype(np.float32) * np.float32(depth_scale)
+    enc = msg.encoding.lower()
+    dtype = {"16uc1": np.uint16, "mono16": np.uint16, "32fc1": np.float32}.get(enc)
+    if dtype is None:
+        raise InputError(f"{topic}: depth encoding {msg.encoding!r} (expected 16UC1, mono16 or "
+                         "32FC1)")
+    order = ">" if msg.is_bigendian else "<"
+    data = np.frombuffer(bytes(msg.data), np.dtype(dtype).newbyteorder(order))
+    per_row = msg.step // np.dtype(dtype).itemsize
+    img = data.reshape(msg.height, per_row)[:, :msg.width].astype(np.float32)
+    if dtype is np.uint16:
+        return img * np.float32(depth_scale)
+    return np.where(np.isfinite(img) & (img > 0), img, 0.0).astype(np.float32)
+
+
+def intrinsics_from_info(msg: Any, topic: str) -> Intrinsics:
+    """Intrinsics of a CameraInfo (K, and D where its model is OpenCV's)."""
+    k = np.asarray(getattr(msg, "k", None) if hasattr(msg, "k") else msg.K, dtype=np.float64)
+    d = list(getattr(msg, "d", None) if hasattr(msg, "d") else msg.D)
+    if k.size != 9 or k[0] <= 0 or k[4] <= 0 or not msg.width or not msg.height:
+        raise InputError(f"{topic}: a CameraInfo without a calibration (K = {k.tolist()})")
+    model = msg.distortion_model
+    if model not in ("plumb_bob", "rational_polynomial", "") and any(d):
+        raise InputError(f"{topic}: distortion model {model!r} (expected plumb_bob or "
+                         "rational_polynomial)")
+    dist = tuple(float(x) for x in d) if any(d) else ()
+    return Intrinsics(float(k[0]), float(k[4]), float(k[2]), float(k[5]), int(msg.width),
+                      int(msg.height), dist)
+
+
+def pose_matrix(msg: Any) -> np.ndarray:
+    """(4, 4) world_T_camera of a pose message (see :data:`POSE_TYPES`), metres."""
+    if hasattr(msg, "transform"):
+        p, q = msg.transform.translation, msg.transform.rotation
+    else:
+        pose = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
+        p, q = pose.position, pose.orientation
+    T = np.eye(4)
+    T[:3, :3] = quaternion_to_matrix(np.array([q.x, q.y, q.z, q.w], dtype=np.float64))
+    T[:3, 3] = [p.x, p.y, p.z]
+    return T
+
+
+class BagSequence:
+    """The frames of a bag (see the module docstring), in time order."""
+
+    def __init__(self, path: str | Path, topics: BagTopics, intrinsics: Intrinsics | None = None,
+                 depth_scale: float = 0.001, max_dt_s: float = MAX_DT_S) -> None:
+        try:
+            from rosbags.highlevel import AnyReader
+        except ImportError:
+            raise InputError("reading ROS bags needs the [ros] extra: pip install "
+                             "'stairloc[ros]' (rosbags)") from None
+        self.path, self.topics = Path(path), topics
+        self.depth_scale, self.max_dt_s = depth_scale, max_dt_s
+        if not self.path.exists():
+            raise InputError(f"{self.path}: no such bag (a ROS 1 .bag file or a ROS 2 bag folder)")
+        self._reader_cls = AnyReader
+        with self._open() as reader:
+            conns = self._connections(reader)
+            self.intrinsics = intrinsics or self._read_info(reader, conns)
+            self._rgb_times = self._stamps(reader, conns["rgb"])
+            depth_times = self._stamps(reader, conns["depth"])
+            self._pose_times, self._poses = self._read_poses(reader, conns.get("pose"))
+        self._pairs = {}
+        for t in depth_times:
+            k = _nearest(self._rgb_times, t, max_dt_s)
+            if k is not None:
+                self._pairs[t] = float(self._rgb_times[k])
+
+    @contextmanager
+    def _open(self) -> Iterator[Any]:
+        """The bag, open; an unreadable one is an InputError naming it."""
+        try:
+            reader = self._reader_cls([self.path])
+            reader.open()
+        except Exception as exc:  # rosbags raises its own error types for unreadable bags
+            raise InputError(f"{self.path}: not a readable ROS bag ({exc})") from None
+        try:
+            yield reader
+        finally:
+            reader.close()
+
+    def _connections(self, reader: Any) -> dict[str, list]:
+        by_topic: dict[str, list] = {}
+        for c in reader.connections:
+            by_topic.setdefault(c.topic, []).append(c)
+        wanted = {"rgb": (self.topics.rgb, IMAGE_TYPES), "depth": (self.topics.depth, IMAGE_TYPES),
+                  "info": (self.topics.info, (INFO_TYPE,)),
+                  "pose": (self.topics.pose, POSE_TYPES)}
+        out = {}
+        for role, (topic, types) in wanted.items():
+            if topic is None:
+                continue
+            conns = by_topic.get(topic)
+            if not conns:
+                have = ", ".join(sorted(by_topic)) or "none"
+                raise InputError(f"{self.path}: no topic {topic!r} for the {role} (topics: "
+                                 f"{have})")
+            if conns[0].msgtype not in types:
+                raise InputError(f"{self.path}: topic {topic!r} is {conns[0].msgtype}, expected "
+                                 f"{' or '.join(types)}")
+            out[role] = conns
+        return out
+
+    def _read_info(self, reader: Any, conns: dict[str, list]) -> Intrinsics:
+        if "info" not in conns:
+            raise InputError(f"{self.path}: give the camera info topic or the intrinsics")
+        for conn, _, raw in reader.messages(connections=conns["info"]):
+            return intrinsics_from_info(reader.deserialize(raw, conn.msgtype), conn.topic)
+        raise InputError(f"{self.path}: topic {self.topics.info!r} has no message")
+
+    @staticmethod
+    def _stamps(reader: Any, conns: list) -> np.ndarray:
+        return np.sort(np.array([_stamp(reader.deserialize(raw, c.msgtype))
+                                 for c, _, raw in reader.messages(connections=conns)]))
+
+    @staticmethod
+    def _read_poses(reader: Any, conns: list | None) -> tuple[np.ndarray, list[np.ndarray]]:
+        if not conns:
+            return np.zeros(0), []
+        items = sorted(((_stamp(m), pose_matrix(m)) for m in
+                        (reader.deserialize(raw, c.msgtype)
+                         for c, _, raw in reader.messages(connections=conns))),
+                       key=lambda item: item[0])
+        return np.array([t for t, _ in items]), [T for _, T in items]
+
+    def __len__(self) -> int:
+        return len(self._pairs)
+
+    def __iter__(self) -> Iterator[SequenceFrame]:
+        # Colour images are kept only until the depth images paired with them have been read.
+        uses: dict[float, int] = {}
+        for tc in self._pairs.values():
+            uses[tc] = uses.get(tc, 0) + 1
+        colour: dict[float, np.ndarray] = {}
+        waiting: dict[float, np.ndarray] = {}     # depth stamp -> depth, its colour not yet read
+        with self._open() as reader:
+            conns = self._connections(reader)
+            for conn, _, raw in reader.messages(connections=conns["rgb"] + conns["depth"]):
+                msg = reader.deserialize(raw, conn.msgtype)
+                t = _stamp(msg)
+                if conn.topic == self.topics.rgb and uses.get(t, 0) > 0 and t not in colour:
+                    colour[t] = decode_colour(msg, conn.topic)
+                elif conn.topic == self.topics.depth and t in self._pairs:
+                    waiting[t] = decode_depth(msg, conn.topic, self.depth_scale)
+                for td in sorted(k for k in waiting if self._pairs[k] in colour):
+                    tc = self._pairs[td]
+                    yield self._frame(td, colour[tc], waiting.pop(td))
+                    uses[tc] -= 1
+                    if uses[tc] == 0:
+                        del colour[tc]
+
+    def _frame(self, t: float, rgb: np.ndarray, depth: np.ndarray) -> SequenceFrame:
+        k = _nearest(self._pose_times, t, self.max_dt_s)
+        return SequenceFrame(f"{t:.6f}", t, rgb, depth, self._poses[k] if k is not None else None)

@@ -1,0 +1,100 @@
+"""A sequence folder (:mod:`stairloc.inference.sequence`) written as a ROS bag, with the topics a
+RealSense driver and a SLAM system would record: to try ``stairloc nodes --bag`` without a
+robot, and for the tests of :mod:`stairloc.rosio.bag`.
+
+Topics (:data:`DEFAULT_TOPICS`): colour ``sensor_msgs/Image`` rgb8, aligned depth 16UC1 in
+millimetres, ``sensor_msgs/CameraInfo`` with every colour image, and the camera's pose as
+``geometry_msgs/PoseStamped`` (world_T_camera of the colour optical frame, world z up, metres).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stairloc.inference.common.errors import InputError
+from stairloc.inference.geometry.gravity import matrix_to_quaternion
+from stairloc.inference.sequence import FolderSequence
+from stairloc.rosio.bag import BagTopics
+
+DEFAULT_TOPICS = BagTopics(rgb="/camera/color/image_raw",
+                           depth="/camera/aligned_depth_to_color/image_raw",
+                           info="/camera/color/camera_info", pose="/camera/pose")
+#: Bag formats: a ROS 1 .bag file, or a ROS 2 bag folder with MCAP or SQLite storage.
+FORMATS = ("ros1", "ros2-mcap", "ros2-sqlite")
+
+
+def _messages(ts: Any, seq: FolderSequence, frame_id: str):
+    """(topic, msgtype, time ns, message) of every frame, in time order."""
+    t_ = ts.types
+    Header, Time = t_["std_msgs/msg/Header"], t_["builtin_interfaces/msg/Time"]
+    intr = seq.intrinsics
+    k = [intr.fx, 0.0, intr.cx, 0.0, intr.fy, intr.cy, 0.0, 0.0, 1.0]
+    p = [intr.fx, 0.0, intr.cx, 0.0, 0.0, intr.fy, intr.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+    ros1 = "K" in t_["sensor_msgs/msg/CameraInfo"].__dataclass_fields__
+    for f in seq:
+        ns = int(round(f.time_s * 1e9))
+        stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
+        head = (lambda fid, st=stamp: Header(seq=0, stamp=st, frame_id=fid)) if ros1 else (
+            lambda fid, st=stamp: Header(stamp=st, frame_id=fid))
+        h, w = f.depth.shape
+        rgb = t_["sensor_msgs/msg/Image"](
+            header=head(frame_id), height=h, width=w, encoding="rgb8", is_bigendian=0,
+            step=3 * w, data=np.ascontiguousarray(f.rgb, dtype=np.uint8).reshape(-1))
+        mm = np.round(f.depth * 1000.0).clip(0, 65535).astype("<u2")
+        depth = t_["sensor_msgs/msg/Image"](
+            header=head(frame_id), height=h, width=w, encoding="16UC1", is_bigendian=0,
+            step=2 * w, data=mm.view(np.uint8).reshape(-1))
+        calib = {"D" if ros1 else "d": np.zeros(5), "K" if ros1 else "k": np.array(k),
+                 "R" if ros1 else "r": np.eye(3).reshape(-1), "P" if ros1 else "p": np.array(p)}
+        roi = t_["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                     do_rectify=False)
+        info = t_["sensor_msgs/msg/CameraInfo"](header=head(frame_id), height=h, width=w,
+                                                distortion_model="plumb_bob", binning_x=0,
+                                                binning_y=0, roi=roi, **calib)
+        yield DEFAULT_TOPICS.rgb, "sensor_msgs/msg/Image", ns, rgb
+        yield DEFAULT_TOPICS.depth, "sensor_msgs/msg/Image", ns, depth
+        yield DEFAULT_TOPICS.info, "sensor_msgs/msg/CameraInfo", ns, info
+        if f.world_T_camera is not None:
+            q = matrix_to_quaternion(f.world_T_camera[:3, :3])
+            x, y, z = (float(v) for v in f.world_T_camera[:3, 3])
+            pose = t_["geometry_msgs/msg/Pose"](
+                position=t_["geometry_msgs/msg/Point"](x=x, y=y, z=z),
+                orientation=t_["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))
+            yield (DEFAULT_TOPICS.pose, "geometry_msgs/msg/PoseStamped", ns,
+                   t_["geometry_msgs/msg/PoseStamped"](header=head("world"), pose=pose))
+
+
+def write_bag(sequence: str | Path, out: str | Path, fmt: str = "ros1",
+              depth_scale: float = 0.001, frame_id: str = "camera_color_optical_frame") -> Path:
+    """Write the sequence folder ``sequence`` as a bag at ``out`` (``fmt``: :data:`FORMATS`);
+    returns ``out``. The [ros] extra (rosbags) is needed."""
+    if fmt not in FORMATS:
+        raise InputError(f"bag format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    try:
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise InputError("writing ROS bags needs the [ros] extra: pip install "
+                         "'stairloc[ros]' (rosbags)") from None
+    out = Path(out)
+    if out.exists():
+        raise InputError(f"{out}: exists; a bag is written only where nothing is")
+    seq = FolderSequence(sequence, depth_scale)
+    if fmt == "ros1":
+        from rosbags.rosbag1 import Writer
+        ts = get_typestore(Stores.ROS1_NOETIC)
+        writer, serialize = Writer(out), ts.serialize_ros1
+    else:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        ts = get_typestore(Stores.ROS2_HUMBLE)
+        plugin = StoragePlugin.MCAP if fmt == "ros2-mcap" else StoragePlugin.SQLITE3
+        writer, serialize = Writer(out, version=9, storage_plugin=plugin), ts.serialize_cdr
+    with writer:
+        conns: dict[str, Any] = {}
+        for topic, msgtype, ns, msg in _messages(ts, seq, frame_id):
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
+            writer.write(conns[topic], ns, serialize(msg, msgtype))
+    return out

@@ -1,0 +1,201 @@
+"""ROS bags in (stairloc.rosio, the [ros] extra): a rendered sequence written as ROS 1, ROS 2 MCAP
+and ROS 2 SQLite bags reads back frame for frame, `stairloc nodes --bag` fuses it into the true
+stair node, and each message kind and mistake is decoded or named. Camera frame: OpenCV optical;
+world z up; metres."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+pytest.importorskip("rosbags", reason="the [ros] extra (rosbags) is not installed")
+
+from rosbags.typesys import Stores, get_typestore
+
+from stairloc.cli import main
+from stairloc.inference.common.errors import InputError
+from stairloc.inference.sequence import FolderSequence
+from stairloc.rosio.bag import (
+    BagSequence,
+    BagTopics,
+    decode_colour,
+    decode_depth,
+    intrinsics_from_info,
+    pose_matrix,
+)
+from stairloc.rosio.write import DEFAULT_TOPICS, FORMATS, write_bag
+
+ROS2 = get_typestore(Stores.ROS2_HUMBLE)
+T = ROS2.types
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory):
+    out = tmp_path_factory.mktemp("seq") / "approach"
+    assert main(["synth", "--sequence", "approach", "--out", str(out), "--n", "4"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_a_sequence_written_as_a_bag_reads_back_frame_for_frame(sequence, tmp_path, fmt):
+    bag = write_bag(sequence, tmp_path / ("b.bag" if fmt == "ros1" else "b"), fmt)
+    seq = BagSequence(bag, DEFAULT_TOPICS)
+    ref = list(FolderSequence(sequence))
+    got = list(seq)
+    assert len(seq) == len(got) == len(ref) == 4
+    assert seq.intrinsics == FolderSequence(sequence).intrinsics
+    for a, b in zip(ref, got, strict=True):
+        assert np.array_equal(a.rgb, b.rgb)
+        np.testing.assert_allclose(a.depth, b.depth, atol=1e-6)        # millimetres both ways
+        assert abs(a.time_s - b.time_s) < 1e-6
+        np.testing.assert_allclose(a.world_T_camera, b.world_T_camera, atol=1e-8)
+
+
+def test_nodes_from_a_bag_are_the_true_stair(sequence, tmp_path, capsys):
+    bag = write_bag(sequence, tmp_path / "mcap", "ros2-mcap")
+    truth = json.loads((sequence / "truth.json").read_text())["stairs"][0]
+    out = tmp_path / "nodes.json"
+    assert main(["nodes", "--bag", str(bag), "--pose-topic", DEFAULT_TOPICS.pose,
+                 "--floor-z", "0", "--json", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    confirmed = [n for n in rec["nodes"] if n["confirmed"]]
+    assert len(rec["frames"]) == 4 and len(confirmed) == 1
+    assert confirmed[0]["direction"] == "up"
+    assert np.linalg.norm(np.subtract(confirmed[0]["first_step_w_m"],
+                                      truth["first_step_w_m"])) < 0.05
+    assert abs(confirmed[0]["yaw_deg"] - truth["yaw_deg"]) < 1.0
+    # Without a pose topic every frame is localized, and none can be fused.
+    assert main(["nodes", "--bag", str(bag), "--json", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    assert sum(f["detected"] for f in rec["frames"]) >= 3 and rec["nodes"] == []
+    capsys.readouterr()
+
+
+def _one_line_error(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0]
+    return err[0]
+
+
+def test_mistakes_are_one_line_naming_the_bag_or_topic(sequence, tmp_path, capsys):
+    bag = write_bag(sequence, tmp_path / "b.bag", "ros1")
+    out = str(tmp_path / "n.json")
+    assert main(["nodes", "--bag", str(bag), "--depth-topic", "/depth", "--json", out]) == 2
+    assert "no topic '/depth' for the depth" in _one_line_error(capsys)
+    assert main(["nodes", "--bag", str(bag), "--pose-topic", DEFAULT_TOPICS.rgb,
+                 "--json", out]) == 2
+    assert "is sensor_msgs/msg/Image, expected geometry_msgs" in _one_line_error(capsys)
+    (tmp_path / "junk.bag").write_bytes(b"not a bag at all")
+    assert main(["nodes", "--bag", str(tmp_path / "junk.bag"), "--json", out]) == 2
+    assert "not a readable ROS bag" in _one_line_error(capsys)
+    assert main(["nodes", "--bag", str(tmp_path / "none.bag"), "--json", out]) == 2
+    assert "no such bag" in _one_line_error(capsys)
+    with pytest.raises(InputError, match="exists"):
+        write_bag(sequence, bag, "ros1")
+    with pytest.raises(InputError, match="expected one of ros1"):
+        write_bag(sequence, tmp_path / "x", "ros3")
+
+
+def test_without_the_extra_a_bag_is_refused_with_the_install_line(monkeypatch, tmp_path):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)   # import fails
+    with pytest.raises(InputError, match=r"\[ros\] extra: pip install 'stairloc\[ros\]'"):
+        BagSequence(tmp_path, BagTopics("/a", "/b"))
+
+
+def _stamp():
+    return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=5, nanosec=0),
+                                   frame_id="cam")
+
+
+def test_colour_encodings_and_compressed_images_decode_to_rgb():
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (6, 5, 3), dtype=np.uint8)
+    Image, Compressed = T["sensor_msgs/msg/Image"], T["sensor_msgs/msg/CompressedImage"]
+
+    def image(enc, arr, pad=0):
+        rows = arr.reshape(arr.shape[0], -1)
+        rows = np.concatenate([rows, np.zeros((rows.shape[0], pad), np.uint8)], axis=1)
+        return Image(header=_stamp(), height=arr.shape[0], width=arr.shape[1], encoding=enc,
+                     is_bigendian=0, step=rows.shape[1], data=rows.reshape(-1))
+
+    assert np.array_equal(decode_colour(image("rgb8", rgb), "/c"), rgb)
+    assert np.array_equal(decode_colour(image("bgr8", rgb[:, :, ::-1].copy(), pad=3), "/c"), rgb)
+    rgba = np.concatenate([rgb, np.full((6, 5, 1), 255, np.uint8)], axis=2)
+    assert np.array_equal(decode_colour(image("rgba8", rgba), "/c"), rgb)
+    png = cv2.imencode(".png", rgb[:, :, ::-1])[1].reshape(-1)
+    assert np.array_equal(decode_colour(Compressed(header=_stamp(), format="png", data=png), "/c"),
+                          rgb)
+    with pytest.raises(InputError, match="/c: colour encoding 'yuv422'"):
+        decode_colour(image("yuv422", rgb), "/c")
+    with pytest.raises(InputError, match="cannot decode"):
+        decode_colour(Compressed(header=_stamp(), format="jpeg",
+                                 data=np.zeros(10, np.uint8)), "/c")
+
+
+def test_depth_encodings_decode_to_metres():
+    mm = np.array([[0, 1000, 2500], [65535, 1, 300]], dtype=np.uint16)
+    Image, Compressed = T["sensor_msgs/msg/Image"], T["sensor_msgs/msg/CompressedImage"]
+    for big in (0, 1):
+        data = mm.astype(">u2" if big else "<u2").view(np.uint8).reshape(-1)
+        msg = Image(header=_stamp(), height=2, width=3, encoding="16UC1", is_bigendian=big,
+                    step=6, data=data)
+        np.testing.assert_allclose(decode_depth(msg, "/d", 0.001), mm * 0.001, rtol=1e-6)
+    metres = np.array([[np.nan, 1.5, 0.0], [np.inf, 2.25, -1.0]], dtype=np.float32)
+    msg = Image(header=_stamp(), height=2, width=3, encoding="32FC1", is_bigendian=0, step=12,
+                data=metres.view(np.uint8).reshape(-1))
+    np.testing.assert_array_equal(decode_depth(msg, "/d", 0.001),
+                                  [[0.0, 1.5, 0.0], [0.0, 2.25, 0.0]])
+    # compressed_depth_image_transport: a 12-byte header, then a 16-bit PNG.
+    png = np.concatenate([np.zeros(12, np.uint8), cv2.imencode(".png", mm)[1].reshape(-1)])
+    msg = Compressed(header=_stamp(), format="16UC1; compressedDepth png", data=png)
+    np.testing.assert_allclose(decode_depth(msg, "/d", 0.001), mm * 0.001, rtol=1e-6)
+    with pytest.raises(InputError, match="depth encoding '8UC1'"):
+        decode_depth(Image(header=_stamp(), height=1, width=1, encoding="8UC1", is_bigendian=0,
+                           step=1, data=np.zeros(1, np.uint8)), "/d", 0.001)
+
+
+def test_camera_info_and_every_pose_kind():
+    Info = T["sensor_msgs/msg/CameraInfo"]
+    roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                 do_rectify=False)
+    k = np.array([600.0, 0, 320, 0, 610, 240, 0, 0, 1])
+    info = Info(header=_stamp(), height=480, width=640, distortion_model="plumb_bob",
+                d=np.array([0.1, -0.05, 0.001, 0.002, 0.01]), k=k, r=np.eye(3).reshape(-1),
+                p=np.zeros(12), binning_x=0, binning_y=0, roi=roi)
+    intr = intrinsics_from_info(info, "/info")
+    assert (intr.fx, intr.fy, intr.cx, intr.cy, intr.width, intr.height) == (
+        600.0, 610.0, 320.0, 240.0, 640, 480)
+    assert intr.dist == pytest.approx((0.1, -0.05, 0.001, 0.002, 0.01))
+    with pytest.raises(InputError, match="without a calibration"):
+        intrinsics_from_info(Info(header=_stamp(), height=480, width=640, distortion_model="",
+                                  d=np.zeros(0), k=np.zeros(9), r=np.eye(3).reshape(-1),
+                                  p=np.zeros(12), binning_x=0, binning_y=0, roi=roi), "/info")
+    c, s = math.cos(0.3), math.sin(0.3)           # 0.6 rad about z
+    q = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=s, w=c)
+    p = T["geometry_msgs/msg/Point"](x=1.0, y=2.0, z=0.5)
+    pose = T["geometry_msgs/msg/Pose"](position=p, orientation=q)
+    want = np.eye(4)
+    want[:3, :3] = [[math.cos(0.6), -math.sin(0.6), 0], [math.sin(0.6), math.cos(0.6), 0],
+                    [0, 0, 1]]
+    want[:3, 3] = [1.0, 2.0, 0.5]
+    stamped = T["geometry_msgs/msg/PoseStamped"](header=_stamp(), pose=pose)
+    cov = T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36))
+    odom = T["nav_msgs/msg/Odometry"](
+        header=_stamp(), child_frame_id="cam", pose=cov,
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](
+            twist=T["geometry_msgs/msg/Twist"](linear=T["geometry_msgs/msg/Vector3"](
+                x=0.0, y=0.0, z=0.0), angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0,
+                                                                            z=0.0)),
+            covariance=np.zeros(36)))
+    tf = T["geometry_msgs/msg/TransformStamped"](
+        header=_stamp(), child_frame_id="cam", transform=T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x=1.0, y=2.0, z=0.5), rotation=q))
+    for msg in (stamped, T["geometry_msgs/msg/PoseWithCovarianceStamped"](header=_stamp(),
+                                                                          pose=cov), odom, tf):
+        np.testing.assert_allclose(pose_matrix(msg), want, atol=1e-12)
