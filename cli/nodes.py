@@ -16,13 +16,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--bag", metavar="BAG",
                      help="a ROS 1 .bag or a ROS 2 bag folder (SQLite or MCAP); needs the [ros] "
                           "extra; the topics below")
-    p.add_argument("--rgb-topic", default="/camera/color/image_raw",
-                   help="colour Image or CompressedImage (default: %(default)s)")
-    p.add_argument("--depth-topic", default="/camera/aligned_depth_to_color/image_raw",
-                   help="depth aligned to the colour image (default: %(default)s)")
-    p.add_argument("--info-topic", default="/camera/color/camera_info",
-                   help="the colour CameraInfo (default: %(default)s; unused with "
-                        "--intrinsics)")
+    p.add_argument("--rgb-topic", default=None,
+                   help="colour Image or CompressedImage (default: guessed from the encodings)")
+    p.add_argument("--depth-topic", default=None,
+                   help="depth aligned to the colour image (default: guessed, 'aligned' first)")
+    p.add_argument("--info-topic", default=None,
+                   help="the colour CameraInfo (default: the one beside the colour topic; "
+                        "unused with --intrinsics)")
     p.add_argument("--pose-topic", default=None,
                    help="PoseStamped, PoseWithCovarianceStamped, TransformStamped or Odometry: "
                         "the colour optical frame's pose, world z up (default: none, nothing "

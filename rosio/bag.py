@@ -43,12 +43,17 @@ IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 
 
+COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
+DEPTH_ENCODINGS = ("16uc1", "mono16", "32fc1")
+
+
 @dataclass(frozen=True)
 class BagTopics:
-    """The topics to read: colour, aligned depth, and optionally camera info and pose."""
+    """The topics to read: colour, aligned depth, and optionally camera info and pose. Colour,
+    depth and camera info left None are guessed from the bag (:meth:`BagSequence.guess`)."""
 
-    rgb: str
-    depth: str
+    rgb: str | None = None
+    depth: str | None = None
     info: str | None = None
     pose: str | None = None
 
@@ -154,6 +159,7 @@ class BagSequence:
         if not self.path.exists():
             raise InputError(f"{self.path}: no such bag (a ROS 1 .bag file or a ROS 2 bag folder)")
         self._reader_cls = AnyReader
+        self._needs_info = intrinsics is None
         with self._open() as reader:
             conns = self._connections(reader)
             self.intrinsics = intrinsics or self._read_info(reader, conns)
@@ -179,10 +185,59 @@ class BagSequence:
         finally:
             reader.close()
 
+    @staticmethod
+    def _first(reader: Any, conns: list) -> Any | None:
+        for conn, _, raw in reader.messages(connections=conns):
+            return reader.deserialize(raw, conn.msgtype)
+        return None
+
+    def _kind(self, reader: Any, conns: list) -> str | None:
+        """'colour' or 'depth' by an image topic's first message (None: empty or neither)."""
+        msg = self._first(reader, conns)
+        if msg is None:
+            return None
+        if hasattr(msg, "format"):
+            return "depth" if "compresseddepth" in msg.format.lower() else "colour"
+        enc = msg.encoding.lower()
+        return "colour" if enc in COLOUR_ENCODINGS else "depth" if enc in DEPTH_ENCODINGS else None
+
+    def guess(self, reader: Any, by_topic: dict[str, list]) -> BagTopics:
+        """The topics left None, from what the bag holds: colour and depth images told apart by
+        their encodings (``color``/``rgb`` and ``aligned`` in a name break ties), the camera
+        info beside the colour topic. Ambiguous or missing: an InputError listing the topics."""
+        t = self.topics
+        have = ", ".join(f"{k} ({v[0].msgtype})" for k, v in sorted(by_topic.items()))
+        kinds = {k: self._kind(reader, v) for k, v in by_topic.items()
+                 if v[0].msgtype in IMAGE_TYPES and k not in (t.rgb, t.depth)}
+
+        def pick(role: str, kind: str, prefer: tuple[str, ...]) -> str:
+            found = sorted(k for k, v in kinds.items() if v == kind)
+            liked = [k for k in found if any(w in k.lower() for w in prefer)]
+            if len(liked) == 1 or len(found) == 1:
+                return (liked or found)[0]
+            why = "none" if not found else f"several ({', '.join(found)})"
+            raise InputError(f"{self.path}: which topic is the {role}? {why} of its image topics "
+                             f"could be; name it (topics: {have})")
+
+        rgb = t.rgb or pick("colour image (--rgb-topic)", "colour", ("color", "colour", "rgb"))
+        depth = t.depth or pick("aligned depth (--depth-topic)", "depth", ("aligned",))
+        info = t.info
+        if info is None and self._needs_info:
+            infos = sorted(k for k, v in by_topic.items() if v[0].msgtype == INFO_TYPE)
+            beside = [k for k in infos if k.rsplit("/", 1)[0] == rgb.rsplit("/", 1)[0]]
+            if len(beside) != 1 and len(infos) != 1:
+                raise InputError(f"{self.path}: which CameraInfo belongs to {rgb}? name it "
+                                 f"(--info-topic) or give the intrinsics (topics: {have})")
+            info = (beside or infos)[0]
+        return BagTopics(rgb, depth, info, t.pose)
+
     def _connections(self, reader: Any) -> dict[str, list]:
         by_topic: dict[str, list] = {}
         for c in reader.connections:
             by_topic.setdefault(c.topic, []).append(c)
+        if None in (self.topics.rgb, self.topics.depth) or (self.topics.info is None
+                                                            and self._needs_info):
+            self.topics = self.guess(reader, by_topic)
         wanted = {"rgb": (self.topics.rgb, IMAGE_TYPES), "depth": (self.topics.depth, IMAGE_TYPES),
                   "info": (self.topics.info, (INFO_TYPE,)),
                   "pose": (self.topics.pose, POSE_TYPES)}
@@ -250,5 +305,11 @@ class BagSequence:
                         del colour[tc]
 
     def _frame(self, t: float, rgb: np.ndarray, depth: np.ndarray) -> SequenceFrame:
+        size = (self.intrinsics.height, self.intrinsics.width)
+        if rgb.shape[:2] != depth.shape or depth.shape != size:
+            raise InputError(f"{self.path}: at {t:.6f} s the colour ({self.topics.rgb}) is "
+                             f"{rgb.shape[1]}x{rgb.shape[0]}, the depth ({self.topics.depth}) "
+                             f"{depth.shape[1]}x{depth.shape[0]} and the intrinsics "
+                             f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
         k = _nearest(self._pose_times, t, self.max_dt_s)
         return SequenceFrame(f"{t:.6f}", t, rgb, depth, self._poses[k] if k is not None else None)

@@ -199,3 +199,43 @@ def test_camera_info_and_every_pose_kind():
     for msg in (stamped, T["geometry_msgs/msg/PoseWithCovarianceStamped"](header=_stamp(),
                                                                           pose=cov), odom, tf):
         np.testing.assert_allclose(pose_matrix(msg), want, atol=1e-12)
+
+
+def test_topics_left_out_are_guessed_from_the_encodings(sequence, tmp_path):
+    bag = write_bag(sequence, tmp_path / "b.bag", "ros1")
+    seq = BagSequence(bag, BagTopics())
+    assert (seq.topics.rgb, seq.topics.depth, seq.topics.info) == (
+        DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth, DEFAULT_TOPICS.info)
+    assert seq.topics.pose is None and len(seq) == 4
+
+
+def _tiny_bag(path, images: dict[str, tuple[str, tuple[int, int]]]):
+    """A ROS 2 bag with one Image per topic: name -> (encoding, (height, width))."""
+    from rosbags.rosbag2 import Writer
+
+    with Writer(path, version=9) as writer:
+        for topic, (enc, (h, w)) in images.items():
+            size = {"rgb8": 3, "16UC1": 2}[enc]
+            msg = T["sensor_msgs/msg/Image"](header=_stamp(), height=h, width=w, encoding=enc,
+                                            is_bigendian=0, step=size * w,
+                                            data=np.zeros(h * w * size, np.uint8))
+            conn = writer.add_connection(topic, "sensor_msgs/msg/Image", typestore=ROS2)
+            writer.write(conn, 5 * 10**9, ROS2.serialize_cdr(msg, "sensor_msgs/msg/Image"))
+    return path
+
+
+def test_an_ambiguous_bag_names_its_topics_and_sizes_must_agree(tmp_path):
+    from stairloc.inference.geometry.camera import Intrinsics
+
+    intr = Intrinsics(100.0, 100.0, 2.0, 2.0, 4, 4)
+    two = _tiny_bag(tmp_path / "two", {"/a/image": ("rgb8", (4, 4)), "/b/image": ("rgb8", (4, 4)),
+                                       "/depth": ("16UC1", (4, 4))})
+    with pytest.raises(InputError, match=r"which topic is the colour image.*several "
+                                         r"\(/a/image, /b/image\).*topics: /a/image"):
+        BagSequence(two, BagTopics(), intr)
+    assert len(BagSequence(two, BagTopics(rgb="/b/image"), intr)) == 1
+    skew = _tiny_bag(tmp_path / "skew", {"/color": ("rgb8", (4, 4)), "/depth": ("16UC1", (3, 4))})
+    seq = BagSequence(skew, BagTopics(), intr)
+    with pytest.raises(InputError, match=r"colour \(/color\) is 4x4, the depth \(/depth\) 4x3.*"
+                                         r"expected depth aligned to the colour image"):
+        list(seq)
