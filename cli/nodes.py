@@ -12,7 +12,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("nodes", help="stair nodes from a sequence of RGB-D frames with poses")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--sequence", metavar="SEQ/",
-                     help="intrinsics.yaml, rgb/<stem>, depth/<stem>.png, poses.txt (TUM)")
+                     help="intrinsics.yaml, rgb/<stem>, depth/<stem>.png, poses.txt (TUM), "
+                        "imu.txt (timestamp qx qy qz qw)")
     src.add_argument("--bag", metavar="BAG",
                      help="a ROS 1 .bag or a ROS 2 bag folder (SQLite or MCAP); needs the [ros] "
                           "extra; the topics below")
@@ -68,16 +69,21 @@ def cmd_nodes(args: argparse.Namespace) -> int:
     for f in tqdm(seq, total=len(seq), desc="nodes", unit="frame",
                   disable=not sys.stderr.isatty()):
         frame = None
-        if f.world_T_camera is not None:   # gravity (and height) from the pose: world z up
-            R, z = f.world_T_camera[:3, :3], float(f.world_T_camera[2, 3])
-            height = z - args.floor_z if args.floor_z is not None else None
-            frame = ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), height, "pose")
+        if f.world_R_camera is not None:   # gravity from the pose or the IMU: world z up
+            height, source = None, "imu"
+            if f.world_T_camera is not None:          # and the camera height from the pose
+                source = "pose"
+                if args.floor_z is not None:
+                    height = float(f.world_T_camera[2, 3]) - args.floor_z
+            frame = ground_frame_from_gravity(f.world_R_camera.T @ np.array([0.0, 0.0, -1.0]),
+                                              height, source)
         result = pipeline.localize(f.rgb, f.depth, seq.intrinsics, frame=frame)
         node = (tracker.update(result.estimate, f.world_T_camera, f.time_s)
                 if f.world_T_camera is not None else None)
         frames.append({"stem": f.stem, "time_s": f.time_s, "pose": f.world_T_camera is not None,
                        "detected": result.detected, "reason": result.reason,
                        "direction": result.estimate.direction if result.estimate else None,
+                       "gravity_source": result.frame.source if result.frame else None,
                        "node": node.node_id if node is not None else None})
     nodes = [n.to_json() for n in tracker.nodes]
     write_json_atomic(args.json, {"sequence": str(args.bag or args.sequence), "frames": frames,

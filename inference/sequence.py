@@ -3,10 +3,12 @@
 Layout: ``SEQ/intrinsics.yaml``, ``SEQ/rgb/<stem>.png|jpg``, ``SEQ/depth/<stem>.png`` (16-bit,
 depth units; colour and depth share a stem), optional ``SEQ/poses.txt`` in the TUM format
 (``timestamp tx ty tz qx qy qz qw`` per line: world_T_camera, metres, world z up; ``#``
-comments). Frames are taken in stem order; a stem that parses as a number is its timestamp in
-seconds, otherwise the n-th frame is the n-th pose line's time. A frame gets the pose whose
-timestamp is nearest within ``max_dt_s`` (TUM's own association rule: 20 ms), else none (it is
-localized but cannot be fused).
+comments), optional ``SEQ/imu.txt`` (``timestamp qx qy qz qw``: world_R_camera, world z up) for
+the gravity of frames without a pose. Frames are taken in stem order; a stem that parses as a
+number is its timestamp in seconds, otherwise the n-th frame is the n-th pose line's time. A
+frame gets the pose (and the IMU orientation) whose timestamp is nearest within ``max_dt_s``
+(TUM's own association rule: 20 ms), else none (it is localized but cannot be fused; with an
+IMU orientation, gravity still comes from it).
 """
 
 from __future__ import annotations
@@ -35,13 +37,17 @@ class SequenceFrame:
     rgb: np.ndarray
     depth: np.ndarray
     world_T_camera: np.ndarray | None  # noqa: N815 - (4, 4), metres, world z up; None: none near
+    #: The camera's orientation (3, 3), world z up: the pose's, else the IMU's nearest in time.
+    world_R_camera: np.ndarray | None = None  # noqa: N815
 
 
-def read_tum_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """(timestamps (N,) seconds, world_T_camera (N, 4, 4)) of a TUM trajectory file; one-line
-    errors naming the file and line."""
-    path = Path(path)
-    times, poses = [], []
+def _stamped_rotations(path: Path, fields: str, what: str
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(timestamps (N,), the numbers between stamp and quaternion (N, k), rotations (N, 3, 3))
+    of a file with one ``timestamp ... qx qy qz qw`` line per sample (``fields`` names them);
+    ``#`` comments; one-line errors naming the file and line (``what``: the samples' name)."""
+    width = len(fields.split())
+    times, middles, rotations = [], [], []
     for number, line in enumerate(path.read_text().splitlines(), 1):
         text = line.split("#", 1)[0].strip()
         if not text:
@@ -49,22 +55,39 @@ def read_tum_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         try:
             v = [float(x) for x in text.split()]
         except ValueError:
-            raise InputError(f"{path}: line {number}: expected 8 numbers (timestamp tx ty tz "
-                             f"qx qy qz qw), got {text!r}") from None
-        if len(v) != 8 or not np.all(np.isfinite(v)):
-            raise InputError(f"{path}: line {number}: expected 8 finite numbers (timestamp tx "
-                             f"ty tz qx qy qz qw), got {len(v)}")
-        q = np.asarray(v[4:8])
+            raise InputError(f"{path}: line {number}: expected {width} numbers ({fields}), got "
+                             f"{text!r}") from None
+        if len(v) != width or not np.all(np.isfinite(v)):
+            raise InputError(f"{path}: line {number}: expected {width} finite numbers "
+                             f"({fields}), got {len(v)}")
+        q = np.asarray(v[-4:])
         if not 0.5 < np.linalg.norm(q) < 2.0:
-            raise InputError(f"{path}: line {number}: the quaternion {v[4:8]} is not a rotation")
-        T = np.eye(4)
-        T[:3, :3] = quaternion_to_matrix(q / np.linalg.norm(q))
-        T[:3, 3] = v[1:4]
+            raise InputError(f"{path}: line {number}: the quaternion {v[-4:]} is not a rotation")
+        if times and v[0] < times[-1]:
+            raise InputError(f"{path}: line {number}: time goes backwards ({v[0]} after "
+                             f"{times[-1]})")
         times.append(v[0])
-        poses.append(T)
+        middles.append(v[1:-4])
+        rotations.append(quaternion_to_matrix(q / np.linalg.norm(q)))
     if not times:
-        raise InputError(f"{path}: no poses")
-    return np.asarray(times), np.stack(poses)
+        raise InputError(f"{path}: no {what}")
+    return np.asarray(times), np.asarray(middles).reshape(len(times), -1), np.stack(rotations)
+
+
+def read_tum_poses(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(timestamps (N,) seconds, world_T_camera (N, 4, 4)) of a TUM trajectory file
+    (``timestamp tx ty tz qx qy qz qw``); one-line errors naming the file and line."""
+    times, t, R = _stamped_rotations(Path(path), "timestamp tx ty tz qx qy qz qw", "poses")
+    poses = np.tile(np.eye(4), (len(times), 1, 1))
+    poses[:, :3, :3], poses[:, :3, 3] = R, t
+    return times, poses
+
+
+def read_imu_orientations(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(timestamps (N,) seconds, world_R_camera (N, 3, 3)) of an ``imu.txt``
+    (``timestamp qx qy qz qw``, world z up); one-line errors naming the file and line."""
+    times, _, R = _stamped_rotations(Path(path), "timestamp qx qy qz qw", "orientations")
+    return times, R
 
 
 def _stem_time(stem: str) -> float | None:
@@ -98,8 +121,9 @@ class FolderSequence:
         if not self.stems:
             raise InputError(f"{self.root}: no frame has both rgb/<stem> and depth/<stem>.png")
         self._rgb, self._depth = rgb, depth
-        poses = self.root / "poses.txt"
+        poses, imu = self.root / "poses.txt", self.root / "imu.txt"
         self.pose_times, self.poses = read_tum_poses(poses) if poses.is_file() else (None, None)
+        self.imu_times, self.imu = read_imu_orientations(imu) if imu.is_file() else (None, None)
 
     def __len__(self) -> int:
         return len(self.stems)
@@ -116,8 +140,17 @@ class FolderSequence:
         near = abs(self.pose_times[i] - t) <= self.max_dt_s
         return t, (self.poses[i] if near else None)
 
+    def _orientation(self, t: float, pose: np.ndarray | None) -> np.ndarray | None:
+        if pose is not None:
+            return pose[:3, :3]
+        if self.imu_times is None:
+            return None
+        i = int(np.argmin(np.abs(self.imu_times - t)))
+        return self.imu[i] if abs(self.imu_times[i] - t) <= self.max_dt_s else None
+
     def __iter__(self) -> Iterator[SequenceFrame]:
         for k, stem in enumerate(self.stems):
             t, pose = self._time_and_pose(k, stem)
             yield SequenceFrame(stem, t, read_rgb(self._rgb[stem]),
-                                read_depth(self._depth[stem], self.depth_scale), pose)
+                                read_depth(self._depth[stem], self.depth_scale), pose,
+                                self._orientation(t, pose))

@@ -312,4 +312,6 @@ class BagSequence:
                              f"{depth.shape[1]}x{depth.shape[0]} and the intrinsics "
                              f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
         k = _nearest(self._pose_times, t, self.max_dt_s)
-        return SequenceFrame(f"{t:.6f}", t, rgb, depth, self._poses[k] if k is not None else None)
+        pose = self._poses[k] if k is not None else None
+        return SequenceFrame(f"{t:.6f}", t, rgb, depth, pose,
+                             pose[:3, :3] if pose is not None else None)

@@ -56,6 +56,7 @@ def test_stems_that_are_not_times_take_the_poses_in_order(tmp_path):
     ("# ok\n1 0 0 0 0 0 0 1\n1 0 0 x 0 0 0 1\n", "line 3: expected 8 numbers"),
     ("1 0 0 0 0 0 0 0\n", "line 1: the quaternion"),
     ("# nothing\n", "no poses"),
+    ("2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", "line 2: time goes backwards"),
 ])
 def test_bad_trajectories_are_one_line_naming_the_line(tmp_path, text, message):
     path = tmp_path / "poses.txt"
@@ -81,3 +82,35 @@ def test_a_synthetic_approach_becomes_one_node_at_the_true_first_step(tmp_path, 
     capsys.readouterr()
     assert main(["nodes", "--sequence", str(tmp_path / "nowhere"), "--json", str(out)]) == 2
     assert "nowhere: not a folder" in one_line_error(capsys)
+
+
+def test_imu_orientations_give_the_gravity_of_frames_without_a_pose(tmp_path, capsys):
+    import math
+
+    from stairloc.inference.sequence import FolderSequence, read_imu_orientations
+
+    seq = tmp_path / "seq"
+    assert main(["synth", "--sequence", "approach", "--out", str(seq), "--n", "3"]) == 0
+    # The same orientations as the poses, and no poses: every frame has gravity, none a pose.
+    lines = [ln.split() for ln in (seq / "poses.txt").read_text().splitlines()
+             if not ln.startswith("#")]
+    (seq / "imu.txt").write_text("".join(f"{v[0]} {' '.join(v[4:])}\n" for v in lines))
+    poses = FolderSequence(seq)
+    frames_with_poses = list(poses)
+    (seq / "poses.txt").unlink()
+    frames = list(FolderSequence(seq))
+    assert all(f.world_T_camera is None for f in frames)
+    for a, b in zip(frames_with_poses, frames, strict=True):
+        np.testing.assert_allclose(b.world_R_camera, a.world_T_camera[:3, :3], atol=1e-8)
+    out = tmp_path / "nodes.json"
+    assert main(["nodes", "--sequence", str(seq), "--lines", "lsd", "--json", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    # Localized with the IMU's gravity (the direction is known: no 'ambiguous' from an assumed
+    # gravity), but nothing to fuse without positions.
+    assert [f["gravity_source"] for f in rec["frames"]] == ["imu"] * 3
+    assert sum(f["direction"] == "up" for f in rec["frames"]) >= 2 and rec["nodes"] == []
+    (seq / "imu.txt").write_text("0.0 0 0 0 1\n0.1 0 0 1\n")
+    with pytest.raises(InputError, match=r"imu.txt: line 2: expected 5 finite numbers"):
+        read_imu_orientations(seq / "imu.txt")
+    assert math.isfinite(frames[0].time_s)
+    capsys.readouterr()
