@@ -21,7 +21,8 @@ from stairloc.inference.common.errors import InputError
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks (print a table, write JSON)")
     bench = p.add_subparsers(dest="bench", required=True, metavar="WHAT")
-    for add in (_register_localization, _register_latency, _register_real, _register_fuzz,
+    for add in (_register_localization, _register_latency, _register_real, _register_nodes,
+                _register_fuzz,
                 _register_soak, _register_depth, _register_synth):
         add(bench)
 
@@ -95,6 +96,38 @@ def _register_real(bench: argparse._SubParsersAction) -> None:
     q.add_argument("--json", default=None, metavar="OUT.json",
                    help="write the record here (and OUT.md beside it)")
     q.set_defaults(func=cmd_bench_real)
+
+
+def _register_nodes(bench: argparse._SubParsersAction) -> None:
+    q = bench.add_parser("nodes", help="stair nodes from synthetic sequences with exact truth "
+                                       "(all frames, and a share dropped)")
+    q.add_argument("--seeds", type=int, default=4, help="flights drawn per sequence kind (4)")
+    q.add_argument("--frames", type=int, default=20, help="frames per sequence (20)")
+    q.add_argument("--drop", type=float, default=0.6,
+                   help="share of the frames dropped at random in the second pass (0.6)")
+    q.add_argument("--quick", action="store_true", help="1 seed, 8 frames")
+    add_model_args(q)
+    q.add_argument("--json", default=None, metavar="OUT.json",
+                   help="write the record here (and OUT.md beside it)")
+    q.set_defaults(func=cmd_bench_nodes)
+
+
+def cmd_bench_nodes(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.nodes import format_table, run_nodes_benchmark, write_record
+    from stairloc.inference.common.atomic import check_output_path
+
+    positive(args.seeds, "--seeds")
+    positive(args.frames, "--frames")
+    if not 0 <= args.drop < 1:
+        raise InputError(f"--drop: expected a share in [0, 1), got {args.drop}")
+    if args.json:
+        check_output_path(args.json, "--json")
+    seeds, frames = (1, 8) if args.quick else (args.seeds, args.frames)
+    record = run_nodes_benchmark(seeds, frames, args.drop, pipeline_from_args(args))
+    print(format_table(record))
+    if args.json:
+        write_record(record, args.json)
+    return 0
 
 
 def _register_fuzz(bench: argparse._SubParsersAction) -> None:

@@ -41,19 +41,36 @@ def _poses(kind: str, n: int) -> list[tuple[float, float, float]]:
     return out
 
 
+def sequence_stair(kind: str, variant: int | None = None) -> StairSpec:
+    """The flight of a ``kind`` sequence: the fixed one, or for ``variant`` (a seed) one drawn
+    around it (place +-0.4 m, yaw +-15 deg, rise 0.14-0.19 m, run 0.25-0.32 m, width 1.0-2.0 m,
+    4-8 steps): the benchmark's scenes."""
+    if kind == "approach":
+        stair = StairSpec("up", origin_xy=(0.2, 3.8), yaw_rad=math.radians(10))
+    else:
+        stair = StairSpec("down", origin_xy=(0.0, 2.6), yaw_rad=math.radians(-5))
+    if variant is None:
+        return stair
+    rng = np.random.default_rng([variant, SEQUENCE_KINDS.index(kind)])
+    x, y = stair.origin_xy
+    return dataclasses.replace(
+        stair, origin_xy=(x + rng.uniform(-0.4, 0.4), y + rng.uniform(-0.4, 0.4)),
+        yaw_rad=stair.yaw_rad + math.radians(rng.uniform(-15, 15)),
+        rise=rng.uniform(0.14, 0.19), run=rng.uniform(0.25, 0.32), width=rng.uniform(1.0, 2.0),
+        n_steps=int(rng.integers(4, 9)))
+
+
 def write_sequence(out: str | Path, kind: str = "approach", n: int = 8, fps: float = 10.0,
-                   seed: int = 0) -> dict:
+                   seed: int = 0, variant: int | None = None) -> dict:
     """Render ``n`` frames of a ``kind`` sequence into ``out`` (rgb/, depth/ in mm,
-    intrinsics.yaml, poses.txt in the TUM format, truth.json); returns the truth."""
+    intrinsics.yaml, poses.txt in the TUM format, truth.json); returns the truth. ``variant``:
+    the flight drawn with that seed (:func:`sequence_stair`) instead of the fixed one."""
     if kind not in SEQUENCE_KINDS:
         raise InputError(f"--sequence {kind}: expected one of {', '.join(SEQUENCE_KINDS)}")
     if n < 2:
         raise InputError(f"--n {n}: a sequence needs at least 2 frames")
     out = Path(out)
-    if kind == "approach":
-        stair = StairSpec("up", origin_xy=(0.2, 3.8), yaw_rad=math.radians(10))
-    else:
-        stair = StairSpec("down", origin_xy=(0.0, 2.6), yaw_rad=math.radians(-5))
+    stair = sequence_stair(kind, variant)
     first_w, pose_lines = None, ["# timestamp tx ty tz qx qy qz qw (world_T_camera, world z up)"]
     for k, (x, y, yaw) in enumerate(_poses(kind, n)):
         cam = CameraSpec(yaw_deg=yaw, x_m=x, pitch_down_deg=8.0)

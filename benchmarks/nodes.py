@@ -1,0 +1,159 @@
+"""``stairloc bench nodes``: stair nodes from synthetic sequences with exact poses and truth.
+
+Each seed draws one flight per sequence kind (``approach``: walking towards an ascending flight;
+``walk-by``: passing a descending flight's brink; :func:`stairloc.data.synth.sequence.
+sequence_stair`), renders the sequence, localizes every frame (gravity from the exact pose, the
+camera height from the floor at z = 0) and fuses the estimates (:class:`~stairloc.inference.
+stair_nodes.StairNodeTracker`); then once more with a share of the frames dropped at random.
+Scored per sequence: confirmed nodes (exactly one is right), its direction, the first step's
+error across the nosing (horizontal), in height and along the nosing (world frame, the truth is
+the middle of the whole first nosing), the yaw error, rise and run errors where the node has
+them, and how many frames after the first localized one the node was confirmed.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stairloc import __version__
+from stairloc.benchmarks.machine import machine_record
+from stairloc.data.synth.sequence import SEQUENCE_KINDS, write_sequence
+from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atomic
+from stairloc.inference.geometry.fitting import wrap_axial_deg
+from stairloc.inference.geometry.gravity import ground_frame_from_gravity
+from stairloc.inference.pipeline import Pipeline
+from stairloc.inference.sequence import FolderSequence
+from stairloc.inference.stair_nodes import StairNodeTracker
+
+
+def _localize_all(pipeline: Pipeline, seq: FolderSequence) -> list[tuple[float, Any, Any]]:
+    """(time, estimate or None, world_T_camera) per frame, gravity and height from the pose."""
+    out = []
+    for f in seq:
+        R, z = f.world_T_camera[:3, :3], float(f.world_T_camera[2, 3])
+        frame = ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), z, "pose")
+        est = pipeline.localize(f.rgb, f.depth, seq.intrinsics, frame=frame).estimate
+        out.append((f.time_s, est, f.world_T_camera))
+    return out
+
+
+def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any]) -> dict[str, Any]:
+    """Fuse the frames ``observed`` (time, estimate or None, world_T_camera) and score the
+    confirmed nodes against the sequence's one flight ``truth`` (world frame, metres, degrees)."""
+    tracker = StairNodeTracker()
+    first_localized = confirmed_at = None
+    for k, (t, est, pose) in enumerate(observed):
+        if est is not None and first_localized is None:
+            first_localized = k
+        tracker.update(est, pose, t)
+        if confirmed_at is None and tracker.confirmed:
+            confirmed_at = k
+    nodes = tracker.confirmed
+    row: dict[str, Any] = {"frames": len(observed),
+                           "frames_localized": sum(e is not None for _, e, _ in observed),
+                           "nodes": len(nodes), "one_node": len(nodes) == 1}
+    if len(nodes) != 1:
+        return row
+    node = nodes[0]
+    yaw = math.radians(truth["yaw_deg"])
+    along_dir = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    across_dir = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    err = np.asarray(node.first_step_w) - np.asarray(truth["first_step_w_m"])
+    row.update({
+        "direction_ok": node.direction == truth["direction"],
+        "across_cm": 100 * float(err @ across_dir), "height_cm": 100 * float(err[2]),
+        "along_cm": 100 * float(err @ along_dir),
+        "yaw_err_deg": float(wrap_axial_deg(node.yaw_deg - truth["yaw_deg"])),
+        "rise_err_mm": (1000 * (node.rise_m - truth["rise_m"])
+                        if node.rise_m is not None else None),
+        "run_err_mm": 1000 * (node.run_m - truth["run_m"]) if node.run_m is not None else None,
+        "frames_to_node": (confirmed_at - first_localized
+                           if confirmed_at is not None and first_localized is not None else None),
+    })
+    return row
+
+
+def run_nodes_benchmark(seeds: int = 4, n_frames: int = 20, drop: float = 0.6,
+                        pipeline: Pipeline | None = None) -> dict[str, Any]:
+    """Every kind x seed, all frames and with ``drop`` of them dropped at random."""
+    pipeline = pipeline or Pipeline.open()
+    rows = []
+    t0 = time.perf_counter()
+    for kind in SEQUENCE_KINDS:
+        for seed in range(seeds):
+            with tempfile.TemporaryDirectory() as tmp:
+                truth = write_sequence(Path(tmp) / "seq", kind, n_frames, seed=1000 * seed,
+                                       variant=seed)
+                observed = _localize_all(pipeline, FolderSequence(Path(tmp) / "seq"))
+            flight = truth["stairs"][0]
+            rng = np.random.default_rng([seed, SEQUENCE_KINDS.index(kind)])
+            keep = rng.random(len(observed)) >= drop
+            for dropped, frames in ((0.0, observed),
+                                    (drop, [o for o, k in zip(observed, keep, strict=True) if k])):
+                rows.append({"kind": kind, "seed": seed, "dropped": dropped,
+                             **score_nodes(frames, flight)})
+    return {"what": "stair nodes from synthetic sequences with exact poses (world z up)",
+            "seeds": seeds, "frames_per_sequence": n_frames, "drop": drop, "rows": rows,
+            "summary": summarize(rows), "models": pipeline.models_record(),
+            "seconds": time.perf_counter() - t0, "machine": machine_record(),
+            "stairloc_version": __version__}
+
+
+def _q(values: list[float], p: float) -> float | None:
+    v = [abs(x) for x in values if x is not None]
+    return float(np.percentile(v, p)) if v else None
+
+
+def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per kind and drop: sequences with exactly one node, and the errors' median and max."""
+    out = []
+    for kind in SEQUENCE_KINDS:
+        for dropped in sorted({r["dropped"] for r in rows}):
+            rs = [r for r in rows if r["kind"] == kind and r["dropped"] == dropped]
+            if not rs:
+                continue
+            one = [r for r in rs if r["one_node"]]
+            entry = {"kind": kind, "dropped": dropped, "sequences": len(rs),
+                     "one_node": len(one), "direction_ok": sum(bool(r["direction_ok"])
+                                                               for r in one)}
+            for key in ("across_cm", "height_cm", "along_cm", "yaw_err_deg", "rise_err_mm",
+                        "run_err_mm", "frames_to_node"):
+                vals = [r[key] for r in one]
+                entry[key] = {"median": _q(vals, 50), "max": _q(vals, 100)}
+            out.append(entry)
+    return out
+
+
+def _fmt(stat: dict[str, float | None], digits: int = 1) -> str:
+    if stat["median"] is None:
+        return "-"
+    return f"{stat['median']:.{digits}f} / {stat['max']:.{digits}f}"
+
+
+def format_table(record: dict[str, Any]) -> str:
+    lines = ["| kind | frames dropped | one node | direction right | |across| cm | |height| cm "
+             "| |along| cm | |yaw| deg | |rise| mm | |run| mm | frames to node |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for e in record["summary"]:
+        lines.append(f"| {e['kind']} | {e['dropped']:.0%} | {e['one_node']}/{e['sequences']} | "
+                     f"{e['direction_ok']}/{e['one_node']} | {_fmt(e['across_cm'])} | "
+                     f"{_fmt(e['height_cm'])} | {_fmt(e['along_cm'])} | "
+                     f"{_fmt(e['yaw_err_deg'], 2)} | {_fmt(e['rise_err_mm'])} | "
+                     f"{_fmt(e['run_err_mm'])} | {_fmt(e['frames_to_node'], 0)} |")
+    lines.append("")
+    lines.append(f"Median / max over the sequences with one node; {record['seeds']} seed(s) per "
+                 f"kind, {record['frames_per_sequence']} frames each; world frame of the poses.")
+    return "\n".join(lines)
+
+
+def write_record(record: dict[str, Any], path: str | Path) -> None:
+    """The record as JSON at ``path`` and its table beside it (.md), each written whole."""
+    path = Path(path)
+    write_json_atomic(path, record)
+    write_bytes_atomic(path.with_suffix(".md"), (format_table(record) + "\n").encode())

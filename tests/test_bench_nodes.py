@@ -1,0 +1,66 @@
+"""stairloc bench nodes: its scoring of fused nodes against a flight's truth (world frame, z up,
+metres, degrees), on estimates made from known poses, and the command's argument checks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_stair_nodes import pose, seen_from
+
+from stairloc.benchmarks.nodes import score_nodes, summarize
+from stairloc.cli import main
+
+TRUTH = {"direction": "up", "first_step_w_m": [0.3, 3.0, 0.17], "yaw_deg": 12.0,
+         "rise_m": 0.17, "run_m": 0.28}
+
+
+def _frames(n, offset=(0.0, 0.0, 0.0), miss=()):
+    """n frames walking towards the flight; the estimates ``offset`` (world) off the truth,
+    frames in ``miss`` without one."""
+    out = []
+    for k in range(n):
+        T = pose([0.1 * k, 0.15 * k, 0.7], math.radians(90 + 3 * k))
+        first = np.add(TRUTH["first_step_w_m"], offset)
+        est = None if k in miss else seen_from(T, first, TRUTH["yaw_deg"])
+        out.append((0.1 * k, est, T))
+    return out
+
+
+def test_a_node_is_scored_across_along_and_in_height_of_the_true_nosing():
+    yaw = math.radians(TRUTH["yaw_deg"])
+    along, across = np.array([math.cos(yaw), math.sin(yaw), 0]), np.array(
+        [-math.sin(yaw), math.cos(yaw), 0])
+    row = score_nodes(_frames(6, 0.04 * along + 0.01 * across + [0, 0, -0.02], miss={0, 1}),
+                      TRUTH)
+    assert row["one_node"] and row["direction_ok"] and row["frames_localized"] == 4
+    assert row["along_cm"] == pytest.approx(4.0, abs=1e-6)
+    assert row["across_cm"] == pytest.approx(1.0, abs=1e-6)
+    assert row["height_cm"] == pytest.approx(-2.0, abs=1e-6)
+    assert row["yaw_err_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert row["rise_err_mm"] == pytest.approx(0.0, abs=1e-6)
+    # Localized from frame 2; the tracker confirms after 3 observations: at frame 4.
+    assert row["frames_to_node"] == 2
+
+
+def test_no_node_or_two_nodes_is_not_one_node_and_the_summary_says_so():
+    none = score_nodes(_frames(5, miss=set(range(5))), TRUTH)
+    assert none["nodes"] == 0 and not none["one_node"] and "along_cm" not in none
+    two = score_nodes(_frames(4) + [(1.0 + t, e, T) for t, e, T in
+                                    _frames(4, offset=(3.0, 0.0, 0.0))], TRUTH)
+    assert two["nodes"] == 2 and not two["one_node"]
+    good = score_nodes(_frames(5), TRUTH)
+    rows = [{"kind": "approach", "dropped": 0.0, **r} for r in (none, two, good)]
+    (entry,) = [e for e in summarize(rows) if e["kind"] == "approach"]
+    assert entry["sequences"] == 3 and entry["one_node"] == 1 and entry["direction_ok"] == 1
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--drop", "1.0"], "--drop: expected a share in [0, 1)"),
+    (["--seeds", "0"], "--seeds"),
+])
+def test_bad_arguments_are_one_line(capsys, args, message):
+    assert main(["bench", "nodes", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
