@@ -580,11 +580,11 @@ class Pipeline:
         if from_lines is not None:
             regions.insert(0, _band_around(from_lines, work.intrinsics, cfg.brink.margin_px,
                                            work.roi))
+        gray = cv2.cvtColor(work.rgb, cv2.COLOR_RGB2GRAY)
         for roi in regions:
             edge = measure_brink_edge(work.depth, work.intrinsics, work.frame, roi, cfg.brink,
                                       cfg.geometry.brink_drop_min_m, cfg.depth.min_range_m,
-                                      cfg.depth.max_range_m, work.segments.xyxy,
-                                      cv2.cvtColor(work.rgb, cv2.COLOR_RGB2GRAY))
+                                      cfg.depth.max_range_m, work.segments.xyxy, gray)
             if edge is not None:
                 return estimate_brink(edge, work.depth, work.intrinsics, work.frame,
                                       cfg.geometry, cfg.depth)

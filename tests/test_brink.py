@@ -176,3 +176,27 @@ def test_the_vectorised_floor_walk_matches_the_plain_one(seed, rows, cols, p_val
     np.testing.assert_array_equal(
         _floor_ends(on_floor, valid, near, drop, max_hole, beyond, need),
         _floor_ends_by_walking(on_floor, valid, near, drop, max_hole, beyond, need))
+
+
+@pytest.mark.parametrize("dist", [(), (0.1, -0.05, 0.001, 0.002, 0.01)])
+def test_grid_heights_match_each_pixels_own_ray(dist):
+    # A pinhole's rays are computed per row and per column; a distorted lens's per pixel.
+    from stairloc.inference.geometry.brink import _grid_heights
+    from stairloc.inference.geometry.camera import Intrinsics, unproject
+
+    intr = Intrinsics(500.0, 505.0, 321.0, 238.0, 640, 480, dist)
+    frame = _frame(12.0, 0.8)
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0.5, 6.0, (480, 640)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.1] = 0.0
+    rows, cols = np.arange(3, 480, 7), np.arange(5, 640, 9)
+    g = _grid_heights(depth, rows, cols, intr, frame, 0.1, 10.0)
+    uu, vv = np.meshgrid(cols.astype(float), rows.astype(float))
+    z = depth[np.ix_(rows, cols)].astype(float)
+    pts = unproject(np.column_stack((uu.ravel(), vv.ravel())), z.ravel(), intr)
+    want = -frame.to_ground(pts)[:, 1].reshape(z.shape)
+    valid = z > 0.1
+    np.testing.assert_allclose(g.height[valid], want[valid], rtol=1e-12, atol=1e-12)
+    assert np.all(np.isnan(g.height[~valid]))
+    np.testing.assert_allclose(g.ray_len * z, np.linalg.norm(pts, axis=1).reshape(z.shape),
+                               rtol=1e-12)

@@ -157,17 +157,18 @@ def _floor_ends(on_floor: np.ndarray, valid: np.ndarray, near: np.ndarray, drop:
     together, one row at a time."""
     n_rows, n_cols = on_floor.shape
     starts = on_floor[-2:].any(axis=0)
-    start = np.where(on_floor[-1], n_rows - 1, n_rows - 2)
-    end = np.where(starts, start, 0)          # the current top of each column's floor run
-    walking = starts.copy()
-    holes = np.zeros(n_cols, dtype=int)
-    for r in range(n_rows - 2, -1, -1):
-        step = walking & (r < start)
-        seen = step & valid[r]
-        floor_here = seen & on_floor[r]
-        end = np.where(floor_here, r, end)
-        holes = np.where(floor_here, 0, holes + (step & ~valid[r]))
-        walking &= ~(seen & ~on_floor[r]) & (holes <= max_hole)
+    # Rows counted upwards from the bottom (i = n_rows - 1 - row), every column at once: the
+    # walk stops at the first row above its start that is seen and not floor, or that ends a
+    # run of more than max_hole rows without depth; it ends on the last floor row before that.
+    up_valid, up_floor = valid[::-1], on_floor[::-1]
+    i = np.arange(n_rows)[:, None]
+    start_i = np.where(on_floor[-1], 0, 1)
+    last_valid = np.maximum.accumulate(np.where(up_valid, i, -1), axis=0)
+    stop = ((up_valid & ~up_floor) | (i - last_valid > max_hole)) & (i > start_i)
+    first_stop = np.where(stop.any(axis=0), np.argmax(stop, axis=0), n_rows)
+    last_floor = np.maximum.accumulate(np.where(up_floor, i, -1), axis=0)
+    end_i = last_floor[np.maximum(first_stop - 1, 0), np.arange(n_cols)]
+    end = np.where(starts, n_rows - 1 - end_i, 0)
     cols = np.arange(n_cols)
     ok = starts & (end > 0) & near[end, cols]
     above = end[None, :] - np.arange(1, beyond + 1)[:, None]          # (beyond, n_cols)
@@ -198,12 +199,17 @@ def _grid_heights(depth: np.ndarray, rows: np.ndarray, cols: np.ndarray, intr: I
     """:class:`_Heights` of ``depth`` (z, metres) at the pixels rows x cols."""
     z = depth[np.ix_(rows, cols)].astype(np.float64)
     valid = valid_depth_mask(z, min_range_m, max_range_m)
-    uu, vv = np.meshgrid(cols.astype(np.float64), rows.astype(np.float64))
-    rays = normalized_rays(np.column_stack((uu.ravel(), vv.ravel())), intr)
-    rays = np.column_stack((rays, np.ones(len(rays))))
-    down = frame.to_ground(rays)[:, 1].reshape(z.shape)     # > 0: the ray points downwards
+    g = frame.gravity                    # a ray (x, y, 1) points down by g . (x, y, 1)
+    if intr.distorted:
+        uu, vv = np.meshgrid(cols.astype(np.float64), rows.astype(np.float64))
+        xy = normalized_rays(np.column_stack((uu.ravel(), vv.ravel())), intr)
+        x, y = xy[:, 0].reshape(z.shape), xy[:, 1].reshape(z.shape)
+    else:                                # a pinhole's rays: one x per column, one y per row
+        x = ((cols - intr.cx) / intr.fx)[None, :]
+        y = ((rows - intr.cy) / intr.fy)[:, None]
+    down = g[0] * x + g[1] * y + g[2]    # > 0: the ray points downwards
     height = -down * np.where(valid, z, np.nan)
-    return _Heights(z, valid, down, height, np.linalg.norm(rays, axis=1).reshape(z.shape))
+    return _Heights(z, valid, down, height, np.sqrt(x * x + y * y + 1.0))
 
 
 def _edge_rows(g: _Heights, floor: float, cfg: BrinkProposalConfig, drop_min_m: float,
