@@ -1,100 +1,194 @@
-"""``stairloc nodes``: localize every frame of a sequence folder or a ROS bag and fuse the
-estimates into stair nodes in the world frame (:mod:`stairloc.inference.stair_nodes`)."""
+"""``stairloc nodes`` and ``stairloc run``: localize every frame of a sequence folder or a ROS bag
+and fuse the estimates into stair nodes in the world frame
+(:mod:`stairloc.inference.stair_nodes`). ``nodes`` writes one JSON; ``run`` an output folder
+(every frame's result as JSON Lines, the nodes), written whole or not at all."""
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 from stairloc.cli.args import add_model_args, pipeline_from_args
 
+_WORLD = "the poses' world (z up); metres, degrees"
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("nodes", help="stair nodes from a sequence of RGB-D frames with poses")
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--sequence", metavar="SEQ/",
-                     help="intrinsics.yaml, rgb/<stem>, depth/<stem>.png, poses.txt (TUM), "
-                        "imu.txt (timestamp qx qy qz qw)")
-    src.add_argument("--bag", metavar="BAG",
-                     help="a ROS 1 .bag or a ROS 2 bag folder (SQLite or MCAP); needs the [ros] "
-                          "extra; the topics below")
+
+def _add_source_args(p: argparse.ArgumentParser, source_flags: tuple[str, ...]) -> None:
+    """The source (a sequence folder or a bag), its topics, the floor and depth units."""
+    if source_flags == ("--source",):
+        p.add_argument("--source", required=True, metavar="SEQ/|BAG",
+                       help="a sequence folder (rgb/, depth/, intrinsics.yaml, poses.txt, "
+                            "imu.txt) or a ROS bag (a .bag file, or a ROS 2 bag folder)")
+    else:
+        src = p.add_mutually_exclusive_group(required=True)
+        src.add_argument("--sequence", metavar="SEQ/",
+                         help="intrinsics.yaml, rgb/<stem>, depth/<stem>.png, poses.txt (TUM), "
+                              "imu.txt (timestamp qx qy qz qw)")
+        src.add_argument("--bag", metavar="BAG",
+                         help="a ROS 1 .bag or a ROS 2 bag folder (SQLite or MCAP); needs the "
+                              "[ros] extra; the topics below")
     p.add_argument("--rgb-topic", default=None,
-                   help="colour Image or CompressedImage (default: guessed from the encodings)")
+                   help="bags: colour Image or CompressedImage (default: guessed from the "
+                        "encodings)")
     p.add_argument("--depth-topic", default=None,
-                   help="depth aligned to the colour image (default: guessed, 'aligned' first)")
+                   help="bags: depth aligned to the colour image (default: guessed, 'aligned' "
+                        "first)")
     p.add_argument("--info-topic", default=None,
-                   help="the colour CameraInfo (default: the one beside the colour topic; "
+                   help="bags: the colour CameraInfo (default: the one beside the colour topic; "
                         "unused with --intrinsics)")
     p.add_argument("--pose-topic", default=None,
-                   help="PoseStamped, PoseWithCovarianceStamped, TransformStamped or Odometry: "
-                        "the colour optical frame's pose, world z up (default: none, nothing "
-                        "is fused)")
+                   help="bags: PoseStamped, PoseWithCovarianceStamped, TransformStamped or "
+                        "Odometry: the colour optical frame's pose, world z up (default: none, "
+                        "nothing is fused)")
     p.add_argument("--intrinsics", default=None, metavar="YAML",
-                   help="with --bag: intrinsics instead of the camera info")
+                   help="bags: intrinsics instead of the camera info")
     p.add_argument("--floor-z", type=float, default=None, metavar="Z",
                    help="the floor's height in the poses' world frame (metres; gives each frame "
                         "its camera height, and so the direction from it)")
     p.add_argument("--depth-scale", type=float, default=0.001,
                    help="metres per depth unit (default 0.001: millimetres)")
     add_model_args(p)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("nodes", help="stair nodes from a sequence of RGB-D frames with poses")
+    _add_source_args(p, ("--sequence", "--bag"))
     p.add_argument("--json", required=True, metavar="OUT.json")
     p.set_defaults(func=cmd_nodes)
+    p = sub.add_parser("run", help="a sequence folder or a ROS bag -> an output folder: every "
+                                   "frame's result (frames.jsonl) and the stair nodes")
+    _add_source_args(p, ("--source",))
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="written as DIR.partial/, renamed to DIR/ when complete")
+    p.set_defaults(func=cmd_run)
 
 
-def cmd_nodes(args: argparse.Namespace) -> int:
+def open_source(path: str | Path, bag: bool, args: argparse.Namespace):
+    """The frames of a sequence folder, or of a bag (``bag``) with the topics of ``args``."""
+    from stairloc.inference.sequence import FolderSequence
+
+    if not bag:
+        return FolderSequence(path, args.depth_scale)
+    from stairloc.inference.frames import read_intrinsics
+    from stairloc.rosio.bag import BagSequence, BagTopics
+
+    topics = BagTopics(args.rgb_topic, args.depth_topic,
+                       None if args.intrinsics else args.info_topic, args.pose_topic)
+    intr = read_intrinsics(args.intrinsics) if args.intrinsics else None
+    return BagSequence(path, topics, intr, args.depth_scale)
+
+
+def is_bag(path: str | Path) -> bool:
+    """A ROS 1 bag file, or a ROS 2 bag folder (its metadata.yaml), rather than a sequence
+    folder."""
+    path = Path(path)
+    return path.suffix == ".bag" or (path / "metadata.yaml").is_file()
+
+
+def localize_and_fuse(seq, pipeline, tracker, floor_z: float | None
+                      ) -> Iterator[tuple[Any, Any, Any]]:
+    """(frame, result, node or None) for every frame of ``seq``: gravity from its pose (else
+    its IMU orientation), the camera height from ``floor_z``; frames with a pose are fused by
+    ``tracker`` (a :class:`~stairloc.inference.stair_nodes.StairNodeTracker`) as they go."""
     import sys
 
     import numpy as np
     from tqdm import tqdm
 
-    from stairloc import __version__
-    from stairloc.inference.common.atomic import check_output_path, write_json_atomic
     from stairloc.inference.geometry.gravity import ground_frame_from_gravity
-    from stairloc.inference.sequence import FolderSequence
-    from stairloc.inference.stair_nodes import StairNodeTracker
 
-    check_output_path(args.json, "--json")
-    if args.bag:
-        from stairloc.inference.frames import read_intrinsics
-        from stairloc.rosio.bag import BagSequence, BagTopics
-
-        topics = BagTopics(args.rgb_topic, args.depth_topic,
-                           None if args.intrinsics else args.info_topic, args.pose_topic)
-        intr = read_intrinsics(args.intrinsics) if args.intrinsics else None
-        seq = BagSequence(args.bag, topics, intr, args.depth_scale)
-    else:
-        seq = FolderSequence(args.sequence, args.depth_scale)
-    pipeline = pipeline_from_args(args)
-    tracker = StairNodeTracker()
-    frames = []
-    for f in tqdm(seq, total=len(seq), desc="nodes", unit="frame",
+    for f in tqdm(seq, total=len(seq), desc="frames", unit="frame",
                   disable=not sys.stderr.isatty()):
         frame = None
         if f.world_R_camera is not None:   # gravity from the pose or the IMU: world z up
             height, source = None, "imu"
             if f.world_T_camera is not None:          # and the camera height from the pose
                 source = "pose"
-                if args.floor_z is not None:
-                    height = float(f.world_T_camera[2, 3]) - args.floor_z
+                if floor_z is not None:
+                    height = float(f.world_T_camera[2, 3]) - floor_z
             frame = ground_frame_from_gravity(f.world_R_camera.T @ np.array([0.0, 0.0, -1.0]),
                                               height, source)
         result = pipeline.localize(f.rgb, f.depth, seq.intrinsics, frame=frame)
         node = (tracker.update(result.estimate, f.world_T_camera, f.time_s)
                 if f.world_T_camera is not None else None)
-        frames.append({"stem": f.stem, "time_s": f.time_s, "pose": f.world_T_camera is not None,
-                       "detected": result.detected, "reason": result.reason,
-                       "direction": result.estimate.direction if result.estimate else None,
-                       "gravity_source": result.frame.source if result.frame else None,
-                       "node": node.node_id if node is not None else None})
-    nodes = [n.to_json() for n in tracker.nodes]
-    write_json_atomic(args.json, {"sequence": str(args.bag or args.sequence), "frames": frames,
-                                  "nodes": nodes, "models": pipeline.models_record(),
-                                  "world_frame": "the poses' (z up); metres, degrees",
-                                  "stairloc_version": __version__})
+        yield f, result, node
+
+
+def _frame_summary(f, result, node) -> dict[str, Any]:
+    return {"stem": f.stem, "time_s": f.time_s, "pose": f.world_T_camera is not None,
+            "detected": result.detected, "reason": result.reason,
+            "direction": result.estimate.direction if result.estimate else None,
+            "gravity_source": result.frame.source if result.frame else None,
+            "node": node.node_id if node is not None else None}
+
+
+def _print_nodes(n_frames: int, n_detected: int, tracker, where: str) -> None:
     confirmed = tracker.confirmed
-    print(f"{len(frames)} frame(s), {sum(f['detected'] for f in frames)} with a staircase; "
-          f"{len(confirmed)} confirmed node(s) of {len(nodes)} -> {args.json}")
+    print(f"{n_frames} frame(s), {n_detected} with a staircase; {len(confirmed)} confirmed "
+          f"node(s) of {len(tracker.nodes)} -> {where}")
     for n in confirmed:
         p = ", ".join(f"{v:.2f}" for v in n.first_step_w)
         print(f"  node {n.node_id}: {n.direction}, first step ({p}) m, yaw {n.yaw_deg:.1f} deg, "
               f"{n.n_observations} observation(s)")
+
+
+def cmd_nodes(args: argparse.Namespace) -> int:
+    from stairloc import __version__
+    from stairloc.inference.common.atomic import check_output_path, write_json_atomic
+
+    check_output_path(args.json, "--json")
+    from stairloc.inference.stair_nodes import StairNodeTracker
+
+    seq = open_source(args.bag or args.sequence, bool(args.bag), args)
+    pipeline = pipeline_from_args(args)
+    tracker = StairNodeTracker()
+    frames = [_frame_summary(*item)
+              for item in localize_and_fuse(seq, pipeline, tracker, args.floor_z)]
+    write_json_atomic(args.json, {"sequence": str(args.bag or args.sequence), "frames": frames,
+                                  "nodes": [n.to_json() for n in tracker.nodes],
+                                  "models": pipeline.models_record(), "world_frame": _WORLD,
+                                  "stairloc_version": __version__})
+    _print_nodes(len(frames), sum(f["detected"] for f in frames), tracker, args.json)
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    import json
+    import os
+    import shutil
+
+    from stairloc import __version__
+    from stairloc.inference.common.errors import InputError
+    from stairloc.inference.stair_nodes import StairNodeTracker
+
+    out = Path(args.out)
+    if out.exists():
+        raise InputError(f"--out {out}: exists; a run is written only where nothing is")
+    if not out.parent.is_dir():
+        raise InputError(f"--out {out}: no folder {out.parent} to write it in")
+    seq = open_source(args.source, is_bag(args.source), args)
+    pipeline = pipeline_from_args(args)
+    partial = out.with_name(out.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)       # a run interrupted before
+    partial.mkdir()
+    n_frames = n_detected = 0
+    tracker = StairNodeTracker()
+    with open(partial / "frames.jsonl", "w") as lines:
+        for f, result, node in localize_and_fuse(seq, pipeline, tracker, args.floor_z):
+            record = result.to_json()
+            record.update({"stem": f.stem, "time_s": f.time_s,
+                           "world_T_camera": (f.world_T_camera.tolist()
+                                              if f.world_T_camera is not None else None),
+                           "node": node.node_id if node is not None else None})
+            lines.write(json.dumps(record) + "\n")
+            n_frames += 1
+            n_detected += result.detected
+    (partial / "nodes.json").write_text(json.dumps(
+        {"nodes": [n.to_json() for n in tracker.nodes], "frames": n_frames,
+         "frames_detected": n_detected, "frame": _WORLD, "source": str(args.source),
+         "models": pipeline.models_record(), "stairloc_version": __version__}, indent=2))
+    os.replace(partial, out)
+    _print_nodes(n_frames, n_detected, tracker, str(out))
     return 0

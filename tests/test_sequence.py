@@ -114,3 +114,28 @@ def test_imu_orientations_give_the_gravity_of_frames_without_a_pose(tmp_path, ca
         read_imu_orientations(seq / "imu.txt")
     assert math.isfinite(frames[0].time_s)
     capsys.readouterr()
+
+
+def test_run_writes_its_folder_whole_or_not_at_all(tmp_path, capsys):
+    seq, out = tmp_path / "seq", tmp_path / "run"
+    assert main(["synth", "--sequence", "approach", "--out", str(seq), "--n", "4"]) == 0
+    (tmp_path / "run.partial").mkdir()                 # left by an interrupted run
+    (tmp_path / "run.partial" / "frames.jsonl").write_text("stale\n")
+    assert main(["run", "--source", str(seq), "--floor-z", "0", "--lines", "lsd",
+                 "--out", str(out)]) == 0
+    assert not (tmp_path / "run.partial").exists()
+    lines = [json.loads(x) for x in (out / "frames.jsonl").read_text().splitlines()]
+    assert [r["stem"] for r in lines] == sorted(p.stem for p in (seq / "rgb").iterdir())
+    assert all(r["frame"].startswith("camera") and len(r["world_T_camera"]) == 4 for r in lines)
+    nodes = json.loads((out / "nodes.json").read_text())
+    assert nodes["frames"] == 4 and [n["confirmed"] for n in nodes["nodes"]] == [True]
+    assert {r["node"] for r in lines if r["detected"]} == {0}
+    capsys.readouterr()
+    assert main(["run", "--source", str(seq), "--out", str(out)]) == 2
+    assert "exists; a run is written only where nothing is" in one_line_error(capsys)
+    # A frame that cannot be read stops the run with one line, and no folder is left.
+    stems = sorted(p.name for p in (seq / "depth").iterdir())
+    (seq / "depth" / stems[2]).write_bytes(b"not a png")
+    assert main(["run", "--source", str(seq), "--out", str(tmp_path / "run2")]) == 2
+    assert stems[2] in one_line_error(capsys)
+    assert not (tmp_path / "run2").exists()
