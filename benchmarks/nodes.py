@@ -80,8 +80,10 @@ def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any]) -
 
 
 def run_nodes_benchmark(seeds: int = 4, n_frames: int = 20, drop: float = 0.6,
-                        pipeline: Pipeline | None = None) -> dict[str, Any]:
-    """Every kind x seed, all frames and with ``drop`` of them dropped at random."""
+                        pipeline: Pipeline | None = None, sensor: str = "analytic"
+                        ) -> dict[str, Any]:
+    """Every kind x seed, all frames and with ``drop`` of them dropped at random; the frames'
+    depth from ``sensor`` (exact, analytic, stereo)."""
     pipeline = pipeline or Pipeline.open()
     rows = []
     t0 = time.perf_counter()
@@ -89,7 +91,7 @@ def run_nodes_benchmark(seeds: int = 4, n_frames: int = 20, drop: float = 0.6,
         for seed in range(seeds):
             with tempfile.TemporaryDirectory() as tmp:
                 truth = write_sequence(Path(tmp) / "seq", kind, n_frames, seed=1000 * seed,
-                                       variant=seed)
+                                       variant=seed, sensor=sensor)
                 observed = _localize_all(pipeline, FolderSequence(Path(tmp) / "seq"))
             flight = truth["stairs"][0]
             rng = np.random.default_rng([seed, SEQUENCE_KINDS.index(kind)])
@@ -99,7 +101,8 @@ def run_nodes_benchmark(seeds: int = 4, n_frames: int = 20, drop: float = 0.6,
                 rows.append({"kind": kind, "seed": seed, "dropped": dropped,
                              **score_nodes(frames, flight)})
     return {"what": "stair nodes from synthetic sequences with exact poses (world z up)",
-            "seeds": seeds, "frames_per_sequence": n_frames, "drop": drop, "rows": rows,
+            "seeds": seeds, "frames_per_sequence": n_frames, "drop": drop, "sensor": sensor,
+            "rows": rows,
             "summary": summarize(rows), "models": pipeline.models_record(),
             "seconds": time.perf_counter() - t0, "machine": machine_record(),
             "stairloc_version": __version__}
@@ -148,7 +151,8 @@ def format_table(record: dict[str, Any]) -> str:
                      f"{_fmt(e['run_err_mm'])} | {_fmt(e['frames_to_node'], 0)} |")
     lines.append("")
     lines.append(f"Median / max over the sequences with one node; {record['seeds']} seed(s) per "
-                 f"kind, {record['frames_per_sequence']} frames each; world frame of the poses.")
+                 f"kind, {record['frames_per_sequence']} frames each, {record['sensor']} depth; "
+                 f"world frame of the poses.")
     return "\n".join(lines)
 
 

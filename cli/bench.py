@@ -106,6 +106,8 @@ def _register_nodes(bench: argparse._SubParsersAction) -> None:
     q.add_argument("--drop", type=float, default=0.6,
                    help="share of the frames dropped at random in the second pass (0.6)")
     q.add_argument("--quick", action="store_true", help="1 seed, 8 frames")
+    q.add_argument("--sensor", default="analytic", choices=["exact", "analytic", "stereo"],
+                   help="the frames' depth: exact, analytic noise (default) or active stereo")
     add_model_args(q)
     q.add_argument("--json", default=None, metavar="OUT.json",
                    help="write the record here (and OUT.md beside it)")
@@ -123,7 +125,8 @@ def cmd_bench_nodes(args: argparse.Namespace) -> int:
     if args.json:
         check_output_path(args.json, "--json")
     seeds, frames = (1, 8) if args.quick else (args.seeds, args.frames)
-    record = run_nodes_benchmark(seeds, frames, args.drop, pipeline_from_args(args))
+    record = run_nodes_benchmark(seeds, frames, args.drop, pipeline_from_args(args),
+                                 args.sensor)
     print(format_table(record))
     if args.json:
         write_record(record, args.json)

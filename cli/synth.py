@@ -42,7 +42,8 @@ def cmd_synth(args: argparse.Namespace) -> int:
     if args.sequence:
         from stairloc.data.synth.sequence import write_sequence
 
-        truth = write_sequence(args.out, args.sequence, args.n, seed=args.seed)
+        truth = write_sequence(args.out, args.sequence, args.n, seed=args.seed,
+                               sensor=args.sensor or "exact")
         s = truth["stairs"][0]
         print(f"{args.n} frame(s) of '{args.sequence}' -> {args.out} (rgb/ depth/ poses.txt "
               f"truth.json); the flight: {s['direction']}, first step "

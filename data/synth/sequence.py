@@ -21,6 +21,7 @@ import numpy as np
 import yaml
 
 from stairloc.data.synth.render import CameraSpec, render
+from stairloc.data.synth.scene import SensorConfig
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.inference.common.atomic import write_bytes_atomic
 from stairloc.inference.common.errors import InputError
@@ -60,11 +61,19 @@ def sequence_stair(kind: str, variant: int | None = None) -> StairSpec:
         n_steps=int(rng.integers(4, 9)))
 
 
+#: Depth of a sequence's frames: exact, or a sensor model's (:class:`SensorConfig`).
+SEQUENCE_SENSORS = ("exact", "analytic", "stereo")
+
+
 def write_sequence(out: str | Path, kind: str = "approach", n: int = 8, fps: float = 10.0,
-                   seed: int = 0, variant: int | None = None) -> dict:
+                   seed: int = 0, variant: int | None = None, sensor: str = "exact") -> dict:
     """Render ``n`` frames of a ``kind`` sequence into ``out`` (rgb/, depth/ in mm,
     intrinsics.yaml, poses.txt in the TUM format, truth.json); returns the truth. ``variant``:
-    the flight drawn with that seed (:func:`sequence_stair`) instead of the fixed one."""
+    the flight drawn with that seed (:func:`sequence_stair`) instead of the fixed one;
+    ``sensor``: the depth, exact or a sensor model's (:data:`SEQUENCE_SENSORS`)."""
+    if sensor not in SEQUENCE_SENSORS:
+        raise InputError(f"--sensor {sensor}: expected one of {', '.join(SEQUENCE_SENSORS)}")
+    depth_sensor = None if sensor == "exact" else SensorConfig(model=sensor)
     if kind not in SEQUENCE_KINDS:
         raise InputError(f"--sequence {kind}: expected one of {', '.join(SEQUENCE_KINDS)}")
     if n < 2:
@@ -76,7 +85,7 @@ def write_sequence(out: str | Path, kind: str = "approach", n: int = 8, fps: flo
         cam = CameraSpec(yaw_deg=yaw, x_m=x, pitch_down_deg=8.0)
         moved = dataclasses.replace(stair, origin_xy=(stair.origin_xy[0],
                                                       stair.origin_xy[1] - y))
-        frame = render(moved, cam, seed=seed + k)
+        frame = render(moved, cam, seed=seed + k, sensor=depth_sensor)
         R = cam.world_R_camera
         position = np.array([x, y, cam.height_m])
         if first_w is None:
@@ -95,7 +104,8 @@ def write_sequence(out: str | Path, kind: str = "approach", n: int = 8, fps: flo
          "height": intr.height}).encode())
     write_bytes_atomic(out / "poses.txt", ("\n".join(pose_lines) + "\n").encode())
     nosing = stair.R[:, 0]
-    truth = {"kind": kind, "frames": n, "world_frame": "x right, y forward, z up; floor z = 0",
+    truth = {"kind": kind, "frames": n, "sensor": sensor,
+             "world_frame": "x right, y forward, z up; floor z = 0",
              "stairs": [{"direction": stair.direction, "first_step_w_m": first_w.tolist(),
                          "yaw_deg": math.degrees(math.atan2(nosing[1], nosing[0])),
                          "rise_m": stair.rise, "run_m": stair.run, "width_m": stair.width}]}
