@@ -25,23 +25,23 @@ def camera_frame(pitch_deg: float, height_m: float | None):
     return ground_frame_from_gravity(np.array([0.0, math.cos(t), math.sin(t)]), height_m)
 
 
-def _ground_rays(frame) -> np.ndarray:
+def _ground_rays(frame, intr: Intrinsics = INTR) -> np.ndarray:
     """Every pixel's ray (z = 1 in the camera) in ground coordinates, (H, W, 3)."""
-    v, u = np.mgrid[0:INTR.height, 0:INTR.width].astype(np.float64)
-    rays = np.stack([(u - INTR.cx) / INTR.fx, (v - INTR.cy) / INTR.fy, np.ones_like(u)], -1)
+    v, u = np.mgrid[0:intr.height, 0:intr.width].astype(np.float64)
+    rays = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u)], -1)
     return frame.to_ground(rays.reshape(-1, 3)).reshape(rays.shape)
 
 
 def floor_depth(frame, edge_m: float, beyond: str, drop_m: float = 0.5, yaw_deg: float = 0.0,
                 max_range_m: float = 10.0, width_m: float | None = None,
-                centre_m: float = 0.0) -> np.ndarray:
+                centre_m: float = 0.0, intr: Intrinsics = INTR) -> np.ndarray:
     """z-depth of a floor (the camera ``frame.camera_height_m`` above it) whose edge is the
     ground line at ``edge_m`` ahead, turned by ``yaw_deg``. Beyond the edge: a floor
     ``drop_m`` lower ("drop"), nothing ("void"), or a wall ("wall"). With ``width_m``, the
     edge is an opening that wide centred at ``centre_m`` along it (a stairwell): beside it the
-    floor goes on."""
+    floor goes on. ``intr``: the camera (640x480 by default)."""
     h = frame.camera_height_m
-    g = _ground_rays(frame)
+    g = _ground_rays(frame, intr)
     c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
     with np.errstate(divide="ignore", invalid="ignore"):
         t_floor = np.where(g[..., 1] > 0, h / g[..., 1], np.inf)

@@ -24,14 +24,14 @@ from stairloc.inference.geometry.stair import estimate_brink
 CFG = BrinkProposalConfig()
 
 
-def _roi_around(frame, edge_m, yaw_deg, width_m, centre_m=0.0, margin=20):
+def _roi_around(frame, edge_m, yaw_deg, width_m, centre_m=0.0, margin=20, intr=INTR):
     """The region a detector would give: the opening's edge in the image, plus a margin."""
     ends = project(edge_points(frame, edge_m, yaw_deg,
-                               np.array([centre_m - width_m / 2, centre_m + width_m / 2])), INTR)
+                               np.array([centre_m - width_m / 2, centre_m + width_m / 2])), intr)
     x0, y0 = np.floor(ends.min(axis=0)) - margin
     x1, y1 = np.ceil(ends.max(axis=0)) + margin
-    return (int(max(0, x0)), int(max(0, y0)), int(min(INTR.width, x1)),
-            int(min(INTR.height, y1)))
+    return (int(max(0, x0)), int(max(0, y0)), int(min(intr.width, x1)),
+            int(min(intr.height, y1)))
 
 
 def _in_view(frame, edge_m, yaw_deg, width_m, centre_m=0.0) -> bool:
@@ -192,3 +192,23 @@ def test_the_pipeline_measures_a_lone_brink_in_depth_where_no_line_shows_it():
     pipe.config = replace(pipe.config, brink=replace(pipe.config.brink, edge_from_depth=False))
     off = pipe.localize(rgb, depth, INTR, frame=frame, roi=roi)
     assert not off.detected
+
+
+@pytest.mark.parametrize("size", [(512, 424), (848, 480), (1280, 720)])
+def test_other_sensor_sizes_need_no_tuning(size):
+    # The same scene through cameras of other sizes and fields (Kinect v2 depth, D4xx 848 and
+    # 1280 wide): the same brink, its yaw to a degree and its middle to a few cm.
+    from stairloc.inference.geometry.camera import Intrinsics
+
+    w, h = size
+    f = 0.6 * w                                      # about a 80 deg horizontal field
+    intr = Intrinsics(f, f, (w - 1) / 2, (h - 1) / 2, w, h)
+    frame = camera_frame(8.0, 0.75)
+    depth = floor_depth(frame, 3.0, "drop", drop_m=0.5, yaw_deg=10.0, width_m=1.6, intr=intr)
+    roi = _roi_around(frame, 3.0, 10.0, 1.6, margin=int(20 * w / 640), intr=intr)
+    found = measure_brink_edge(depth, intr, frame, roi, CFG, 0.10)
+    assert found is not None
+    assert abs(wrap_axial_deg(math.degrees(found.yaw) - 10.0)) < 1.0
+    middle = edge_points(frame, 3.0, 10.0, np.array([0.0]))[0]
+    assert np.linalg.norm(found.line.midpoint - middle) < 0.1
+    assert 0.8 * 1.6 < found.line.length <= 1.62
