@@ -15,6 +15,18 @@ from stairloc.cli.args import add_model_args, pipeline_from_args
 _WORLD = "the poses' world (z up); metres, degrees"
 
 
+#: The bag topics' flags and what each names.
+_TOPIC_FLAGS = (
+    ("--rgb-topic", "colour Image or CompressedImage (default: guessed from the encodings)"),
+    ("--depth-topic", "depth aligned to the colour image (default: guessed, 'aligned' first)"),
+    ("--info-topic", "the colour CameraInfo (default: the one beside the colour topic; unused "
+                     "with --intrinsics)"),
+    ("--pose-topic", "PoseStamped, PoseWithCovarianceStamped, TransformStamped or Odometry: "
+                     "the colour optical frame's pose, world z up (default: none, nothing is "
+                     "fused)"),
+)
+
+
 def _add_source_args(p: argparse.ArgumentParser, source_flags: tuple[str, ...]) -> None:
     """The source (a sequence folder or a bag), its topics, the floor and depth units."""
     if source_flags == ("--source",):
@@ -29,19 +41,8 @@ def _add_source_args(p: argparse.ArgumentParser, source_flags: tuple[str, ...]) 
         src.add_argument("--bag", metavar="BAG",
                          help="a ROS 1 .bag or a ROS 2 bag folder (SQLite or MCAP); needs the "
                               "[ros] extra; the topics below")
-    p.add_argument("--rgb-topic", default=None,
-                   help="bags: colour Image or CompressedImage (default: guessed from the "
-                        "encodings)")
-    p.add_argument("--depth-topic", default=None,
-                   help="bags: depth aligned to the colour image (default: guessed, 'aligned' "
-                        "first)")
-    p.add_argument("--info-topic", default=None,
-                   help="bags: the colour CameraInfo (default: the one beside the colour topic; "
-                        "unused with --intrinsics)")
-    p.add_argument("--pose-topic", default=None,
-                   help="bags: PoseStamped, PoseWithCovarianceStamped, TransformStamped or "
-                        "Odometry: the colour optical frame's pose, world z up (default: none, "
-                        "nothing is fused)")
+    for flag, what in _TOPIC_FLAGS:
+        p.add_argument(flag, default=None, help=f"bags: {what}")
     p.add_argument("--intrinsics", default=None, metavar="YAML",
                    help="bags: intrinsics instead of the camera info")
     p.add_argument("--floor-z", type=float, default=None, metavar="Z",
