@@ -2,13 +2,15 @@
 
 Each seed draws one flight per sequence kind (``approach``: walking towards an ascending flight;
 ``walk-by``: passing a descending flight's brink; :func:`stairloc.data.synth.sequence.
-sequence_stair`), renders the sequence, localizes every frame (gravity from the exact pose, the
+sequence_stair`) and one stair-free ``corridor`` with stair-like things in it, renders the
+sequence, localizes every frame (gravity from the exact pose, the
 camera height from the floor at z = 0) and fuses the estimates (:class:`~stairloc.inference.
 stair_nodes.StairNodeTracker`); then once more with a share of the frames dropped at random.
 Scored per sequence: confirmed nodes (exactly one is right), its direction, the first step's
 error across the nosing (horizontal), in height and along the nosing (world frame, the truth is
 the middle of the whole first nosing), the yaw error, rise and run errors where the node has
-them, and how many frames after the first localized one the node was confirmed.
+them, and how many frames after the first localized one the node was confirmed; in a corridor,
+whether no node was confirmed and how many frames reported a staircase.
 """
 
 from __future__ import annotations
@@ -43,9 +45,11 @@ def _localize_all(pipeline: Pipeline, seq: FolderSequence) -> list[tuple[float, 
     return out
 
 
-def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any]) -> dict[str, Any]:
+def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any] | None
+                ) -> dict[str, Any]:
     """Fuse the frames ``observed`` (time, estimate or None, world_T_camera) and score the
-    confirmed nodes against the sequence's one flight ``truth`` (world frame, metres, degrees)."""
+    confirmed nodes against the sequence's one flight ``truth`` (world frame, metres, degrees);
+    ``truth`` None: a stair-free sequence, where every node is false."""
     tracker = StairNodeTracker()
     first_localized = confirmed_at = None
     for k, (t, est, pose) in enumerate(observed):
@@ -58,6 +62,8 @@ def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any]) -
     row: dict[str, Any] = {"frames": len(observed),
                            "frames_localized": sum(e is not None for _, e, _ in observed),
                            "nodes": len(nodes), "one_node": len(nodes) == 1}
+    if truth is None:
+        return {**row, "one_node": None, "no_node": not nodes}
     if len(nodes) != 1:
         return row
     node = nodes[0]
@@ -93,7 +99,7 @@ def run_nodes_benchmark(seeds: int = 4, n_frames: int = 20, drop: float = 0.6,
                 truth = write_sequence(Path(tmp) / "seq", kind, n_frames, seed=1000 * seed,
                                        variant=seed, sensor=sensor)
                 observed = _localize_all(pipeline, FolderSequence(Path(tmp) / "seq"))
-            flight = truth["stairs"][0]
+            flight = truth["stairs"][0] if truth["stairs"] else None
             rng = np.random.default_rng([seed, SEQUENCE_KINDS.index(kind)])
             keep = rng.random(len(observed)) >= drop
             for dropped, frames in ((0.0, observed),
@@ -121,6 +127,12 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             rs = [r for r in rows if r["kind"] == kind and r["dropped"] == dropped]
             if not rs:
                 continue
+            if rs[0]["one_node"] is None:            # stair-free: no node is right
+                out.append({"kind": kind, "dropped": dropped, "sequences": len(rs),
+                            "no_node": sum(r["no_node"] for r in rs),
+                            "false_frames": sum(r["frames_localized"] for r in rs),
+                            "frames": sum(r["frames"] for r in rs)})
+                continue
             one = [r for r in rs if r["one_node"]]
             entry = {"kind": kind, "dropped": dropped, "sequences": len(rs),
                      "one_node": len(one), "direction_ok": sum(bool(r["direction_ok"])
@@ -144,11 +156,17 @@ def format_table(record: dict[str, Any]) -> str:
              "| |along| cm | |yaw| deg | |rise| mm | |run| mm | frames to node |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for e in record["summary"]:
+        if "no_node" in e:
+            continue
         lines.append(f"| {e['kind']} | {e['dropped']:.0%} | {e['one_node']}/{e['sequences']} | "
                      f"{e['direction_ok']}/{e['one_node']} | {_fmt(e['across_cm'])} | "
                      f"{_fmt(e['height_cm'])} | {_fmt(e['along_cm'])} | "
                      f"{_fmt(e['yaw_err_deg'], 2)} | {_fmt(e['rise_err_mm'])} | "
                      f"{_fmt(e['run_err_mm'])} | {_fmt(e['frames_to_node'], 0)} |")
+    for e in (e for e in record["summary"] if "no_node" in e):
+        lines.append(f"| {e['kind']} (stair-free) | {e['dropped']:.0%} | no node in "
+                     f"{e['no_node']}/{e['sequences']} | frames with a false stair: "
+                     f"{e['false_frames']}/{e['frames']} | | | | | | | |")
     lines.append("")
     lines.append(f"Median / max over the sequences with one node; {record['seeds']} seed(s) per "
                  f"kind, {record['frames_per_sequence']} frames each, {record['sensor']} depth; "

@@ -13,7 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("synth", help="render synthetic RGB-D staircases with exact truth")
     p.add_argument("--config", default=None, metavar="configs/synth/NAME.yaml",
                    help="synth config: a YAML path, or a packaged name (indoor, outdoor)")
-    p.add_argument("--sequence", default=None, choices=("approach", "walk-by"),
+    p.add_argument("--sequence", default=None, choices=("approach", "walk-by", "corridor"),
                    help="instead of single frames: a sequence folder with exact poses "
                         "(poses.txt, TUM format) and truth.json, for stairloc nodes")
     p.add_argument("--out", required=True, metavar="DIR")
@@ -44,10 +44,11 @@ def cmd_synth(args: argparse.Namespace) -> int:
 
         truth = write_sequence(args.out, args.sequence, args.n, seed=args.seed,
                                sensor=args.sensor or "exact")
-        s = truth["stairs"][0]
+        flights = "; ".join(f"{s['direction']}, first step "
+                            f"{[round(v, 3) for v in s['first_step_w_m']]} m (world)"
+                            for s in truth["stairs"]) or "none (stair-free)"
         print(f"{args.n} frame(s) of '{args.sequence}' -> {args.out} (rgb/ depth/ poses.txt "
-              f"truth.json); the flight: {s['direction']}, first step "
-              f"{[round(v, 3) for v in s['first_step_w_m']]} m (world)")
+              f"truth.json); the flight: {flights}")
         if args.bag:
             from stairloc.rosio.write import write_bag
 

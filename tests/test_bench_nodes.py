@@ -64,3 +64,26 @@ def test_bad_arguments_are_one_line(capsys, args, message):
     assert main(["bench", "nodes", *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+
+
+def test_in_a_stair_free_sequence_any_node_is_false():
+    clean = score_nodes(_frames(5, miss=set(range(5))), None)
+    assert clean["no_node"] and clean["nodes"] == 0 and clean["one_node"] is None
+    fooled = score_nodes(_frames(4), None)                  # four frames agree on a "stair"
+    assert not fooled["no_node"] and fooled["frames_localized"] == 4
+    once = score_nodes(_frames(4, miss={1, 2, 3}), None)    # one wrong frame: never a node
+    assert once["no_node"] and once["frames_localized"] == 1
+    (entry,) = summarize([{"kind": "corridor", "dropped": 0.0, **r}
+                          for r in (clean, fooled, once)])
+    assert (entry["no_node"], entry["false_frames"], entry["frames"]) == (2, 5, 13)
+
+
+def test_a_corridor_sequence_has_no_stair_in_its_truth(tmp_path, capsys):
+    import json
+
+    seq = tmp_path / "cor"
+    assert main(["synth", "--sequence", "corridor", "--out", str(seq), "--n", "2"]) == 0
+    assert "the flight: none (stair-free)" in capsys.readouterr().out
+    truth = json.loads((seq / "truth.json").read_text())
+    assert truth["stairs"] == [] and truth["kind"] == "corridor"
+    assert len(list((seq / "rgb").iterdir())) == 2 and (seq / "poses.txt").is_file()

@@ -5,8 +5,10 @@ World frame: x right, y forward, z up, floor at z = 0 (the renderer's). The rend
 stays at y = 0, so a camera moving forward is rendered by moving the scene back: the frame's
 pose ``world_T_camera`` is the camera's place in the fixed world of the staircase, exact.
 
-Kinds: ``approach`` (walking towards an ascending flight, looking a little left and right) and
-``walk-by`` (passing a descending flight's brink sideways, looking at it).
+Kinds: ``approach`` (walking towards an ascending flight, looking a little left and right),
+``walk-by`` (passing a descending flight's brink sideways, looking at it) and ``corridor``
+(walking down a stair-free corridor past stair-like things: painted stripes, a shelf, a
+railing, a bench; no node may come of it).
 """
 
 from __future__ import annotations
@@ -20,14 +22,16 @@ import cv2
 import numpy as np
 import yaml
 
-from stairloc.data.synth.render import CameraSpec, render
-from stairloc.data.synth.scene import SensorConfig
+from stairloc.data.synth.lookalikes import lookalike_groups
+from stairloc.data.synth.raycast import Box, BoxGroup
+from stairloc.data.synth.render import CameraSpec, render, render_scene
+from stairloc.data.synth.scene import Light, Scene, SensorConfig
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.inference.common.atomic import write_bytes_atomic
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.gravity import matrix_to_quaternion
 
-SEQUENCE_KINDS = ("approach", "walk-by")
+SEQUENCE_KINDS = ("approach", "walk-by", "corridor")
 
 
 def _poses(kind: str, n: int) -> list[tuple[float, float, float]]:
@@ -37,6 +41,8 @@ def _poses(kind: str, n: int) -> list[tuple[float, float, float]]:
         s = k / max(n - 1, 1)
         if kind == "approach":
             out.append((0.2 * math.sin(3 * s), 1.6 * s, 6.0 * math.sin(5 * s)))
+        elif kind == "corridor":
+            out.append((0.15 * math.sin(4 * s), 1.8 * s, 8.0 * math.sin(3 * s)))
         else:
             out.append((-1.0 + 2.0 * s, 0.3 * s, -8.0 + 16.0 * s))
     return out
@@ -61,6 +67,30 @@ def sequence_stair(kind: str, variant: int | None = None) -> StairSpec:
         n_steps=int(rng.integers(4, 9)))
 
 
+def corridor_groups(variant: int | None = None) -> list[BoxGroup]:
+    """A stair-free corridor 2.6 m wide (world frame) with look-alikes along it from 3 m on
+    (the walk stops short of them): painted stripes at step spacing, a shelf, a railing and a
+    bench, drawn with ``variant``'s seed."""
+    rng = np.random.default_rng([0 if variant is None else variant, 99])
+    walls = (Box((-1.45, -2.0, 0.0), (-1.3, 14.0, 2.6), "plaster", "wall"),
+             Box((1.3, -2.0, 0.0), (1.45, 14.0, 2.6), "plaster", "wall"))
+    groups = [BoxGroup(np.eye(3), np.zeros(3), walls)]
+    for near_y, kind in zip((3.0, 4.2, 5.4, 6.6), rng.permutation(("stripes", "shelf", "railing",
+                                                                   "bench")), strict=True):
+        groups += lookalike_groups(str(kind), rng, near_y, float(rng.uniform(-0.5, 0.5)), "tiles")
+    return groups
+
+
+def _render_corridor(groups: list[BoxGroup], y: float, cam: CameraSpec, seed: int,
+                     sensor: SensorConfig | None):
+    """A frame of the corridor seen from ``y`` metres along it (the scene moved back)."""
+    moved = tuple(BoxGroup(g.R, g.origin - np.array([0.0, y, 0.0]), g.boxes) for g in groups)
+    light = Light(np.array([0.3, -0.5, 0.8]) / math.sqrt(0.98), 0.65, 0.35, 1.0)
+    scene = Scene(None, moved, True, "tiles", light, cam, sensor or SensorConfig(), 0.0, seed,
+                  0.0, 0.0, 0.0, "indoor")
+    return render_scene(scene, clean=sensor is None)
+
+
 #: Depth of a sequence's frames: exact, or a sensor model's (:class:`SensorConfig`).
 SEQUENCE_SENSORS = ("exact", "analytic", "stereo")
 
@@ -79,16 +109,20 @@ def write_sequence(out: str | Path, kind: str = "approach", n: int = 8, fps: flo
     if n < 2:
         raise InputError(f"--n {n}: a sequence needs at least 2 frames")
     out = Path(out)
-    stair = sequence_stair(kind, variant)
+    stair = sequence_stair(kind, variant) if kind != "corridor" else None
+    corridor = corridor_groups(variant) if kind == "corridor" else None
     first_w, pose_lines = None, ["# timestamp tx ty tz qx qy qz qw (world_T_camera, world z up)"]
     for k, (x, y, yaw) in enumerate(_poses(kind, n)):
         cam = CameraSpec(yaw_deg=yaw, x_m=x, pitch_down_deg=8.0)
-        moved = dataclasses.replace(stair, origin_xy=(stair.origin_xy[0],
-                                                      stair.origin_xy[1] - y))
-        frame = render(moved, cam, seed=seed + k, sensor=depth_sensor)
+        if stair is None:
+            frame = _render_corridor(corridor, y, cam, seed + k, depth_sensor)
+        else:
+            moved = dataclasses.replace(stair, origin_xy=(stair.origin_xy[0],
+                                                          stair.origin_xy[1] - y))
+            frame = render(moved, cam, seed=seed + k, sensor=depth_sensor)
         R = cam.world_R_camera
         position = np.array([x, y, cam.height_m])
-        if first_w is None:
+        if first_w is None and stair is not None:
             first_w = R @ np.asarray(frame.truth["stair"]["first_step_m"]) + position
         t = k / fps
         stem = f"{t:.6f}"
@@ -103,11 +137,13 @@ def write_sequence(out: str | Path, kind: str = "approach", n: int = 8, fps: flo
         {"fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy, "width": intr.width,
          "height": intr.height}).encode())
     write_bytes_atomic(out / "poses.txt", ("\n".join(pose_lines) + "\n").encode())
-    nosing = stair.R[:, 0]
+    stairs = []
+    if stair is not None:
+        nosing = stair.R[:, 0]
+        stairs = [{"direction": stair.direction, "first_step_w_m": first_w.tolist(),
+                   "yaw_deg": math.degrees(math.atan2(nosing[1], nosing[0])),
+                   "rise_m": stair.rise, "run_m": stair.run, "width_m": stair.width}]
     truth = {"kind": kind, "frames": n, "sensor": sensor,
-             "world_frame": "x right, y forward, z up; floor z = 0",
-             "stairs": [{"direction": stair.direction, "first_step_w_m": first_w.tolist(),
-                         "yaw_deg": math.degrees(math.atan2(nosing[1], nosing[0])),
-                         "rise_m": stair.rise, "run_m": stair.run, "width_m": stair.width}]}
+             "world_frame": "x right, y forward, z up; floor z = 0", "stairs": stairs}
     write_bytes_atomic(out / "truth.json", json.dumps(truth, indent=2).encode())
     return truth
