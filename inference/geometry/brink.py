@@ -212,6 +212,16 @@ def _grid_heights(depth: np.ndarray, rows: np.ndarray, cols: np.ndarray, intr: I
     return _Heights(z, valid, down, height, np.sqrt(x * x + y * y + 1.0))
 
 
+def _floor_of(g: _Heights, rows: np.ndarray, frame: GroundFrame, lower_from: float,
+              tol: float) -> float | None:
+    """The floor's height (metres, up, relative to the camera) under ``g``: from the camera
+    height where known, else the commonest low height of the rows from ``lower_from`` down."""
+    if frame.camera_height_m is not None:
+        return -frame.camera_height_m
+    lower = np.broadcast_to((rows >= lower_from)[:, None], g.height.shape)
+    return _floor_height(g.height, lower, tol)
+
+
 def _edge_rows(g: _Heights, floor: float, cfg: BrinkProposalConfig, drop_min_m: float,
                beyond: int = 2, need: int = 2) -> np.ndarray:
     """Per column of ``g``, the row where the floor (height ``floor``, metres, up) that starts
@@ -241,9 +251,7 @@ def propose_brink_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     s = max(1, int(cfg.step_px))
     rows, cols = np.arange(s // 2, h_img, s), np.arange(s // 2, w_img, s)
     g = _grid_heights(depth, rows, cols, intr, frame, min_range_m, max_range_m)
-    vv = np.broadcast_to(rows[:, None].astype(np.float64), g.height.shape)
-    floor = (-frame.camera_height_m if frame.camera_height_m is not None
-             else _floor_height(g.height, vv >= h_img / 2, cfg.floor_tolerance_m))
+    floor = _floor_of(g, rows, frame, h_img / 2, cfg.floor_tolerance_m)
     if floor is None:
         return None
     brink_rows = _edge_rows(g, floor, cfg, drop_min_m)

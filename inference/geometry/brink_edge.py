@@ -23,7 +23,7 @@ import numpy as np
 from stairloc.inference.geometry.brink import (
     BrinkProposalConfig,
     _edge_rows,
-    _floor_height,
+    _floor_of,
     _grid_heights,
     _nearest_line,
 )
@@ -137,9 +137,7 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     if len(rows) < 4 or len(cols) < 3:
         return None
     g = _grid_heights(depth, rows, cols, intr, frame, min_range_m, max_range_m)
-    vv = np.broadcast_to(rows[:, None].astype(np.float64), g.height.shape)
-    floor = (-frame.camera_height_m if frame.camera_height_m is not None
-             else _floor_height(g.height, vv >= (rows[0] + rows[-1]) / 2, cfg.floor_tolerance_m))
+    floor = _floor_of(g, rows, frame, (rows[0] + rows[-1]) / 2, cfg.floor_tolerance_m)
     if floor is None:
         return None
     beyond = max(1, int(cfg.edge_beyond_px))
