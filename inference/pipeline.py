@@ -578,8 +578,9 @@ class Pipeline:
         cfg = self.config
         regions = [work.roi]
         if from_lines is not None:
-            regions.insert(0, _band_around(from_lines, work.intrinsics, cfg.brink.margin_px,
-                                           work.roi))
+            band = _band_around(from_lines, work.intrinsics, cfg.brink.margin_px, work.roi)
+            if band != work.roi:                  # else the region would be measured twice
+                regions.insert(0, band)
         gray = cv2.cvtColor(work.rgb, cv2.COLOR_RGB2GRAY)
         for roi in regions:
             edge = measure_brink_edge(work.depth, work.intrinsics, work.frame, roi, cfg.brink,
