@@ -55,6 +55,13 @@ ROWS: dict[str, tuple[str, dict, dict]] = {
                    {"schedule": "linear",
                     "augment": {k: {"p": 0.0} for k in CARD_AUGMENTATIONS}},
                    {"amp": "off"}),
+    "fresh_head": ("a new head instead of the pretrained box/objectness rows (YOLOv5 drops a "
+                   "head of another class count), bf16 as shipped",
+                   {"pretrained_head": "fresh"}, {}),
+    "yolov5_hyp_fresh_head": ("yolov5_hyp and a new head: YOLOv5's fine-tuning as it is",
+                              {"schedule": "linear", "pretrained_head": "fresh",
+                               "augment": {k: {"p": 0.0} for k in CARD_AUGMENTATIONS}},
+                              {"amp": "off"}),
 }
 
 

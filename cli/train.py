@@ -51,6 +51,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", default=None, metavar="OUT.json")
     p.add_argument("--plots", default=None, metavar="DIR",
                    help="write pr_curve.png and confusion_matrix.png here")
+    p.add_argument("--protocol", default="stairloc", choices=["stairloc", "yolov5"],
+                   help="stairloc: COCO-style matching and AP (the project's numbers); yolov5: "
+                        "multi-label NMS, IoU-ordered matching and interpolated AP as "
+                        "YOLOv5's val.py, to compare with numbers it printed")
     p.set_defaults(func=cmd_val)
 
     p = sub.add_parser("augment-preview", help="a grid of augmented training samples")
@@ -99,7 +103,7 @@ def cmd_val(args: argparse.Namespace) -> int:
     from stairloc.training.validate import run_val
 
     metrics = run_val(args.data, args.weights, args.split, args.img, args.device, args.batch,
-                      args.json, args.plots)
+                      args.json, args.plots, args.protocol)
     print(metrics["table"])
     return 0
 

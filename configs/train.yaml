@@ -14,6 +14,8 @@ nbs: 64                 # nominal batch: gradients are accumulated up to it
 ema_decay: 0.9999       # EMA of the weights, ramped in over ~ema_tau updates
 ema_tau: 2000
 close_mosaic: 0         # turn mosaic off for the last N epochs
+pretrained_head: box_rows  # fine-tuning into other classes: box_rows (copy the head's box and
+                           # objectness rows) | fresh (a new head, as YOLOv5 does)
 loss:
   box: 0.05
   obj: 1.0

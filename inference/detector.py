@@ -79,16 +79,23 @@ class Detections:
 
 
 def postprocess(raw: np.ndarray, conf_threshold: float, iou_threshold: float,
-                max_det: int = 300) -> Detections:
-    """YOLOv5 rows (N, 5 + nc) in input pixels -> detections after class-aware NMS."""
+                max_det: int = 300, multi_label: bool = False) -> Detections:
+    """YOLOv5 rows (N, 5 + nc) in input pixels -> detections after class-aware NMS.
+
+    ``multi_label``: a box gives one detection per class scoring above the threshold (as
+    YOLOv5's validation does), instead of one for its best class."""
     rows = raw[raw[:, 4] > conf_threshold]
     if len(rows) == 0:
         return Detections(np.zeros((0, 4)), np.zeros(0), np.zeros(0, dtype=np.int64))
     cls_scores = rows[:, 5:] * rows[:, 4:5]
-    cls = cls_scores.argmax(axis=1)
-    conf = cls_scores[np.arange(len(rows)), cls]
-    ok = conf > conf_threshold
-    rows, cls, conf = rows[ok], cls[ok], conf[ok]
+    if multi_label:
+        r, cls = np.nonzero(cls_scores > conf_threshold)
+        rows, conf = rows[r], cls_scores[r, cls]
+    else:
+        cls = cls_scores.argmax(axis=1)
+        conf = cls_scores[np.arange(len(rows)), cls]
+        ok = conf > conf_threshold
+        rows, cls, conf = rows[ok], cls[ok], conf[ok]
     xy, wh = rows[:, :2], rows[:, 2:4]
     xyxy = np.concatenate([xy - wh / 2, xy + wh / 2], axis=1)
     keep = nms(xyxy + cls[:, None] * _CLASS_OFFSET, conf, iou_threshold)[:max_det]

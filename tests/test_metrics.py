@@ -49,3 +49,48 @@ def test_stats_per_class_and_confusion():
     cm = np.array(m["confusion"])
     assert cm[0, 0] == 1 and cm[0, 1] == 1 and cm[1, 2] == 1   # rows predicted, cols true
     assert cm.sum() == 3
+
+
+def test_yolov5_protocol_interpolates_the_envelope_and_closes_it_at_recall_one():
+    # Same hit, miss, hit as above: the envelope is 1 up to recall 0.5 and 2/3 up to 1, then
+    # YOLOv5 adds precision 0 at recall 1 after the last point (recall 1): area 0.5 + 0.5 * 2/3
+    # less what the 0.01 grid's trapezoids lose at the two steps (about 0.005).
+    tp = np.array([[True], [False], [True]]).repeat(10, axis=1)
+    ap, _, _ = average_precision(tp, np.array([0.9, 0.8, 0.7]), 2, protocol="yolov5")
+    assert ap[0] == pytest.approx(0.5 + 0.5 * 2 / 3, abs=0.01)
+    # Recall stops at 0.5 (then a miss, precision 0.5): COCO's 101 points give 0 beyond it,
+    # YOLOv5 a linear fall from the last precision (0.5) to 0 at recall 1.
+    tp = np.array([[True], [False]]).repeat(10, axis=1)
+    coco, _, _ = average_precision(tp, np.array([0.9, 0.8]), 2)
+    v5, _, _ = average_precision(tp, np.array([0.9, 0.8]), 2, protocol="yolov5")
+    assert coco[0] == pytest.approx(51 / 101)
+    assert v5[0] == pytest.approx(0.5 + 0.5 * 0.5 * 0.5, abs=0.005)
+
+
+def test_yolov5_matching_gives_each_prediction_only_its_best_box():
+    # Ground truth A and B; prediction 1 (conf 0.9) overlaps A; prediction 2 (0.8) overlaps A
+    # more than B. By confidence, 2 takes B once 1 has A; YOLOv5 gives 2 only A, taken.
+    gt = np.array([[0, 0, 10, 10], [4, 0, 14, 10]], dtype=float)
+    pred = np.array([[0, 0, 10, 10], [2, 0, 12, 10]], dtype=float)
+    iou = box_iou(pred, gt)
+    assert iou[1, 0] == iou[1, 1] and iou[1, 1] >= 0.5  # a tie broken by order: make it strict
+    pred[1] = [1.5, 0, 11.5, 10]
+    iou = box_iou(pred, gt)
+    assert iou[1, 0] > iou[1, 1] >= 0.5
+    conf, cls = np.array([0.9, 0.8]), np.zeros(2, int)
+    coco = match_image(pred, conf, cls, gt, np.zeros(2, int))
+    v5 = match_image(pred, conf, cls, gt, np.zeros(2, int), protocol="yolov5")
+    assert coco[:, 0].tolist() == [True, True]
+    assert v5[:, 0].tolist() == [True, False]
+
+
+def test_multi_label_nms_gives_a_box_once_per_class_above_the_threshold():
+    from stairloc.inference.detector import postprocess
+
+    raw = np.array([[50, 50, 20, 20, 0.9, 0.6, 0.4],
+                    [200, 50, 20, 20, 0.9, 0.999, 0.0005]])
+    one = postprocess(raw, 0.001, 0.6)
+    many = postprocess(raw, 0.001, 0.6, multi_label=True)
+    assert sorted(one.cls.tolist()) == [0, 0]
+    assert len(many.conf) == 3 and sorted(many.cls.tolist()) == [0, 0, 1]
+    np.testing.assert_allclose(sorted(many.conf), [0.36, 0.54, 0.8991])

@@ -130,6 +130,21 @@ def test_finetuning_to_another_nc_keeps_all_but_the_class_outputs():
     assert torch.equal(dst.state_dict()[key], src.state_dict()[key])
 
 
+def test_a_fresh_head_copies_nothing_of_a_head_with_other_classes():
+    torch.manual_seed(0)
+    src = YoloV5(load_arch("yolov5n", 80))
+    dst = YoloV5(load_arch("yolov5n", 2), ["down", "up"])
+    fresh = {k: v.clone() for k, v in dst.state_dict().items()}
+    whole, partial = transfer_weights(dst, src, head_rows=False)
+    assert partial == 0 and whole == len(dst.state_dict()) - 6
+    for i in range(3):
+        for part in ("weight", "bias"):
+            key = f"model.24.m.{i}.{part}"
+            assert torch.equal(dst.state_dict()[key], fresh[key])
+    key = "model.23.cv3.conv.weight"
+    assert torch.equal(dst.state_dict()[key], src.state_dict()[key])
+
+
 def test_official_yolov5n_matches_the_reference():
     weights = shared_path("weights", "yolov5n.pt")
     ref = np.load(shared_path("reference", "yolov5n_coco_ref.npz"))

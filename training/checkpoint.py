@@ -219,10 +219,12 @@ def save_checkpoint(path: str | Path, payload: dict) -> None:
     write_bytes_atomic(path, buf.getvalue())
 
 
-def transfer_weights(model: YoloV5, source: YoloV5) -> tuple[int, int]:
+def transfer_weights(model: YoloV5, source: YoloV5, head_rows: bool = True) -> tuple[int, int]:
     """Copy every weight of ``source`` into ``model`` (same architecture but possibly another
     ``nc``): all layers as they are, the head's box and objectness rows; only the class outputs
-    keep their fresh initialisation. Returns (tensors copied whole, head tensors copied in part)."""
+    keep their fresh initialisation. With ``head_rows`` false a head of another ``nc`` is not
+    copied at all (YOLOv5's fine-tuning). Returns (tensors copied whole, head tensors copied in
+    part)."""
     dst, src = model.state_dict(), source.state_dict()
     whole = partial = 0
     na = model.detect.na
@@ -235,6 +237,8 @@ def transfer_weights(model: YoloV5, source: YoloV5) -> tuple[int, int]:
             value.copy_(src[key])
             whole += 1
         elif key.startswith(f"model.{len(model.model) - 1}.m."):
+            if not head_rows:
+                continue
             d = value.view(na, no_dst, *value.shape[1:])
             s = src[key].view(na, no_src, *src[key].shape[1:])
             if d.shape[2:] != s.shape[2:]:

@@ -43,17 +43,20 @@ def _input_targets(metas, img_size: int) -> torch.Tensor:
 @torch.no_grad()
 def evaluate(model: YoloV5, items: list[LabeledImage], img_size: int, device: torch.device,
              batch_size: int = 16, conf: float = 0.001, iou: float = 0.6,
-             workers: int = 0, progress: bool = False, loss_fn=None) -> dict:
+             workers: int = 0, progress: bool = False, loss_fn=None,
+             protocol: str = "stairloc") -> dict:
     """Metrics of ``model`` on ``items`` (see :class:`DetectionStats.compute`) plus
     ``ms_per_image`` (network + NMS, on ``device``); with ``loss_fn`` (the trainer's
     :class:`~stairloc.training.yolo_loss.YoloLoss`) also the validation losses ``val_box_loss``,
-    ``val_obj_loss``, ``val_cls_loss`` (per image, on the letterboxed, unaugmented images)."""
+    ``val_obj_loss``, ``val_cls_loss`` (per image, on the letterboxed, unaugmented images).
+    ``protocol="yolov5"``: multi-label NMS, matching and AP as YOLOv5's val.py
+    (:mod:`stairloc.training.metrics`)."""
     was_training = model.training
     model.eval()
     loader = torch.utils.data.DataLoader(EvalDataset(items, img_size), batch_size=batch_size,
                                          shuffle=False, num_workers=workers,
                                          collate_fn=collate_eval)
-    stats = DetectionStats(model.nc)
+    stats = DetectionStats(model.nc, protocol)
     seconds, n_images = 0.0, 0
     loss_sum = torch.zeros(3, dtype=torch.float64)
     for images, metas in tqdm(loader, desc="val", unit="batch", disable=not progress,
@@ -68,7 +71,7 @@ def evaluate(model: YoloV5, items: list[LabeledImage], img_size: int, device: to
         else:
             decoded = model(x)
         raw = decoded.float().cpu().numpy()
-        dets = [postprocess(r, conf, iou) for r in raw]
+        dets = [postprocess(r, conf, iou, multi_label=protocol == "yolov5") for r in raw]
         seconds += time.perf_counter() - t0
         n_images += len(images)
         for det, (boxes, _, lb, (w, h)) in zip(dets, metas, strict=True):

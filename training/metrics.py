@@ -5,6 +5,11 @@ unmatched ground-truth box of their class with the highest IoU at or above the t
 AP is the area under the precision envelope sampled at 101 recall points (0, 0.01, ..., 1), as
 the COCO evaluation does; mAP@0.5:0.95 averages the thresholds 0.50, 0.55, ..., 0.95.
 Boxes are (n, 4) ``x0 y0 x1 y1`` in one image's pixels.
+
+``protocol="yolov5"`` scores as YOLOv5's ``val.py`` does instead (for comparing with numbers it
+printed): prediction/ground-truth pairs are matched in descending IoU rather than confidence,
+and AP is the trapezoidal area under the envelope interpolated linearly at the 101 recall
+points, with (recall 0, precision 1) and (recall 1, precision 0) added at the ends.
 """
 
 from __future__ import annotations
@@ -19,8 +24,12 @@ IOU_THRESHOLDS = np.linspace(0.5, 0.95, 10)
 RECALL_POINTS = np.linspace(0.0, 1.0, 101)
 
 
+PROTOCOLS = ("stairloc", "yolov5")
+
+
 def match_image(pred_xyxy: np.ndarray, pred_conf: np.ndarray, pred_cls: np.ndarray,
-                gt_xyxy: np.ndarray, gt_cls: np.ndarray) -> np.ndarray:
+                gt_xyxy: np.ndarray, gt_cls: np.ndarray, protocol: str = "stairloc"
+                ) -> np.ndarray:
     """(n_pred, 10) bool: prediction k is a true positive at IoU threshold t."""
     n = len(pred_xyxy)
     tp = np.zeros((n, len(IOU_THRESHOLDS)), dtype=bool)
@@ -28,6 +37,8 @@ def match_image(pred_xyxy: np.ndarray, pred_conf: np.ndarray, pred_cls: np.ndarr
         return tp
     iou = box_iou(pred_xyxy, gt_xyxy)
     iou[np.asarray(pred_cls)[:, None] != np.asarray(gt_cls)[None, :]] = 0.0
+    if protocol == "yolov5":
+        return _match_by_iou(iou, tp)
     order = np.argsort(-np.asarray(pred_conf), kind="stable")
     for t, thr in enumerate(IOU_THRESHOLDS):
         taken = np.zeros(len(gt_xyxy), dtype=bool)
@@ -40,7 +51,33 @@ def match_image(pred_xyxy: np.ndarray, pred_conf: np.ndarray, pred_cls: np.ndarr
     return tp
 
 
-def average_precision(tp: np.ndarray, conf: np.ndarray, n_gt: int
+def _match_by_iou(iou: np.ndarray, tp: np.ndarray) -> np.ndarray:
+    """YOLOv5's matching: per threshold, each prediction keeps its best ground-truth box at or
+    above it; then each ground-truth box its first prediction in the input order (the NMS
+    output, descending confidence)."""
+    for t, thr in enumerate(IOU_THRESHOLDS):
+        k, g = np.nonzero(iou >= thr)
+        if not len(k):
+            continue
+        order = np.argsort(-iou[k, g], kind="stable")
+        k, g = k[order], g[order]
+        _, first = np.unique(k, return_index=True)      # result in prediction order
+        k, g = k[first], g[first]
+        _, first = np.unique(g, return_index=True)
+        tp[k[first], t] = True
+    return tp
+
+
+def _ap_yolov5(recall: np.ndarray, precision: np.ndarray) -> float:
+    mrec = np.concatenate(([0.0], recall, [1.0]))
+    mpre = np.concatenate(([1.0], precision, [0.0]))
+    mpre = np.flip(np.maximum.accumulate(np.flip(mpre)))
+    x = np.linspace(0.0, 1.0, 101)
+    y = np.interp(x, mrec, mpre)
+    return float(np.sum((y[1:] + y[:-1]) / 2 * np.diff(x)))
+
+
+def average_precision(tp: np.ndarray, conf: np.ndarray, n_gt: int, protocol: str = "stairloc"
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """AP per IoU threshold (10,) of one class, and its precision and recall curves at the
     threshold 0.5 in descending confidence."""
@@ -54,6 +91,9 @@ def average_precision(tp: np.ndarray, conf: np.ndarray, n_gt: int
     precision = ctp / np.maximum(ctp + cfp, 1e-12)
     ap = np.zeros(tp.shape[1])
     for t in range(tp.shape[1]):
+        if protocol == "yolov5":
+            ap[t] = _ap_yolov5(recall[:, t], precision[:, t])
+            continue
         envelope = np.maximum.accumulate(precision[::-1, t])[::-1]
         idx = np.searchsorted(recall[:, t], RECALL_POINTS, side="left")
         ok = idx < len(envelope)
@@ -66,6 +106,7 @@ class DetectionStats:
     """Accumulates predictions and ground truth of many images; :meth:`compute` gives metrics."""
 
     nc: int
+    protocol: str = "stairloc"
     tp: list[np.ndarray] = field(default_factory=list)
     conf: list[np.ndarray] = field(default_factory=list)
     pred_cls: list[np.ndarray] = field(default_factory=list)
@@ -79,7 +120,8 @@ class DetectionStats:
             conf_cm: float = 0.25, iou_cm: float = 0.45) -> None:
         pred_conf, pred_cls = np.asarray(pred_conf), np.asarray(pred_cls).astype(int)
         gt_cls = np.asarray(gt_cls).astype(int)
-        self.tp.append(match_image(pred_xyxy, pred_conf, pred_cls, gt_xyxy, gt_cls))
+        self.tp.append(match_image(pred_xyxy, pred_conf, pred_cls, gt_xyxy, gt_cls,
+                                   self.protocol))
         self.conf.append(pred_conf)
         self.pred_cls.append(pred_cls)
         self.gt_cls.append(gt_cls)
@@ -123,7 +165,8 @@ class DetectionStats:
         n_gt = np.bincount(gcls, minlength=self.nc)[: self.nc]
         for c in range(self.nc):
             sel = pcls == c
-            ap[c], prec, rec = average_precision(tp[sel], conf[sel], int(n_gt[c]))
+            ap[c], prec, rec = average_precision(tp[sel], conf[sel], int(n_gt[c]),
+                                                 self.protocol)
             pr_curves.append((prec, rec))
             if sel.any() and n_gt[c]:
                 order = np.argsort(-conf[sel], kind="stable")

@@ -60,6 +60,10 @@ class TrainConfig:
     ema_decay: float = 0.9999
     ema_tau: float = 2000.0
     close_mosaic: int = 0
+    #: Fine-tuning into another class count: ``box_rows`` copies the pretrained head's box and
+    #: objectness rows (only the class rows start fresh); ``fresh`` re-initialises the whole head
+    #: as YOLOv5 does (its checkpoint loader drops tensors whose shapes differ).
+    pretrained_head: str = field(default="box_rows", metadata=choices("box_rows", "fresh"))
     loss: LossConfig = field(default_factory=LossConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 

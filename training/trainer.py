@@ -169,15 +169,18 @@ def build_optimizer(model: nn.Module, cfg: TrainConfig, weight_decay: float
     return opt
 
 
-def build_model(args: TrainArgs, nc: int, names: list[str]) -> tuple[YoloV5, str | None]:
+def build_model(args: TrainArgs, nc: int, names: list[str], head: str = "box_rows"
+                ) -> tuple[YoloV5, str | None]:
     """A new model for the dataset's classes, from ``--cfg`` and/or ``--weights``; also the
-    pretrained file's name (provenance: weights fine-tuned from it carry its licence)."""
+    pretrained file's name (provenance: weights fine-tuned from it carry its licence).
+    ``head``: the training config's ``pretrained_head`` (``fresh``: a pretrained head of
+    another class count is not copied at all)."""
     pretrained = None
     if args.weights:
         source, info = load_detector(args.weights)
         arch = load_arch(args.cfg, nc) if args.cfg else {**source.arch, "nc": nc}
         model = YoloV5(arch, names)
-        whole, partial = transfer_weights(model, source)
+        whole, partial = transfer_weights(model, source, head_rows=head == "box_rows")
         log.info("pretrained %s: %d tensors copied, %d head tensors without their class rows",
                  args.weights, whole, partial)
         pretrained = info.get("pretrained") or Path(args.weights).name
@@ -282,7 +285,8 @@ class Trainer:
         self.train_items = _checked_split(self.spec, "train")
         self.val_items = _checked_split(self.spec, "val") if "val" in self.spec.splits else None
 
-        self.model, self.pretrained = build_model(args, self.spec.nc, self.spec.names)
+        self.model, self.pretrained = build_model(args, self.spec.nc, self.spec.names,
+                                                       self.cfg.pretrained_head)
         self.model.to(self.device, memory_format=torch.channels_last)
         if args.sync_bn and self.world > 1:
             if self.device.type == "cpu":

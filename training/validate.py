@@ -18,8 +18,9 @@ log = logging.getLogger(__name__)
 
 def validate_checkpoint(data: str | Path, weights: str | Path, split: str = "val",
                         img: int | None = None, device: str = "cpu", batch: int = 16,
-                        plots: str | Path | None = None) -> dict:
-    """Metrics (``map50``, ``map50_95``, ``per_class``, ``ms_per_image``...) of ``weights``."""
+                        plots: str | Path | None = None, protocol: str = "stairloc") -> dict:
+    """Metrics (``map50``, ``map50_95``, ``per_class``, ``ms_per_image``...) of ``weights``;
+    ``protocol``: see :mod:`stairloc.training.metrics`."""
     spec = load_data_yaml(data)
     model, info = load_detector(weights)
     if model.nc != spec.nc:
@@ -38,11 +39,11 @@ def validate_checkpoint(data: str | Path, weights: str | Path, split: str = "val
         raise InputError(f"--device {device}: expected cpu, cuda, cuda:N or N") from None
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise InputError(f"--device {device}: CUDA is not available here (use --device cpu)")
-    m = evaluate(model.to(dev), items, size, dev, batch_size=batch)
+    m = evaluate(model.to(dev), items, size, dev, batch_size=batch, protocol=protocol)
     if plots:
         plot_results(m, spec.names, plots)
     out = public_metrics(m, spec.names)
-    out.update(split=split, img=size, weights=str(weights), data=str(data))
+    out.update(split=split, img=size, weights=str(weights), data=str(data), protocol=protocol)
     return out
 
 
@@ -62,8 +63,8 @@ def format_table(metrics: dict) -> str:
 
 
 def run_val(data: str, weights: str, split: str, img: int | None, device: str, batch: int,
-            json_out: str | None, plots: str | None) -> dict:
-    metrics = validate_checkpoint(data, weights, split, img, device, batch, plots)
+            json_out: str | None, plots: str | None, protocol: str = "stairloc") -> dict:
+    metrics = validate_checkpoint(data, weights, split, img, device, batch, plots, protocol)
     if json_out:
         write_json_atomic(json_out, metrics)
     metrics["table"] = format_table(metrics)
