@@ -66,6 +66,9 @@ geometry:
   complete_max_steps: 20    # nosings the step model predicts beyond the last one, sought in depth
   complete_min_support: 0.5 # share of a predicted nosing's samples that must show an edge
   min_nosing_overlap: 0.3   # consecutive nosings share this much of the shorter one's extent
+  max_see_through: 0.1      # refuse a flight when more of the depth between its nosings lies beyond them
+  see_through_tolerance_m: 0.08  # ... farther than the farther nosing by this plus 3 sigma of noise
+  see_through_min_samples: 20    # ... judged with at least this many depth samples
 
 detector:
   conf_threshold: 0.25

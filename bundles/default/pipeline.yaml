@@ -67,6 +67,9 @@ geometry:
   complete_max_steps: 20
   complete_min_support: 0.5
   min_nosing_overlap: 0.3
+  max_see_through: 0.1
+  see_through_tolerance_m: 0.08
+  see_through_min_samples: 20
 detector:
   conf_threshold: 0.25
   iou_threshold: 0.45

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stairloc.inference.common.dataclass_config import NON_NEGATIVE, POSITIVE, limits
+from stairloc.inference.common.dataclass_config import FRACTION, NON_NEGATIVE, POSITIVE, limits
 from stairloc.inference.geometry.brink_edge import BrinkEdge
 from stairloc.inference.geometry.camera import Intrinsics, project, unproject
 from stairloc.inference.geometry.depth import (
@@ -41,6 +41,7 @@ from stairloc.inference.geometry.fitting import (
     wrap_axial,
 )
 from stairloc.inference.geometry.gravity import GroundFrame, matrix_to_quaternion
+from stairloc.inference.geometry.see_through import see_through_share
 from stairloc.inference.geometry.steps import StepModel, fit_step_model
 
 
@@ -85,6 +86,15 @@ class StairGeometryConfig:
     #: Consecutive nosings of a flight share at least this much of the shorter one's extent
     #: along the nosings (0: not checked).
     min_nosing_overlap: float = field(default=0.3, metadata=limits(NON_NEGATIVE))
+    #: A flight is refused when more than this share of the depth between its nosings lies
+    #: beyond them along the run (a shelf's back, the space under a bench: see
+    #: :mod:`~stairloc.inference.geometry.see_through`); 1: not checked ...
+    max_see_through: float = field(default=0.1, metadata=limits(FRACTION))
+    #: ... where "beyond" is farther than the pair's farther nosing by this (metres; a nosing's
+    #: overhang is 2-4 cm) plus three times the depth noise ...
+    see_through_tolerance_m: float = 0.08
+    #: ... and only with at least this many depth samples between the nosings.
+    see_through_min_samples: int = 20
 
 
 @dataclass
@@ -799,6 +809,13 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     if isinstance(flight, str):
         return _no_stair(flight, counts)
     counts["step_model"] = len(flight.chain)
+    if flight.kind == "steps":
+        share, seen = see_through_share(flight.chain, depth, intr, frame, nosing_dir_g,
+                                        run_axis_g, cfg.see_through_tolerance_m, depth_cfg)
+        counts["see_through_pct"] = round(100 * share)
+        if seen >= cfg.see_through_min_samples and share > cfg.max_see_through:
+            return _no_stair(f"{100 * share:.0f}% of the depth between the nosings lies beyond "
+                             f"them (shelves or an open frame, not steps)", counts)
     yaw_se = _yaw_se(lines, angles, weights, yaw)
     if flight.kind == "brink" and math.degrees(yaw_se) > cfg.brink_max_yaw_std_deg:
         return _no_stair(f"only a brink, and its yaw is uncertain (std "

@@ -1,0 +1,99 @@
+"""Whether the surface between a flight's nosings is a staircase's: nothing seen beyond them.
+
+Between two consecutive nosings of a staircase the camera sees the lower step's tread and the
+upper step's riser (ascending), or the lower tread (descending): every point there lies at or in
+front of the farther nosing along the run. Edges that are only spaced like steps show what lies
+behind them between the lines: a shelf's boards its back wall, a bench and the shelf behind it
+the space under the seat, a railing's bars the corridor. :func:`see_through_share` measures that
+share of the depth between the nosings.
+
+Frames: points in the camera frame (OpenCV optical: x right, y down, z forward), metres; run
+distances on the gravity-aligned ground frame (:class:`~stairloc.inference.geometry.gravity.
+GroundFrame`).
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from stairloc.inference.geometry.camera import Intrinsics, project, unproject
+from stairloc.inference.geometry.depth import DepthSamplingConfig, valid_depth_mask
+from stairloc.inference.geometry.gravity import GroundFrame
+
+if TYPE_CHECKING:
+    from stairloc.inference.geometry.stair import Nosing
+
+#: Where along each nosing pair the depth is read: this many places across their common extent
+#: (its outer tenth left out on each side) ...
+COLUMNS = 16
+#: ... and this many between the two lines, away from the smeared depth at each edge.
+BETWEEN = np.linspace(0.2, 0.8, 7)
+
+
+def _point_at(nosing: Nosing, t: np.ndarray, frame: GroundFrame, nosing_dir_g: np.ndarray
+              ) -> np.ndarray:
+    """Points (n, 3) of ``nosing``'s 3D line (camera frame) at ground coordinates ``t`` along
+    the nosing direction."""
+    line = nosing.line
+    along = float(frame.to_ground(line.direction[None])[0] @ nosing_dir_g)
+    here = float(frame.to_ground(line.centroid[None])[0] @ nosing_dir_g)
+    return line.centroid + np.outer((t - here) / along, line.direction)
+
+
+def _span(nosing: Nosing, frame: GroundFrame, nosing_dir_g: np.ndarray) -> tuple[float, float]:
+    line = nosing.line
+    ends = line.centroid + np.outer(line.extent, line.direction)
+    t = frame.to_ground(ends) @ nosing_dir_g
+    return float(t.min()), float(t.max())
+
+
+def see_through_share(chain: list[Nosing], depth: np.ndarray, intr: Intrinsics,
+                      frame: GroundFrame, nosing_dir_g: np.ndarray, run_axis_g: np.ndarray,
+                      tolerance_m: float, depth_cfg: DepthSamplingConfig = DepthSamplingConfig()
+                      ) -> tuple[float, int]:
+    """Share of the depth samples between consecutive nosings of ``chain`` (nearest first)
+    that lie farther along the run than the farther nosing of their pair by more than
+    ``tolerance_m`` plus three times the depth noise; and how many samples had depth.
+
+    ``depth``: (H, W) z-depth in metres; ``nosing_dir_g``, ``run_axis_g``: unit ground-frame
+    directions of the nosings and of the run (away from the camera). Pairs whose lines are
+    less than 3 px apart in the image, or that do not overlap along the nosings, give no
+    samples; holes in the depth are skipped.
+    """
+    h, w = depth.shape[:2]
+    beyond = seen = 0
+    for a, b in itertools.pairwise(chain):
+        if abs(float(frame.to_ground(a.line.direction[None])[0] @ nosing_dir_g)) < 0.5 or \
+                abs(float(frame.to_ground(b.line.direction[None])[0] @ nosing_dir_g)) < 0.5:
+            continue
+        (a0, a1), (b0, b1) = _span(a, frame, nosing_dir_g), _span(b, frame, nosing_dir_g)
+        t0, t1 = max(a0, b0), min(a1, b1)
+        if t1 <= t0:
+            continue
+        margin = 0.1 * (t1 - t0)
+        t = np.linspace(t0 + margin, t1 - margin, COLUMNS)
+        pa = project(_point_at(a, t, frame, nosing_dir_g), intr)
+        pb = project(_point_at(b, t, frame, nosing_dir_g), intr)
+        ok = np.isfinite(pa).all(1) & np.isfinite(pb).all(1) & \
+            (np.linalg.norm(pb - pa, axis=1) >= 3.0)
+        if not ok.any():
+            continue
+        px = pa[ok, None, :] + BETWEEN[None, :, None] * (pb[ok] - pa[ok])[:, None, :]
+        px = px.reshape(-1, 2)
+        col, row = np.rint(px[:, 0]).astype(int), np.rint(px[:, 1]).astype(int)
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        col, row = col[inside], row[inside]
+        z = depth[row, col].astype(np.float64)
+        valid = valid_depth_mask(z, depth_cfg.min_range_m, depth_cfg.max_range_m)
+        if not valid.any():
+            continue
+        z = z[valid]
+        pts = unproject(np.column_stack((col[valid], row[valid])).astype(np.float64), z, intr)
+        s = frame.to_ground(pts) @ run_axis_g
+        far = max(a.s, b.s) + tolerance_m + 3.0 * depth_cfg.sigma(z)
+        beyond += int(np.count_nonzero(s > far))
+        seen += int(len(z))
+    return (beyond / seen if seen else 0.0), seen
