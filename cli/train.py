@@ -7,7 +7,7 @@ import argparse
 import logging
 from pathlib import Path
 
-from stairloc.cli.args import needs_torch
+from stairloc.cli.args import add_bundle_args, needs_torch
 from stairloc.inference.common.errors import InputError
 
 
@@ -41,9 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="continue a run exactly (default: OUT/last.pt)")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("val", help="mAP of a detector on a dataset split (needs [train])")
+    p = sub.add_parser("val", help="mAP of a detector on a dataset split (a checkpoint needs "
+                                   "[train]; an ONNX file or a bundle does not)")
     p.add_argument("--data", required=True, metavar="DATA.yaml")
-    p.add_argument("--weights", required=True, metavar="CKPT.pt")
+    p.add_argument("--weights", default=None, metavar="CKPT.pt|DET.onnx",
+                   help="a checkpoint, or an exported ONNX detector")
+    add_bundle_args(p)
     p.add_argument("--split", default="val", choices=["train", "val", "test"])
     p.add_argument("--img", type=int, default=None, help="default: the training size")
     p.add_argument("--batch", "--batch-size", dest="batch", type=int, default=16)
@@ -99,11 +102,14 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_val(args: argparse.Namespace) -> int:
-    needs_torch()
-    from stairloc.training.validate import run_val
+    from stairloc.training.validate import is_onnx_source, run_val
 
+    if args.weights is None and args.bundle is None:
+        raise InputError("stairloc val: give --weights CKPT.pt|DET.onnx or --bundle DIR|default")
+    if not is_onnx_source(args.weights, args.bundle):
+        needs_torch()
     metrics = run_val(args.data, args.weights, args.split, args.img, args.device, args.batch,
-                      args.json, args.plots, args.protocol)
+                      args.json, args.plots, args.protocol, args.bundle, args.precision)
     print(metrics["table"])
     return 0
 

@@ -14,7 +14,7 @@ onnx = pytest.importorskip("onnx")
 
 from stairloc.cli import main  # noqa: E402
 
-from conftest import one_line_error  # noqa: E402
+from conftest import one_line_error, shared_path  # noqa: E402
 from yolo_helpers import STAIR_NAMES as NAMES  # noqa: E402
 from yolo_helpers import make_dataset, rigged_checkpoint  # noqa: E402
 
@@ -112,6 +112,50 @@ def test_val_json_and_plots(rigged_ckpt, tmp_path, capsys):
     assert (tmp_path / "plots" / "pr_curve.png").is_file()
     assert (tmp_path / "plots" / "confusion_matrix.png").is_file()
     assert "mAP50" in capsys.readouterr().out
+
+
+def test_val_scores_an_exported_onnx_model_as_its_checkpoint(rigged_ckpt, tmp_path, capsys):
+    data = make_dataset(tmp_path / "ds", n=4, size=64, names=tuple(NAMES))
+    # Ground truth: the rigged model's own strongest box per image, so that it scores high and
+    # a difference between the two runtimes would show.
+    from stairloc.training.torch_detector import TorchDetector
+
+    rigged = TorchDetector(rigged_ckpt)
+    for img_path in sorted((tmp_path / "ds" / "train" / "images").glob("*.png")):
+        det = rigged.detect(cv2.cvtColor(cv2.imread(str(img_path)), cv2.COLOR_BGR2RGB))
+        x0, y0, x1, y1 = det.xyxy[int(np.argmax(det.conf))] / 64.0
+        (img_path.parents[1] / "labels" / f"{img_path.stem}.txt").write_text(
+            f"1 {(x0 + x1) / 2:.6f} {(y0 + y1) / 2:.6f} {x1 - x0:.6f} {y1 - y0:.6f}\n")
+    onnx_path = tmp_path / "det.onnx"
+    assert main(["export", "detector", "--weights", str(rigged_ckpt), "--out",
+                 str(onnx_path)]) == 0
+    runs = {}
+    for name, weights in (("pt", rigged_ckpt), ("onnx", onnx_path)):
+        out = tmp_path / f"{name}.json"
+        assert main(["val", "--data", str(data), "--weights", str(weights), "--json",
+                     str(out)]) == 0
+        runs[name] = json.loads(out.read_text())
+    assert runs["onnx"]["map50"] > 0.5
+    for key in ("map50", "map50_95", "precision", "recall"):
+        assert runs["onnx"][key] == pytest.approx(runs["pt"][key], abs=1e-3), key
+    assert runs["onnx"]["weights"] == str(onnx_path) and runs["onnx"]["img"] == 64
+    capsys.readouterr()
+    # Two detectors, a precision without a bundle, nothing at all: one line each, exit 2.
+    for argv in (["--weights", str(onnx_path), "--bundle", "default"],
+                 ["--weights", str(onnx_path), "--precision", "int8"], []):
+        assert main(["val", "--data", str(data), *argv]) == 2
+        one_line_error(capsys)
+
+
+def test_val_of_the_default_bundle_reproduces_its_model_card():
+    """The shipped detector scored through onnxruntime, without its checkpoint: the model
+    card's stairs-rf valid mAP@0.5 (0.477, from the checkpoint at the end of training)."""
+    from stairloc.training.validate import validate_checkpoint
+
+    data = shared_path("datasets", "stairs-rf", "data.roboflow.yaml")
+    m = validate_checkpoint(data, None, bundle="default", precision="fp32")
+    assert m["map50"] == pytest.approx(0.477, abs=0.003)
+    assert m["model_precision"] == "fp32" and m["img"] == 320
 
 
 def test_augment_preview_and_convert(tmp_path):

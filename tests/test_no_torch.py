@@ -34,6 +34,18 @@ SCRIPT = textwrap.dedent("""
     from stairloc.cli import main
     code = main(["export", "mlsd", "--weights", "x.pth", "--out", "y.onnx"])
     assert code == 2
+    # A shipped detector is scored without torch: stairloc val --bundle.
+    import json, pathlib, tempfile, cv2
+    root = pathlib.Path(tempfile.mkdtemp())
+    (root / "images").mkdir(); (root / "labels").mkdir()
+    cv2.imwrite(str(root / "images" / "a.png"), f.rgb[:, :, ::-1])
+    (root / "labels" / "a.txt").write_text("1 0.5 0.6 0.5 0.4\\n")
+    (root / "data.yaml").write_text("path: .\\ntrain: images\\nval: images\\n"
+                                    "names: [stair_down, stair_up]\\n")
+    assert main(["val", "--data", str(root / "data.yaml"), "--bundle", "default",
+                 "--json", str(root / "val.json")]) == 0
+    assert json.loads((root / "val.json").read_text())["images"] == 1
+    assert not any(n.split(".")[0] in NoTorch.BLOCKED for n in sys.modules), "torch got in"
     print(len(names), "modules")
 """)
 
@@ -42,5 +54,5 @@ def test_inference_imports_and_runs_without_torch():
     p = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
                        timeout=300)
     assert p.returncode == 0, p.stderr
-    assert int(p.stdout.split()[0]) >= 40  # every module of the three packages
+    assert int(p.stdout.strip().splitlines()[-1].split()[0]) >= 40  # modules, all packages
     assert "this command needs torch" in p.stderr

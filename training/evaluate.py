@@ -130,10 +130,3 @@ def _save(fig, path, io, plt, write_bytes_atomic) -> Path:
     plt.close(fig)
     write_bytes_atomic(path, buf.getvalue())
     return path
-
-
-def public_metrics(metrics: dict, names: list[str]) -> dict:
-    """The JSON-ready part of the metrics, class names attached."""
-    out = {k: v for k, v in metrics.items() if not k.startswith("_")}
-    out["per_class"] = [{**pc, "name": names[pc["class"]]} for pc in metrics["per_class"]]
-    return out

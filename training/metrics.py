@@ -196,3 +196,10 @@ class DetectionStats:
                 "f1": float(mean_f1[best]), "best_conf": float(grid[best]),
                 "per_class": per_class, "confusion": self.confusion.tolist(),
                 "_pr_curves": pr_curves}
+
+
+def public_metrics(metrics: dict, names: list[str]) -> dict:
+    """The JSON-ready part of the metrics, class names attached."""
+    out = {k: v for k, v in metrics.items() if not k.startswith("_")}
+    out["per_class"] = [{**pc, "name": names[pc["class"]]} for pc in metrics["per_class"]]
+    return out

@@ -42,7 +42,8 @@ from stairloc.training.checkpoint import (
     save_checkpoint,
     transfer_weights,
 )
-from stairloc.training.evaluate import evaluate, plot_results, public_metrics
+from stairloc.training.evaluate import evaluate, plot_results
+from stairloc.training.metrics import public_metrics
 from stairloc.training.train_config import TrainConfig, load_train_config
 from stairloc.training.yolo_loss import YoloLoss
 from stairloc.training.yolo_model import YoloV5, load_arch
