@@ -23,6 +23,7 @@ cannot be fused into stair nodes.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -62,6 +63,23 @@ def _stamp(msg: Any) -> float:
     """A message's header stamp in seconds (ROS 1 and ROS 2 alike)."""
     stamp = msg.header.stamp
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def raw_stamp(raw: bytes, is2: bool) -> float | None:
+    """A stamped message's header stamp (seconds) read from its serialized bytes, without
+    deserializing the rest (an image's pixels): every stamped message starts with its header.
+    ROS 2 (CDR): a 4-byte encapsulation header (bytes 0-1: 0x0000 big-, 0x0001 little-endian),
+    then int32 sec and uint32 nanosec; ROS 1: uint32 seq, then uint32 secs and nsecs,
+    little-endian. None where the bytes are not of that form."""
+    if len(raw) < 12:
+        return None
+    if is2:
+        if raw[0] != 0 or raw[1] not in (0, 1):
+            return None
+        sec, nsec = struct.unpack_from("<iI" if raw[1] == 1 else ">iI", raw, 4)
+    else:
+        _, sec, nsec = struct.unpack_from("<III", raw, 0)
+    return float(sec) + 1e-9 * float(nsec)
 
 
 def _nearest(times: np.ndarray, t: float, max_dt: float) -> int | None:
@@ -264,8 +282,15 @@ class BagSequence:
         raise InputError(f"{self.path}: topic {self.topics.info!r} has no message")
 
     @staticmethod
-    def _stamps(reader: Any, conns: list) -> np.ndarray:
-        return np.sort(np.array([_stamp(reader.deserialize(raw, c.msgtype))
+    def _message_stamp(reader: Any, conn: Any, raw: bytes) -> float:
+        """The header stamp, from the bytes where they allow it (opening a bag reads every
+        image message's stamp; deserializing each one costs as much as reading it)."""
+        t = raw_stamp(raw, bool(getattr(reader, "is2", True)))
+        return t if t is not None else _stamp(reader.deserialize(raw, conn.msgtype))
+
+    @classmethod
+    def _stamps(cls, reader: Any, conns: list) -> np.ndarray:
+        return np.sort(np.array([cls._message_stamp(reader, c, raw)
                                  for c, _, raw in reader.messages(connections=conns)]))
 
     @staticmethod
@@ -291,12 +316,12 @@ class BagSequence:
         with self._open() as reader:
             conns = self._connections(reader)
             for conn, _, raw in reader.messages(connections=conns["rgb"] + conns["depth"]):
-                msg = reader.deserialize(raw, conn.msgtype)
-                t = _stamp(msg)
+                t = self._message_stamp(reader, conn, raw)
                 if conn.topic == self.topics.rgb and uses.get(t, 0) > 0 and t not in colour:
-                    colour[t] = decode_colour(msg, conn.topic)
+                    colour[t] = decode_colour(reader.deserialize(raw, conn.msgtype), conn.topic)
                 elif conn.topic == self.topics.depth and t in self._pairs:
-                    waiting[t] = decode_depth(msg, conn.topic, self.depth_scale)
+                    waiting[t] = decode_depth(reader.deserialize(raw, conn.msgtype), conn.topic,
+                                              self.depth_scale)
                 for td in sorted(k for k in waiting if self._pairs[k] in colour):
                     tc = self._pairs[td]
                     yield self._frame(td, colour[tc], waiting.pop(td))

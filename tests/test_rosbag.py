@@ -26,6 +26,7 @@ from stairloc.rosio.bag import (
     decode_depth,
     intrinsics_from_info,
     pose_matrix,
+    raw_stamp,
 )
 from stairloc.rosio.write import DEFAULT_TOPICS, FORMATS, write_bag
 
@@ -53,6 +54,27 @@ def test_a_sequence_written_as_a_bag_reads_back_frame_for_frame(sequence, tmp_pa
         np.testing.assert_allclose(a.depth, b.depth, atol=1e-6)        # millimetres both ways
         assert abs(a.time_s - b.time_s) < 1e-6
         np.testing.assert_allclose(a.world_T_camera, b.world_T_camera, atol=1e-8)
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_stamps_read_from_the_bytes_are_the_deserialized_ones(sequence, tmp_path, fmt):
+    from rosbags.highlevel import AnyReader
+
+    bag = write_bag(sequence, tmp_path / ("b.bag" if fmt == "ros1" else "b"), fmt)
+    with AnyReader([bag]) as reader:
+        n = 0
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if not hasattr(msg, "header"):
+                continue
+            want = float(msg.header.stamp.sec) + 1e-9 * float(msg.header.stamp.nanosec)
+            assert raw_stamp(raw, reader.is2) == want, conn.topic
+            n += 1
+    assert n >= 12      # colour, depth and camera info of 4 frames at least
+    assert raw_stamp(b"\x00\x01\x00", True) is None                  # too short
+    assert raw_stamp(b"\x07" * 16, True) is None                       # not CDR
+    big = b"\x00\x00\x00\x00" + (5).to_bytes(4, "big") + (250_000_000).to_bytes(4, "big")
+    assert raw_stamp(big, True) == 5.25
 
 
 def test_nodes_from_a_bag_are_the_true_stair(sequence, tmp_path, capsys):
