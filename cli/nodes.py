@@ -64,6 +64,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="DIR",
                    help="written as DIR.partial/, renamed to DIR/ when complete")
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("ros2", help="a ROS 2 node: RGB-D frames and poses in, stair nodes out "
+                                    "(MarkerArray, PoseWithCovarianceStamped; needs ROS 2)")
+    p.add_argument("ros_args", nargs=argparse.REMAINDER,
+                   help="after --, passed to ROS: stairloc ros2 -- --ros-args -p bundle:=DIR "
+                        "-p floor_z:=0.0 (parameters: see docs/nodes.md)")
+    p.set_defaults(func=cmd_ros2)
 
 
 def open_source(path: str | Path, bag: bool, args: argparse.Namespace):
@@ -95,22 +101,15 @@ def localize_and_fuse(seq, pipeline, tracker, floor_z: float | None
     ``tracker`` (a :class:`~stairloc.inference.stair_nodes.StairNodeTracker`) as they go."""
     import sys
 
-    import numpy as np
     from tqdm import tqdm
 
-    from stairloc.inference.geometry.gravity import ground_frame_from_gravity
+    from stairloc.inference.geometry.gravity import ground_frame_from_pose
 
     for f in tqdm(seq, total=len(seq), desc="frames", unit="frame",
                   disable=not sys.stderr.isatty()):
         frame = None
         if f.world_R_camera is not None:   # gravity from the pose or the IMU: world z up
-            height, source = None, "imu"
-            if f.world_T_camera is not None:          # and the camera height from the pose
-                source = "pose"
-                if floor_z is not None:
-                    height = float(f.world_T_camera[2, 3]) - floor_z
-            frame = ground_frame_from_gravity(f.world_R_camera.T @ np.array([0.0, 0.0, -1.0]),
-                                              height, source)
+            frame = ground_frame_from_pose(f.world_R_camera, f.world_T_camera, floor_z)
         result = pipeline.localize(f.rgb, f.depth, seq.intrinsics, frame=frame)
         node = (tracker.update(result.estimate, f.world_T_camera, f.time_s)
                 if f.world_T_camera is not None else None)
@@ -190,6 +189,22 @@ def cmd_run(args: argparse.Namespace) -> int:
         {"nodes": [n.to_json() for n in tracker.nodes], "frames": n_frames,
          "frames_detected": n_detected, "frame": _WORLD, "source": str(args.source),
          "models": pipeline.models_record(), "stairloc_version": __version__}, indent=2))
+    from stairloc.rosio.messages import node_markers, node_pose
+
+    confirmed = tracker.confirmed
+    last = max((n.last_seen_s for n in confirmed), default=0.0)
+    (partial / "nodes_ros.json").write_text(json.dumps(
+        {"poses": [node_pose(n, "world") for n in confirmed],
+         "markers": node_markers(confirmed, "world", last)}, indent=1))
     os.replace(partial, out)
     _print_nodes(n_frames, n_detected, tracker, str(out))
     return 0
+
+
+def cmd_ros2(args: argparse.Namespace) -> int:
+    from stairloc.rosio.node import main
+
+    ros_args = list(args.ros_args)
+    if ros_args[:1] == ["--"]:
+        ros_args = ros_args[1:]
+    return main(["stairloc", *ros_args])

@@ -55,6 +55,10 @@ class StairObservation:
     rise_m: float | None
     run_m: float | None
     width_m: float
+    #: Unit horizontal direction (world) across the nosings away from the camera that saw them:
+    #: up the run of an ascending flight, over the brink of a descending one.
+    away_w: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    n_steps: int = 1
 
 
 @dataclass
@@ -73,16 +77,26 @@ class StairNode:
     run_m: float | None = None
     width_m: float | None = None
     confirmed: bool = False
+    #: 1-sigma error of ``yaw_deg``: the observations' spread about it over sqrt(count - 1)
+    #: (0 with one observation).
+    yaw_std_deg: float = 0.0
+    #: Unit horizontal direction (world) from the first step across the nosings, away from
+    #: where the flight was seen from (the mean of the observations'): with ``direction`` it
+    #: says which way the flight goes.
+    away_w: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    #: Median step count of the observations (1 for a lone brink).
+    n_steps: int = 1
     _obs: list[StairObservation] = field(default_factory=list, repr=False)
 
     def to_json(self) -> dict:
         """The node as a record (world frame, metres, degrees)."""
         return {"id": self.node_id, "first_step_w_m": [float(v) for v in self.first_step_w],
-                "yaw_deg": self.yaw_deg, "direction": self.direction,
+                "yaw_deg": self.yaw_deg, "yaw_std_deg": self.yaw_std_deg,
+                "away_w": [float(v) for v in self.away_w], "direction": self.direction,
                 "observations": self.n_observations, "confirmed": self.confirmed,
                 "first_seen_s": self.first_seen_s, "last_seen_s": self.last_seen_s,
                 "std_m": self.std_m, "rise_m": self.rise_m, "run_m": self.run_m,
-                "width_m": self.width_m}
+                "width_m": self.width_m, "n_steps": self.n_steps}
 
 
 def observe(estimate, world_T_camera: np.ndarray, time_s: float,
@@ -96,8 +110,12 @@ def observe(estimate, world_T_camera: np.ndarray, time_s: float,
     yaw = float(wrap_axial(math.atan2(nosing[1], nosing[0])))
     se = np.asarray((estimate.std or {}).get("first_step_m") or [0.0, 0.0, 0.0], dtype=float)
     sigma = max(float(np.linalg.norm(se)), min_sigma_m)
+    away = R @ np.asarray(estimate.rotation, dtype=np.float64)[:, 2]
+    away = np.array([away[0], away[1], 0.0])
+    away /= max(float(np.linalg.norm(away)), 1e-12)
     return StairObservation(float(time_s), first, yaw, estimate.direction, sigma,
-                            estimate.rise_m, estimate.run_m, float(estimate.width_m))
+                            estimate.rise_m, estimate.run_m, float(estimate.width_m), away,
+                            int(getattr(estimate, "n_steps", 1) or 1))
 
 
 class StairNodeTracker:
@@ -154,6 +172,15 @@ def _refresh(node: StairNode, cfg: NodeConfig) -> None:
     node.first_step_w = (w[:, None] * pts).sum(axis=0) / w.sum()
     doubled = np.sum(w * np.exp(2j * np.array([o.yaw_rad for o in obs])))
     node.yaw_deg = float(wrap_axial_deg(math.degrees(0.5 * np.angle(doubled))))
+    if len(obs) > 1:
+        dev = wrap_axial_deg(np.degrees([o.yaw_rad for o in obs]) - node.yaw_deg)
+        node.yaw_std_deg = float(np.sqrt(np.average(dev**2, weights=w) / (len(obs) - 1)))
+    else:
+        node.yaw_std_deg = 0.0
+    away = (w[:, None] * np.stack([o.away_w for o in obs])).sum(axis=0)
+    if float(np.linalg.norm(away)) > 1e-9:
+        node.away_w = away / np.linalg.norm(away)
+    node.n_steps = int(round(float(np.median([o.n_steps for o in obs]))))
     votes = {d: sum(o.direction == d for o in obs) for d in ("up", "down")}
     node.direction = ("ambiguous" if votes["up"] == votes["down"]
                       else max(votes, key=votes.get))

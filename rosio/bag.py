@@ -59,7 +59,7 @@ class BagTopics:
     pose: str | None = None
 
 
-def _stamp(msg: Any) -> float:
+def header_stamp(msg: Any) -> float:
     """A message's header stamp in seconds (ROS 1 and ROS 2 alike)."""
     stamp = msg.header.stamp
     return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
@@ -82,7 +82,7 @@ def raw_stamp(raw: bytes, is2: bool) -> float | None:
     return float(sec) + 1e-9 * float(nsec)
 
 
-def _nearest(times: np.ndarray, t: float, max_dt: float) -> int | None:
+def nearest_index(times: np.ndarray, t: float, max_dt: float) -> int | None:
     """Index of the time in sorted ``times`` nearest ``t``, if within ``max_dt``."""
     if not len(times):
         return None
@@ -186,7 +186,7 @@ class BagSequence:
             self._pose_times, self._poses = self._read_poses(reader, conns.get("pose"))
         self._pairs = {}
         for t in depth_times:
-            k = _nearest(self._rgb_times, t, max_dt_s)
+            k = nearest_index(self._rgb_times, t, max_dt_s)
             if k is not None:
                 self._pairs[t] = float(self._rgb_times[k])
 
@@ -286,7 +286,7 @@ class BagSequence:
         """The header stamp, from the bytes where they allow it (opening a bag reads every
         image message's stamp; deserializing each one costs as much as reading it)."""
         t = raw_stamp(raw, bool(getattr(reader, "is2", True)))
-        return t if t is not None else _stamp(reader.deserialize(raw, conn.msgtype))
+        return t if t is not None else header_stamp(reader.deserialize(raw, conn.msgtype))
 
     @classmethod
     def _stamps(cls, reader: Any, conns: list) -> np.ndarray:
@@ -297,7 +297,7 @@ class BagSequence:
     def _read_poses(reader: Any, conns: list | None) -> tuple[np.ndarray, list[np.ndarray]]:
         if not conns:
             return np.zeros(0), []
-        items = sorted(((_stamp(m), pose_matrix(m)) for m in
+        items = sorted(((header_stamp(m), pose_matrix(m)) for m in
                         (reader.deserialize(raw, c.msgtype)
                          for c, _, raw in reader.messages(connections=conns))),
                        key=lambda item: item[0])
@@ -336,7 +336,7 @@ class BagSequence:
                              f"{rgb.shape[1]}x{rgb.shape[0]}, the depth ({self.topics.depth}) "
                              f"{depth.shape[1]}x{depth.shape[0]} and the intrinsics "
                              f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
-        k = _nearest(self._pose_times, t, self.max_dt_s)
+        k = nearest_index(self._pose_times, t, self.max_dt_s)
         pose = self._poses[k] if k is not None else None
         return SequenceFrame(f"{t:.6f}", t, rgb, depth, pose,
                              pose[:3, :3] if pose is not None else None)

@@ -130,6 +130,10 @@ def test_run_writes_its_folder_whole_or_not_at_all(tmp_path, capsys):
     nodes = json.loads((out / "nodes.json").read_text())
     assert nodes["frames"] == 4 and [n["confirmed"] for n in nodes["nodes"]] == [True]
     assert {r["node"] for r in lines if r["detected"]} == {0}
+    ros = json.loads((out / "nodes_ros.json").read_text())
+    position = ros["poses"][0]["pose"]["pose"]["position"]
+    assert [position[k] for k in "xyz"] == pytest.approx(nodes["nodes"][0]["first_step_w_m"])
+    assert ros["markers"]["markers"][0]["action"] == 3 and len(ros["markers"]["markers"]) >= 2
     capsys.readouterr()
     assert main(["run", "--source", str(seq), "--out", str(out)]) == 2
     assert "exists; a run is written only where nothing is" in one_line_error(capsys)

@@ -118,6 +118,21 @@ def ground_frame_from_gravity(gravity_cam: np.ndarray = (0.0, 1.0, 0.0),
     return GroundFrame(np.column_stack((x, g, z)), camera_height_m, source, std_deg)
 
 
+def ground_frame_from_pose(world_R_camera: np.ndarray, world_T_camera: np.ndarray | None = None,
+                           floor_z: float | None = None) -> GroundFrame:
+    """G from a sequence frame's orientation in a world whose z is up (``world_R_camera``,
+    3 x 3: a pose's or an IMU's), source ``pose`` where the full pose ``world_T_camera`` (4 x 4)
+    is known, else ``imu``; the camera height from the pose and the floor's world height
+    ``floor_z`` where both are given."""
+    height, source = None, "imu"
+    if world_T_camera is not None:
+        source = "pose"
+        if floor_z is not None:
+            height = float(np.asarray(world_T_camera)[2, 3]) - floor_z
+    R = np.asarray(world_R_camera, dtype=np.float64).reshape(3, 3)
+    return ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), height, source)
+
+
 def assumed_ground_frame(camera_height_m: float | None = None) -> GroundFrame:
     """G when nothing gives gravity: camera +y, marked ``assumed`` so that the pipeline looks
     for gravity in the scene (and reports no direction where it finds none it can trust)."""

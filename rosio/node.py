@@ -1,0 +1,193 @@
+"""A thin ROS 2 node: RGB-D frames and camera poses in, stair nodes out.
+
+Subscribes to a colour image (``sensor_msgs/Image`` or ``CompressedImage``), the depth image
+aligned to it, its ``CameraInfo`` and the colour optical frame's pose in a world whose z is up
+(``nav_msgs/Odometry``, ``geometry_msgs/PoseStamped`` or ``PoseWithCovarianceStamped``: what a
+SLAM or odometry stack publishes, as :mod:`stairloc.rosio.bag` reads them). Each depth image is
+paired with the colour image and the pose nearest in time (within 20 ms), localized (gravity and,
+with ``floor_z``, the camera height from the pose) and fused into stair nodes
+(:class:`~stairloc.inference.stair_nodes.StairNodeTracker`). Published, after every frame that
+saw a staircase: ``~/stairs`` (``visualization_msgs/MarkerArray``, every confirmed node) and
+``~/stair`` (one ``geometry_msgs/PoseWithCovarianceStamped`` per confirmed node); see
+:mod:`stairloc.rosio.messages`.
+
+:class:`StairNodeCore` does the work on message objects of any origin (``rclpy``'s, or
+``rosbags``' when replaying a bag) and returns dicts, so all of it is tested without ROS; only
+:func:`main` imports ``rclpy``, when it runs (``stairloc ros2``).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from stairloc.inference.common.errors import InputError
+from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.gravity import ground_frame_from_pose
+from stairloc.inference.sequence import MAX_DT_S
+from stairloc.inference.stair_nodes import StairNodeTracker
+from stairloc.rosio.bag import (
+    decode_colour,
+    decode_depth,
+    header_stamp,
+    intrinsics_from_info,
+    nearest_index,
+    pose_matrix,
+)
+from stairloc.rosio.messages import node_markers, node_pose
+
+
+@dataclass
+class CoreOutput:
+    """What one depth frame gave: the localization result, and the messages to publish (none
+    when the frame was not localized or no node is confirmed yet)."""
+
+    result: Any
+    markers: dict | None = None
+    poses: list[dict] = field(default_factory=list)
+
+
+class StairNodeCore:
+    """The node's work, without ROS. Feed it messages as they arrive, in any order; each call
+    returns the :class:`CoreOutput` of every depth frame that could be completed by it (its
+    colour image and pose within ``max_dt_s``, the camera info known). A depth frame waits for
+    them until later colour images and poses show that none will come."""
+
+    def __init__(self, pipeline: Any, frame_id: str = "map", floor_z: float | None = None,
+                 depth_scale: float = 0.001, max_dt_s: float = MAX_DT_S, keep: int = 30,
+                 tracker: StairNodeTracker | None = None, colour_topic: str = "colour",
+                 depth_topic: str = "depth") -> None:
+        self.pipeline, self.frame_id, self.floor_z = pipeline, frame_id, floor_z
+        self.depth_scale, self.max_dt_s = depth_scale, max_dt_s
+        self.colour_topic, self.depth_topic = colour_topic, depth_topic
+        self.tracker = tracker or StairNodeTracker()
+        self.intrinsics: Intrinsics | None = None
+        self._colour: deque[tuple[float, Any]] = deque(maxlen=keep)
+        self._poses: deque[tuple[float, np.ndarray]] = deque(maxlen=4 * keep)
+        self._pending: deque[tuple[float, Any]] = deque(maxlen=keep)
+
+    def on_info(self, msg: Any, topic: str = "camera_info") -> list[CoreOutput]:
+        self.intrinsics = intrinsics_from_info(msg, topic)
+        return self._drain()
+
+    def on_pose(self, msg: Any) -> list[CoreOutput]:
+        self._poses.append((header_stamp(msg), pose_matrix(msg)))
+        return self._drain()
+
+    def on_colour(self, msg: Any) -> list[CoreOutput]:
+        self._colour.append((header_stamp(msg), msg))  # decoded only when a depth image pairs
+        return self._drain()
+
+    def on_depth(self, msg: Any) -> list[CoreOutput]:
+        self._pending.append((header_stamp(msg), msg))
+        return self._drain()
+
+    def _drain(self) -> list[CoreOutput]:
+        out, waiting = [], deque(maxlen=self._pending.maxlen)
+        newest_colour = max((s for s, _ in self._colour), default=-np.inf)
+        newest_pose = max((s for s, _ in self._poses), default=-np.inf)
+        for t, msg in self._pending:
+            colour, pose = self._pick(self._colour, t), self._pick(self._poses, t)
+            if self.intrinsics is not None and colour is not None and pose is not None:
+                out.append(self._process(t, msg, colour, pose))
+            elif min(newest_colour, newest_pose) <= t + self.max_dt_s or self.intrinsics is None:
+                waiting.append((t, msg))          # its partners may still come
+        self._pending = waiting
+        return out
+
+    def _process(self, t: float, msg: Any, colour: Any, pose: np.ndarray) -> CoreOutput:
+        rgb = decode_colour(colour, self.colour_topic)
+        depth = decode_depth(msg, self.depth_topic, self.depth_scale)
+        size = (self.intrinsics.height, self.intrinsics.width)
+        if rgb.shape[:2] != size or depth.shape != size:
+            raise InputError(f"{self.depth_topic}: at {t:.6f} s the colour is "
+                             f"{rgb.shape[1]}x{rgb.shape[0]}, the depth "
+                             f"{depth.shape[1]}x{depth.shape[0]} and the camera info "
+                             f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
+        frame = ground_frame_from_pose(pose[:3, :3], pose, self.floor_z)
+        result = self.pipeline.localize(rgb, depth, self.intrinsics, frame=frame)
+        out = CoreOutput(result)
+        if result.estimate is not None:
+            self.tracker.update(result.estimate, pose, t)
+            confirmed = self.tracker.confirmed
+            if confirmed:
+                out.markers = node_markers(confirmed, self.frame_id, t)
+                out.poses = [node_pose(n, self.frame_id, t) for n in confirmed]
+        return out
+
+    def _pick(self, buffer: deque, t: float) -> Any | None:
+        items = sorted(buffer, key=lambda item: item[0])
+        k = nearest_index(np.array([s for s, _ in items]), t, self.max_dt_s)
+        return items[k][1] if k is not None else None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the node (``stairloc ros2``; ROS 2 arguments such as ``--ros-args -p ...`` pass
+    through). Parameters: ``bundle`` (default: the packaged one), ``precision``,
+    ``colour_topic``, ``compressed`` (the colour topic is a CompressedImage), ``depth_topic``,
+    ``info_topic``, ``pose_topic``, ``pose_type`` (``odometry``, ``pose`` or
+    ``pose_with_covariance``: the colour optical frame's pose, world z up), ``frame_id``
+    (default ``map``), ``floor_z`` (NaN: unknown), ``depth_scale``."""
+    try:
+        import rclpy
+        from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped
+        from nav_msgs.msg import Odometry
+        from rclpy.node import Node
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+        from visualization_msgs.msg import Marker, MarkerArray
+    except ImportError:
+        raise InputError("stairloc ros2 needs a ROS 2 installation (rclpy and the common "
+                         "message packages) sourced in this shell") from None
+    from stairloc.inference.pipeline import Pipeline
+    from stairloc.rosio.messages import fill_message
+
+    rclpy.init(args=argv)
+    node = Node("stairloc")
+    p = {name: node.declare_parameter(name, default).value for name, default in (
+        ("bundle", "default"), ("precision", ""), ("colour_topic", "/camera/color/image_raw"),
+        ("depth_topic", "/camera/aligned_depth_to_color/image_raw"),
+        ("info_topic", "/camera/color/camera_info"), ("pose_topic", "/odom"),
+        ("pose_type", "odometry"),
+        ("compressed", False), ("frame_id", "map"), ("floor_z", float("nan")),
+        ("depth_scale", 0.001))}
+    core = StairNodeCore(Pipeline.open(bundle=p["bundle"], precision=p["precision"] or None),
+                         p["frame_id"], None if np.isnan(p["floor_z"]) else p["floor_z"],
+                         p["depth_scale"], colour_topic=p["colour_topic"],
+                         depth_topic=p["depth_topic"])
+    markers_pub = node.create_publisher(MarkerArray, "~/stairs", 10)
+    pose_pub = node.create_publisher(PoseWithCovarianceStamped, "~/stair", 10)
+
+    def publishing(handler):
+        def callback(msg: Any) -> None:
+            for out in handler(msg):
+                if out.markers is None:
+                    continue
+                markers_pub.publish(fill_message(MarkerArray(), out.markers,
+                                                 {"markers": Marker, "points": Point}))
+                for pose in out.poses:
+                    pose_pub.publish(fill_message(PoseWithCovarianceStamped(), pose))
+        return callback
+
+    node.create_subscription(CameraInfo, p["info_topic"], publishing(core.on_info), 10)
+    node.create_subscription(CompressedImage if p["compressed"] else Image, p["colour_topic"],
+                             publishing(core.on_colour), qos_profile_sensor_data)
+    node.create_subscription(Image, p["depth_topic"], publishing(core.on_depth),
+                             qos_profile_sensor_data)
+    pose_types = {"odometry": Odometry, "pose": PoseStamped,
+                  "pose_with_covariance": PoseWithCovarianceStamped}
+    if p["pose_type"] not in pose_types:
+        raise InputError(f"pose_type {p['pose_type']!r}: expected {', '.join(pose_types)}")
+    node.create_subscription(pose_types[p["pose_type"]], p["pose_topic"],
+                             publishing(core.on_pose), 50)
+    try:
+        rclpy.spin(node)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
