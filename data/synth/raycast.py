@@ -90,7 +90,9 @@ def intersect(origins: np.ndarray, dirs: np.ndarray, groups: list[BoxGroup],
     Returns (t (inf where no hit), normal in W (N, 3), box id (N,), NO_HIT where no hit).
     """
     n = len(dirs)
-    o_all = np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3))
+    origins = np.asarray(origins, dtype=np.float64)
+    one_origin = origins.ndim == 1           # a camera's rays: one origin for all of them
+    o_all = np.broadcast_to(origins, (n, 3))
     t_best = np.full(n, np.inf) if t_best is None else t_best.copy()
     normal = np.zeros((n, 3))
     box_id = np.full(n, NO_HIT, dtype=np.int32)
@@ -99,7 +101,10 @@ def intersect(origins: np.ndarray, dirs: np.ndarray, groups: list[BoxGroup],
         if len(idx) == 0:
             continue
         d_l = (dirs[idx] @ grp.R).astype(np.float32)
-        o_l = ((o_all[idx] - grp.origin) @ grp.R).astype(np.float32)
+        if one_origin:                       # the same row for every ray: computed once
+            o_l = ((origins - grp.origin) @ grp.R).astype(np.float32)
+        else:
+            o_l = ((o_all[idx] - grp.origin) @ grp.R).astype(np.float32)
         lo, hi = np.asarray(box.lo, np.float32), np.asarray(box.hi, np.float32)
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = 1.0 / d_l
@@ -107,9 +112,12 @@ def intersect(origins: np.ndarray, dirs: np.ndarray, groups: list[BoxGroup],
         tn, tf = np.fmin(t1, t2), np.fmax(t1, t2)
         tn = np.where(np.isnan(tn), -np.inf, tn)
         tf = np.where(np.isnan(tf), np.inf, tf)
-        axis = tn.argmax(axis=1)
-        t_enter = np.take_along_axis(tn, axis[:, None], axis=1)[:, 0].astype(np.float64)
-        t_exit = tf.min(axis=1)
+        # Over the three slabs, column by column (a reduction along an axis of length 3 costs
+        # several times more): the entry axis is the first largest, as argmax gives it.
+        t0, t1_, t2_ = tn[:, 0], tn[:, 1], tn[:, 2]
+        axis = np.where((t0 >= t1_) & (t0 >= t2_), 0, np.where(t1_ >= t2_, 1, 2))
+        t_enter = np.maximum(np.maximum(t0, t1_), t2_).astype(np.float64)
+        t_exit = np.minimum(np.minimum(tf[:, 0], tf[:, 1]), tf[:, 2])
         hit = (t_exit >= t_enter) & (t_enter > 1e-6) & (t_enter < t_best[idx])
         if not hit.any():
             continue

@@ -16,29 +16,41 @@ def _hash(x: np.ndarray, y: np.ndarray, z: np.ndarray, seed: int) -> np.ndarray:
     """A pseudo-random value in [0, 1] per integer lattice point (uint32 arithmetic)."""
     h = (x * np.uint32(73856093)) ^ (y * np.uint32(19349663)) ^ (z * np.uint32(83492791))
     h ^= np.uint32((seed * 2654435761) & 0xFFFFFFFF)
+    return _mix(h)
+
+
+def _mix(h: np.ndarray) -> np.ndarray:
+    """The last rounds of :func:`_hash`, on the xor of its products and seed word."""
     h = (h ^ (h >> np.uint32(13))) * np.uint32(1274126177)
     h ^= h >> np.uint32(16)
     return (h & np.uint32(0xFFFFFF)).astype(np.float32) * np.float32(1.0 / 0xFFFFFF)
 
 
 def value_noise(p: np.ndarray, scale: float, seed: int) -> np.ndarray:
-    """Smooth noise in [0, 1] at points (N, 3), features about ``scale`` metres across."""
+    """Smooth noise in [0, 1] at points (N, 3), features about ``scale`` metres across.
+
+    The lattice hash of :func:`_hash` at the 8 corners around each point, with each axis'
+    two products computed once (the same values, a third of the multiplications)."""
     q = (np.asarray(p, dtype=np.float64) / scale).astype(np.float32)
     fl = np.floor(q)
     f = q - fl
     f = f * f * (3.0 - 2.0 * f)
     i = fl.astype(np.int64).astype(np.uint32)          # wraps negatives: fine for hashing
     one = np.uint32(1)
+    seed_word = np.uint32((seed * 2654435761) & 0xFFFFFFFF)
+    hx = [i[:, 0] * np.uint32(73856093), (i[:, 0] + one) * np.uint32(73856093)]
+    hy = [i[:, 1] * np.uint32(19349663), (i[:, 1] + one) * np.uint32(19349663)]
+    hz = [(i[:, 2] * np.uint32(83492791)) ^ seed_word,
+          ((i[:, 2] + one) * np.uint32(83492791)) ^ seed_word]
     out = np.zeros(len(q), dtype=np.float32)
     for dx in (0, 1):
         wx = f[:, 0] if dx else 1 - f[:, 0]
-        x = i[:, 0] + one if dx else i[:, 0]
         for dy in (0, 1):
             wxy = wx * (f[:, 1] if dy else 1 - f[:, 1])
-            y = i[:, 1] + one if dy else i[:, 1]
+            hxy = hx[dx] ^ hy[dy]
             for dz in (0, 1):
                 w = wxy * (f[:, 2] if dz else 1 - f[:, 2])
-                out += w * _hash(x, y, i[:, 2] + one if dz else i[:, 2], seed)
+                out += w * _mix(hxy ^ hz[dz])
     return out.astype(np.float64)
 
 
