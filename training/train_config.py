@@ -64,6 +64,9 @@ class TrainConfig:
     #: objectness rows (only the class rows start fresh); ``fresh`` re-initialises the whole head
     #: as YOLOv5 does (its checkpoint loader drops tensors whose shapes differ).
     pretrained_head: str = field(default="box_rows", metadata=choices("box_rows", "fresh"))
+    #: Check the anchors against the training boxes before training and replace them where
+    #: fewer than 98 % of the boxes fit one (:mod:`stairloc.training.anchors`).
+    autoanchor: bool = True
     loss: LossConfig = field(default_factory=LossConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 

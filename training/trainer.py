@@ -288,6 +288,9 @@ class Trainer:
 
         self.model, self.pretrained = build_model(args, self.spec.nc, self.spec.names,
                                                        self.cfg.pretrained_head)
+        self.autoanchor = None
+        if resume_ckpt is None and self.cfg.autoanchor:
+            self.autoanchor = self._check_anchors()
         self.model.to(self.device, memory_format=torch.channels_last)
         if args.sync_bn and self.world > 1:
             if self.device.type == "cpu":
@@ -311,6 +314,35 @@ class Trainer:
         self.augment = DeviceAugment(self.cfg.augment)
         self.dataset = TrainDataset(self.train_items, args.img, self.cfg.augment, args.seed)
 
+    def _check_anchors(self) -> dict:
+        """AutoAnchor (:mod:`stairloc.training.anchors`) on the training boxes at the training
+        size, each scaled by 0.9-1.1 as YOLOv5 does: the recall is logged, and new anchors (in
+        the model's buffer and its architecture) where they fit better."""
+        from stairloc.training.anchors import check_anchors, label_sizes
+
+        head = self.model.detect
+        rng = np.random.default_rng(self.args.seed)
+        wh = label_sizes(self.train_items, self.args.img)
+        wh = wh * rng.uniform(0.9, 1.1, (len(wh), 1))
+        anchors_px = (head.anchors * head.stride.view(-1, 1, 1)).detach().cpu().numpy()
+        new, record = check_anchors(anchors_px, wh, self.cfg.loss.anchor_t, self.args.seed)
+        log.info("AutoAnchor: %.3f of %d training boxes fit an anchor (%.2f anchors each)",
+                 record["recall_before"], record["boxes"], record["anchors_per_box_before"])
+        if new is not None:
+            with torch.no_grad():
+                head.anchors.copy_(torch.as_tensor(new, dtype=head.anchors.dtype)
+                                   / head.stride.view(-1, 1, 1))
+            self.model.arch = {**self.model.arch,
+                               "anchors": [[round(float(v), 2) for v in level.reshape(-1)]
+                                           for level in new]}
+            log.info("AutoAnchor: new anchors, %.3f fit one (%.2f each): %s",
+                     record["recall_after"], record["anchors_per_box_after"],
+                     np.round(new.reshape(-1, 2)).astype(int).tolist())
+        elif "recall_after" in record:
+            log.info("AutoAnchor: evolved anchors fit no better (%.3f); kept the old ones",
+                     record["recall_after"])
+        return record
+
     # -- checkpoints -----------------------------------------------------------------------
     def _restore(self, ckpt: dict) -> None:
         self.model.load_state_dict(ckpt["model"])
@@ -321,6 +353,9 @@ class Trainer:
         self.best_fitness = float(ckpt["best_fitness"])
         self.history = list(ckpt.get("history", []))
         self.pretrained = ckpt.get("info", {}).get("pretrained")
+        self.autoanchor = ckpt.get("info", {}).get("autoanchor")
+        if "arch" in ckpt:                    # its anchors (AutoAnchor's, where it made new ones)
+            self.model.arch = ckpt["arch"]
         _set_rng_state(ckpt["rng"])
         if self.start_epoch >= self.args.epochs:
             raise InputError(f"{self.args.resume}: already trained {self.start_epoch} of "
@@ -330,6 +365,7 @@ class Trainer:
     def _payload(self, epoch: int, metrics: dict | None, full: bool) -> dict:
         info = {"img": self.args.img, "data": str(self.spec.yaml_path), "names": self.spec.names,
                 "epochs": epoch + 1, "pretrained": self.pretrained,
+                "autoanchor": self.autoanchor,
                 "metrics": metrics, "stairloc_version": __version__,
                 "date": datetime.now(timezone.utc).isoformat(timespec="seconds")}
         payload = {"arch": self.model.arch, "names": self.spec.names, "info": info,
