@@ -13,7 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("synth", help="render synthetic RGB-D staircases with exact truth")
     p.add_argument("--config", default=None, metavar="configs/synth/NAME.yaml",
                    help="synth config: a YAML path, or a packaged name (indoor, outdoor)")
-    p.add_argument("--sequence", default=None, choices=("approach", "walk-by", "corridor"),
+    p.add_argument("--sequence", default=None, choices=("approach", "walk-by", "corridor", "turn"),
                    help="instead of single frames: a sequence folder with exact poses "
                         "(poses.txt, TUM format) and truth.json, for stairloc nodes")
     p.add_argument("--out", required=True, metavar="DIR")

@@ -87,3 +87,19 @@ def test_a_corridor_sequence_has_no_stair_in_its_truth(tmp_path, capsys):
     truth = json.loads((seq / "truth.json").read_text())
     assert truth["stairs"] == [] and truth["kind"] == "corridor"
     assert len(list((seq / "rgb").iterdir())) == 2 and (seq / "poses.txt").is_file()
+
+
+def test_a_turn_sequence_turns_on_the_spot_past_the_flight(tmp_path):
+    from stairloc.data.synth.sequence import write_sequence
+    from stairloc.inference.sequence import FolderSequence
+
+    truth = write_sequence(tmp_path / "turn", "turn", 5, seed=0)
+    assert truth["kind"] == "turn" and [s["direction"] for s in truth["stairs"]] == ["up"]
+    frames = list(FolderSequence(tmp_path / "turn"))
+    yaws = [math.degrees(math.atan2(f.world_T_camera[1, 2], f.world_T_camera[0, 2]))
+            for f in frames]                  # the optical axis' heading, world frame
+    assert np.all(np.diff(yaws) < 0) and yaws[0] - yaws[-1] == pytest.approx(100.0, abs=1.0)
+    # The camera stays within 0.15 m of the axis it turns about (0, -0.15 m).
+    centre = np.array([0.0, -0.15])
+    r = [np.linalg.norm(f.world_T_camera[:2, 3] - centre) for f in frames]
+    np.testing.assert_allclose(r, 0.15, atol=1e-6)

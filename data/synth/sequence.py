@@ -6,9 +6,11 @@ stays at y = 0, so a camera moving forward is rendered by moving the scene back:
 pose ``world_T_camera`` is the camera's place in the fixed world of the staircase, exact.
 
 Kinds: ``approach`` (walking towards an ascending flight, looking a little left and right),
-``walk-by`` (passing a descending flight's brink sideways, looking at it) and ``corridor``
+``walk-by`` (passing a descending flight's brink sideways, looking at it), ``corridor``
 (walking down a stair-free corridor past stair-like things: painted stripes, a shelf, a
-railing, a bench; no node may come of it).
+railing, a bench; no node may come of it) and ``turn`` (turning on the spot from 50 deg left to
+50 deg right, a little off the turning axis, as a robot's camera does: the ascending flight
+ahead comes into view, crosses it and leaves).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from stairloc.inference.common.atomic import write_bytes_atomic
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.gravity import matrix_to_quaternion
 
-SEQUENCE_KINDS = ("approach", "walk-by", "corridor")
+SEQUENCE_KINDS = ("approach", "walk-by", "corridor", "turn")
 
 
 def _poses(kind: str, n: int) -> list[tuple[float, float, float]]:
@@ -43,6 +45,10 @@ def _poses(kind: str, n: int) -> list[tuple[float, float, float]]:
             out.append((0.2 * math.sin(3 * s), 1.6 * s, 6.0 * math.sin(5 * s)))
         elif kind == "corridor":
             out.append((0.15 * math.sin(4 * s), 1.8 * s, 8.0 * math.sin(3 * s)))
+        elif kind == "turn":          # the camera 0.15 m ahead of the axis it turns about
+            yaw = 50.0 - 100.0 * s
+            out.append((-0.15 * math.sin(math.radians(yaw)),
+                        0.15 * math.cos(math.radians(yaw)) - 0.15, yaw))
         else:
             out.append((-1.0 + 2.0 * s, 0.3 * s, -8.0 + 16.0 * s))
     return out
@@ -52,7 +58,7 @@ def sequence_stair(kind: str, variant: int | None = None) -> StairSpec:
     """The flight of a ``kind`` sequence: the fixed one, or for ``variant`` (a seed) one drawn
     around it (place +-0.4 m, yaw +-15 deg, rise 0.14-0.19 m, run 0.25-0.32 m, width 1.0-2.0 m,
     4-8 steps): the benchmark's scenes."""
-    if kind == "approach":
+    if kind in ("approach", "turn"):
         stair = StairSpec("up", origin_xy=(0.2, 3.8), yaw_rad=math.radians(10))
     else:
         stair = StairSpec("down", origin_xy=(0.0, 2.6), yaw_rad=math.radians(-5))
