@@ -161,7 +161,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from stairloc import __version__
     from stairloc.inference.common.errors import InputError
-    from stairloc.inference.stair_nodes import StairNodeTracker
+    from stairloc.inference.stair_nodes import StairNodeTracker, observe
 
     out = Path(args.out)
     if out.exists():
@@ -175,8 +175,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     partial.mkdir()
     n_frames = n_detected = 0
     tracker = StairNodeTracker()
+    path, estimates = [], []
     with open(partial / "frames.jsonl", "w") as lines:
         for f, result, node in localize_and_fuse(seq, pipeline, tracker, args.floor_z):
+            if f.world_T_camera is not None:
+                path.append(f.world_T_camera[:2, 3].copy())
+                if result.estimate is not None:
+                    obs = observe(result.estimate, f.world_T_camera, f.time_s)
+                    estimates.append((obs.first_step_w[:2], obs.direction))
             record = result.to_json()
             record.update({"stem": f.stem, "time_s": f.time_s,
                            "world_T_camera": (f.world_T_camera.tolist()
@@ -196,6 +202,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     (partial / "nodes_ros.json").write_text(json.dumps(
         {"poses": [node_pose(n, "world") for n in confirmed],
          "markers": node_markers(confirmed, "world", last)}, indent=1))
+    _write_map(partial / "top_view.png", tracker, path, estimates, str(args.source))
     os.replace(partial, out)
     _print_nodes(n_frames, n_detected, tracker, str(out))
     return 0
@@ -208,3 +215,25 @@ def cmd_ros2(args: argparse.Namespace) -> int:
     if ros_args[:1] == ["--"]:
         ros_args = ros_args[1:]
     return main(["stairloc", *ros_args])
+
+
+def _write_map(path_png: Path, tracker, path: list, estimates: list, source: str) -> None:
+    """``top_view.png``: the camera's path, every fused frame's first step and the confirmed
+    nodes, in the world of the poses (:func:`~stairloc.inference.top_view.draw_map_view`)."""
+    import cv2
+    import numpy as np
+
+    from stairloc.inference.common.atomic import write_bytes_atomic
+    from stairloc.inference.top_view import STAIR_COLOURS, TopViewStair, draw_map_view
+
+    by_direction = {"up": (60, 180, 60), "down": (30, 120, 230), "ambiguous": (30, 200, 220)}
+    nodes = [TopViewStair(f"node {n.node_id}: {n.direction}, {n.n_observations} frames",
+                          (float(n.first_step_w[0]), float(n.first_step_w[1])), n.yaw_deg,
+                          float(n.width_m or 1.0), STAIR_COLOURS[k % len(STAIR_COLOURS)],
+                          run_m=n.run_m, n_steps=n.n_steps,
+                          run_dir_xz=(float(n.away_w[0]), float(n.away_w[1])))
+             for k, n in enumerate(tracker.confirmed)]
+    img = draw_map_view(nodes, np.array(path).reshape(-1, 2),
+                        [(float(p[0]), float(p[1]), by_direction.get(d, (120, 120, 120)))
+                         for p, d in estimates], title=source[-60:])
+    write_bytes_atomic(path_png, cv2.imencode(".png", img)[1].tobytes())

@@ -1,10 +1,12 @@
 """Staircases seen from above, on the gravity-aligned ground (OpenCV drawing only).
 
 One renderer for ``stairloc localize --top-view`` (one frame: its estimate over the region's
-depth points) and the demo's ``top_view.png`` (every scene's truth and estimate). The plot's
-axes are the ground frame's (:class:`~stairloc.inference.geometry.gravity.GroundFrame`): x to
-the camera's right, z forward and level, metres; the camera sits at the bottom centre. The
-legend is a panel beside the plot, so it hides neither a tick nor a staircase.
+depth points), the demo's ``top_view.png`` (every scene's truth and estimate) and ``stairloc
+run``'s map (:func:`draw_map_view`: the camera's path, every frame's estimate and the nodes, in
+the world of the poses). A frame's plot axes are the ground frame's
+(:class:`~stairloc.inference.geometry.gravity.GroundFrame`): x to the camera's right, z
+forward and level, metres; the camera sits at the bottom centre. The legend is a panel beside
+the plot, so it hides neither a tick nor a staircase.
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ class TopViewStair:
     truth: bool = False
     run_m: float | None = None
     n_steps: int = 1
+    #: The run's direction on the plot (unit x, z); None: away from the camera at the origin.
+    run_dir_xz: tuple[float, float] | None = None
 
     @staticmethod
     def from_estimate(estimate, frame: GroundFrame, label: str,
@@ -118,9 +122,12 @@ def _draw_stair(img: np.ndarray, s: TopViewStair, px) -> None:
     run as an arrow; ``px`` maps ground (x, z) to plot pixels."""
     yaw = math.radians(s.yaw_deg)
     along = np.array([math.cos(yaw), math.sin(yaw)]) * s.width_m / 2
-    run_dir = np.array([-math.sin(yaw), math.cos(yaw)])
-    if run_dir[1] < 0:          # the run goes away from the camera
-        run_dir = -run_dir
+    if s.run_dir_xz is not None:
+        run_dir = np.asarray(s.run_dir_xz, dtype=np.float64)
+    else:
+        run_dir = np.array([-math.sin(yaw), math.cos(yaw)])
+        if run_dir[1] < 0:          # the run goes away from the camera
+            run_dir = -run_dir
     first = np.asarray(s.first_step_xz, dtype=np.float64)
     steps = s.n_steps if s.run_m else 1
     # A truth: a thin dark line and a ring in its colour, visible on its estimate.
@@ -198,3 +205,61 @@ def frame_top_view(result, depth: np.ndarray, intr, size: int = 640,
     return draw_top_view(stairs, g[:, [0, 2]], size=size,
                          fov_deg=math.degrees(2 * math.atan2(intr.width / 2, intr.fx)),
                          title=title)
+
+
+def draw_map_view(nodes: list[TopViewStair], path_xy: np.ndarray,
+                  estimates: list[tuple[float, float, tuple[int, int, int]]] = (),
+                  size: int = 640, title: str | None = None) -> np.ndarray:
+    """BGR plan of a run in the world of its poses (x right, y up on the plot, metres, z up
+    out of it): the camera's path ``path_xy`` (N, 2) (grey, start ring, end dot), each frame's
+    estimate (x, y, colour) as a small cross, and the ``nodes`` (their ``first_step_xz`` and
+    ``run_dir_xz`` read as world x, y) as :func:`draw_top_view` draws staircases, with a
+    legend panel."""
+    path_xy = np.asarray(path_xy, dtype=np.float64).reshape(-1, 2)
+    pts = [path_xy] + [np.array([[x, y]]) for x, y, _ in estimates]
+    for n in nodes:
+        first = np.asarray(n.first_step_xz)
+        far = first + (n.run_m or 0.0) * max(n.n_steps - 1, 0) * np.asarray(
+            n.run_dir_xz if n.run_dir_xz is not None else (0.0, 0.0))
+        pts += [first[None], far[None]]
+    allp = np.concatenate(pts) if pts else np.zeros((1, 2))
+    lo, hi = allp.min(axis=0) - 1.0, allp.max(axis=0) + 1.0
+    extent = float(max(2.0, math.ceil(float((hi - lo).max()))))
+    centre = 0.5 * (lo + hi)
+    lo = centre - extent / 2
+    img = np.full((size, size + _LEGEND_W, 3), 255, np.uint8)
+    scale = (size - 2 * _MARGIN) / extent
+
+    def px(x: float, y: float) -> tuple[int, int]:
+        return (int(round(_MARGIN + (x - lo[0]) * scale)),
+                int(round(size - _MARGIN - (y - lo[1]) * scale)))
+
+    step = 1 if extent <= 8 else 2
+    for m in range(int(math.floor(lo[0])), int(math.ceil(lo[0] + extent)) + 1):
+        if m % step == 0:
+            cv2.line(img, px(m, lo[1]), px(m, lo[1] + extent), (232, 232, 232), 1)
+            draw_text(img, f"{m}", (px(m, lo[1])[0] - 4, size - 4), 0.35, (110, 110, 110),
+                      None)
+    for m in range(int(math.floor(lo[1])), int(math.ceil(lo[1] + extent)) + 1):
+        if m % step == 0:
+            cv2.line(img, px(lo[0], m), px(lo[0] + extent, m), (232, 232, 232), 1)
+            draw_text(img, f"{m} m", (4, px(lo[0], m)[1] - 3), 0.35, (110, 110, 110), None)
+    if len(path_xy):
+        cv2.polylines(img, [np.array([px(*p) for p in path_xy], np.int32)], False,
+                      (150, 150, 150), 2, cv2.LINE_AA)
+        cv2.circle(img, px(*path_xy[0]), 6, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.circle(img, px(*path_xy[-1]), 5, (0, 0, 0), -1, cv2.LINE_AA)
+    for x, y, colour in estimates:
+        cv2.drawMarker(img, px(x, y), colour, cv2.MARKER_CROSS, 7, 1, cv2.LINE_AA)
+    for node in nodes:
+        _draw_stair(img, node, px)
+    if title:
+        draw_text(img, title, (50, 16), 0.45, (40, 40, 40), (255, 255, 255))
+    img[:, size:] = 248
+    cv2.line(img, (size, 0), (size, size - 1), (200, 200, 200), 1)
+    entries: list[LegendEntry] = [(n.label, "line", n.colour) for n in nodes]
+    entries += [("a frame's estimate", "dot", (120, 120, 120)),
+                ("camera path (ring: start)", "line", (150, 150, 150)),
+                ("world x right, y up; metres", "dot", (235, 235, 235))]
+    draw_legend(img[:, size:], entries, corner="top-left")
+    return img

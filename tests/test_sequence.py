@@ -134,6 +134,14 @@ def test_run_writes_its_folder_whole_or_not_at_all(tmp_path, capsys):
     position = ros["poses"][0]["pose"]["pose"]["position"]
     assert [position[k] for k in "xyz"] == pytest.approx(nodes["nodes"][0]["first_step_w_m"])
     assert ros["markers"]["markers"][0]["action"] == 3 and len(ros["markers"]["markers"]) >= 2
+    import cv2
+
+    plan = cv2.imread(str(out / "top_view.png"))
+    assert plan is not None and plan.shape[0] == 640 and plan.shape[1] > 640
+    # The node's colour (the first of the top view's) is drawn on the plan.
+    from stairloc.inference.top_view import STAIR_COLOURS
+
+    assert np.all(plan[:, :640] == STAIR_COLOURS[0], axis=2).sum() > 20
     capsys.readouterr()
     assert main(["run", "--source", str(seq), "--out", str(out)]) == 2
     assert "exists; a run is written only where nothing is" in one_line_error(capsys)
