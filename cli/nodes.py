@@ -63,6 +63,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_source_args(p, ("--source",))
     p.add_argument("--out", required=True, metavar="DIR",
                    help="written as DIR.partial/, renamed to DIR/ when complete")
+    p.add_argument("--vis", action="store_true",
+                   help="also every frame's overlay, as DIR/vis/<stem>.jpg")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("ros2", help="a ROS 2 node: RGB-D frames and poses in, stair nodes out "
                                     "(MarkerArray, PoseWithCovarianceStamped; needs ROS 2)")
@@ -189,6 +191,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                                               if f.world_T_camera is not None else None),
                            "node": node.node_id if node is not None else None})
             lines.write(json.dumps(record) + "\n")
+            if args.vis:
+                _write_overlay(partial / "vis" / f"{f.stem}.jpg", f, result, seq.intrinsics)
             n_frames += 1
             n_detected += result.detected
     (partial / "nodes.json").write_text(json.dumps(
@@ -237,3 +241,15 @@ def _write_map(path_png: Path, tracker, path: list, estimates: list, source: str
                         [(float(p[0]), float(p[1]), by_direction.get(d, (120, 120, 120)))
                          for p, d in estimates], title=source[-60:])
     write_bytes_atomic(path_png, cv2.imencode(".png", img)[1].tobytes())
+
+
+def _write_overlay(path: Path, f, result, intrinsics) -> None:
+    """One frame's overlay (``localize --vis``'s drawing) as a JPEG."""
+    import cv2
+
+    from stairloc.inference.common.atomic import write_bytes_atomic
+    from stairloc.inference.visualize import draw_overlay
+
+    img = draw_overlay(f.rgb, result, intrinsics)
+    write_bytes_atomic(path, cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])[1]
+                       .tobytes())

@@ -122,7 +122,10 @@ def test_run_writes_its_folder_whole_or_not_at_all(tmp_path, capsys):
     (tmp_path / "run.partial").mkdir()                 # left by an interrupted run
     (tmp_path / "run.partial" / "frames.jsonl").write_text("stale\n")
     assert main(["run", "--source", str(seq), "--floor-z", "0", "--lines", "lsd",
-                 "--out", str(out)]) == 0
+                 "--out", str(out), "--vis"]) == 0
+    vis = sorted((out / "vis").iterdir())
+    assert [p.stem for p in vis] == sorted(p.stem for p in (seq / "rgb").iterdir())
+    assert cv2.imread(str(vis[0])).shape == cv2.imread(str(next((seq / "rgb").iterdir()))).shape
     assert not (tmp_path / "run.partial").exists()
     lines = [json.loads(x) for x in (out / "frames.jsonl").read_text().splitlines()]
     assert [r["stem"] for r in lines] == sorted(p.stem for p in (seq / "rgb").iterdir())
@@ -134,8 +137,6 @@ def test_run_writes_its_folder_whole_or_not_at_all(tmp_path, capsys):
     position = ros["poses"][0]["pose"]["pose"]["position"]
     assert [position[k] for k in "xyz"] == pytest.approx(nodes["nodes"][0]["first_step_w_m"])
     assert ros["markers"]["markers"][0]["action"] == 3 and len(ros["markers"]["markers"]) >= 2
-    import cv2
-
     plan = cv2.imread(str(out / "top_view.png"))
     assert plan is not None and plan.shape[0] == 640 and plan.shape[1] > 640
     # The node's colour (the first of the top view's) is drawn on the plan.
