@@ -30,9 +30,13 @@ _TOPIC_FLAGS = (
 def _add_source_args(p: argparse.ArgumentParser, source_flags: tuple[str, ...]) -> None:
     """The source (a sequence folder or a bag), its topics, the floor and depth units."""
     if source_flags == ("--source",):
-        p.add_argument("--source", required=True, metavar="SEQ/|BAG",
+        p.add_argument("--source", required=True, metavar="SEQ/|BAG|realsense[:SERIAL]",
                        help="a sequence folder (rgb/, depth/, intrinsics.yaml, poses.txt, "
-                            "imu.txt) or a ROS bag (a .bag file, or a ROS 2 bag folder)")
+                            "imu.txt), a ROS bag (a .bag file, or a ROS 2 bag folder), or a "
+                            "live RealSense camera (the [realsense] extra; no poses: frames "
+                            "only, not fused)")
+        p.add_argument("--frames", type=int, default=None,
+                       help="a live camera: stop after this many frames (default: Ctrl-C)")
     else:
         src = p.add_mutually_exclusive_group(required=True)
         src.add_argument("--sequence", metavar="SEQ/",
@@ -107,7 +111,7 @@ def localize_and_fuse(seq, pipeline, tracker, floor_z: float | None
 
     from stairloc.inference.geometry.gravity import ground_frame_from_pose
 
-    for f in tqdm(seq, total=len(seq), desc="frames", unit="frame",
+    for f in tqdm(seq, total=len(seq) or None, desc="frames", unit="frame",
                   disable=not sys.stderr.isatty()):
         frame = None
         if f.world_R_camera is not None:   # gravity from the pose or the IMU: world z up
@@ -170,7 +174,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise InputError(f"--out {out}: exists; a run is written only where nothing is")
     if not out.parent.is_dir():
         raise InputError(f"--out {out}: no folder {out.parent} to write it in")
-    seq = open_source(args.source, is_bag(args.source), args)
+    if str(args.source).startswith("realsense"):            # a live camera
+        from stairloc.realsense.camera import open_realsense
+
+        if args.frames is not None and args.frames <= 0:
+            raise InputError(f"--frames: expected a positive number, got {args.frames}")
+        seq = open_realsense(str(args.source), args.frames)
+    else:
+        seq = open_source(args.source, is_bag(args.source), args)
     pipeline = pipeline_from_args(args)
     partial = out.with_name(out.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)       # a run interrupted before
@@ -178,8 +189,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     n_frames = n_detected = 0
     tracker = StairNodeTracker()
     path, estimates = [], []
+    live = str(args.source).startswith("realsense")
     with open(partial / "frames.jsonl", "w") as lines:
-        for f, result, node in localize_and_fuse(seq, pipeline, tracker, args.floor_z):
+        for f, result, node in _until_interrupted(
+                localize_and_fuse(seq, pipeline, tracker, args.floor_z), live):
             if f.world_T_camera is not None:
                 path.append(f.world_T_camera[:2, 3].copy())
                 if result.estimate is not None:
@@ -253,3 +266,15 @@ def _write_overlay(path: Path, f, result, intrinsics) -> None:
     img = draw_overlay(f.rgb, result, intrinsics)
     write_bytes_atomic(path, cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])[1]
                        .tobytes())
+
+
+def _until_interrupted(items: Iterator, live: bool) -> Iterator:
+    """``items``; for a live camera, Ctrl-C ends them (the run so far is written whole)."""
+    try:
+        yield from items
+    except KeyboardInterrupt:
+        if not live:
+            raise
+        import logging
+
+        logging.getLogger("stairloc").warning("interrupted: writing the frames so far")
