@@ -54,6 +54,9 @@ def _add_source_args(p: argparse.ArgumentParser, source_flags: tuple[str, ...]) 
                         "its camera height, and so the direction from it)")
     p.add_argument("--depth-scale", type=float, default=0.001,
                    help="metres per depth unit (default 0.001: millimetres)")
+    p.add_argument("--base-to-camera", default=None, metavar="BASE_FROM_CAMERA.yaml",
+                   help="the poses are the robot base's (its odometry): each camera pose is the "
+                        "pose times this base_T_camera (localize --extrinsics' YAML)")
     add_model_args(p)
 
 
@@ -80,17 +83,21 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def open_source(path: str | Path, bag: bool, args: argparse.Namespace):
     """The frames of a sequence folder, or of a bag (``bag``) with the topics of ``args``."""
-    from stairloc.inference.sequence import FolderSequence
+    from stairloc.inference.frames import read_extrinsics, read_intrinsics
+    from stairloc.inference.sequence import CameraPosesFromBase, FolderSequence
 
     if not bag:
-        return FolderSequence(path, args.depth_scale)
-    from stairloc.inference.frames import read_intrinsics
-    from stairloc.rosio.bag import BagSequence, BagTopics
+        seq = FolderSequence(path, args.depth_scale)
+    else:
+        from stairloc.rosio.bag import BagSequence, BagTopics
 
-    topics = BagTopics(args.rgb_topic, args.depth_topic,
-                       None if args.intrinsics else args.info_topic, args.pose_topic)
-    intr = read_intrinsics(args.intrinsics) if args.intrinsics else None
-    return BagSequence(path, topics, intr, args.depth_scale)
+        topics = BagTopics(args.rgb_topic, args.depth_topic,
+                           None if args.intrinsics else args.info_topic, args.pose_topic)
+        intr = read_intrinsics(args.intrinsics) if args.intrinsics else None
+        seq = BagSequence(path, topics, intr, args.depth_scale)
+    if getattr(args, "base_to_camera", None):
+        seq = CameraPosesFromBase(seq, read_extrinsics(args.base_to_camera)[0])
+    return seq
 
 
 def is_bag(path: str | Path) -> bool:

@@ -13,6 +13,7 @@ IMU orientation, gravity still comes from it).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -154,3 +155,26 @@ class FolderSequence:
             yield SequenceFrame(stem, t, read_rgb(self._rgb[stem]),
                                 read_depth(self._depth[stem], self.depth_scale), pose,
                                 self._orientation(t, pose))
+
+
+class CameraPosesFromBase:
+    """A sequence whose poses are a robot base's (world_T_base, e.g. its odometry) seen as the
+    camera's: each frame's pose becomes world_T_base @ ``base_T_camera`` (4 x 4, metres: the
+    camera's optical frame in the base frame, as ``localize --extrinsics`` takes it), and its
+    orientation the pose's; frames without a pose are left as they are."""
+
+    def __init__(self, seq, base_T_camera: np.ndarray) -> None:
+        self.seq = seq
+        self.base_T_camera = np.asarray(base_T_camera, dtype=np.float64).reshape(4, 4)
+        self.intrinsics = seq.intrinsics
+
+    def __len__(self) -> int:
+        return len(self.seq)
+
+    def __iter__(self):
+        for f in self.seq:
+            if f.world_T_camera is None:
+                yield f
+                continue
+            T = f.world_T_camera @ self.base_T_camera
+            yield dataclasses.replace(f, world_T_camera=T, world_R_camera=T[:3, :3].copy())

@@ -78,6 +78,35 @@ def test_a_synthetic_approach_becomes_one_node_at_the_true_first_step(tmp_path, 
     assert np.linalg.norm(np.subtract(confirmed[0]["first_step_w_m"],
                                       truth["first_step_w_m"])) < 0.05
     assert abs(confirmed[0]["yaw_deg"] - truth["yaw_deg"]) < 1.0
+    # The same trajectory as a robot base's, with the camera 0.3 m ahead of it and 0.5 m up,
+    # pitched down: --base-to-camera gives the same node back.
+    from stairloc.inference.geometry.gravity import matrix_to_quaternion, quaternion_to_matrix
+
+    base_T_cam = np.eye(4)
+    c, s_ = np.cos(np.radians(10)), np.sin(np.radians(10))
+    base_T_cam[:3, :3] = np.array([[0.0, -s_, c], [-1.0, 0.0, 0.0], [0.0, -c, -s_]])
+    base_T_cam[:3, 3] = [0.3, 0.0, 0.5]
+    assert np.allclose(base_T_cam[:3, :3] @ base_T_cam[:3, :3].T, np.eye(3))
+    lines = []
+    for line in (seq / "poses.txt").read_text().splitlines():
+        if line.startswith("#"):
+            continue
+        t, *v = (float(x) for x in line.split())
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = quaternion_to_matrix(np.array(v[3:])), v[:3]
+        B = T @ np.linalg.inv(base_T_cam)
+        q = matrix_to_quaternion(B[:3, :3])
+        lines.append(f"{t:.6f} " + " ".join(f"{x:.9f}" for x in (*B[:3, 3], *q)))
+    (seq / "poses.txt").write_text("\n".join(lines) + "\n")
+    (tmp_path / "base.yaml").write_text(
+        "matrix: " + json.dumps(base_T_cam.tolist()) + "\n")
+    out2 = tmp_path / "nodes_base.json"
+    assert main(["nodes", "--sequence", str(seq), "--floor-z", "0", "--lines", "lsd",
+                 "--base-to-camera", str(tmp_path / "base.yaml"), "--json", str(out2)]) == 0
+    again = [n for n in json.loads(out2.read_text())["nodes"] if n["confirmed"]]
+    assert len(again) == 1
+    np.testing.assert_allclose(again[0]["first_step_w_m"], confirmed[0]["first_step_w_m"],
+                               atol=1e-3)
     assert math.isclose(truth["yaw_deg"], 10.0, abs_tol=1e-6)
     capsys.readouterr()
     assert main(["nodes", "--sequence", str(tmp_path / "nowhere"), "--json", str(out)]) == 2
