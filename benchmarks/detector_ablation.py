@@ -55,6 +55,11 @@ ROWS: dict[str, tuple[str, dict, dict]] = {
                    {"schedule": "linear",
                     "augment": {k: {"p": 0.0} for k in CARD_AUGMENTATIONS}},
                    {"amp": "off"}),
+    "yolov5_hyp_accumulate": ("yolov5_hyp and YOLOv5's warm-up ramp of the batches per step "
+                              "(1 up to nbs/batch over the warm-up)",
+                              {"schedule": "linear", "warmup_accumulate": True,
+                               "augment": {k: {"p": 0.0} for k in CARD_AUGMENTATIONS}},
+                              {"amp": "off"}),
     "fresh_head": ("a new head instead of the pretrained box/objectness rows (YOLOv5 drops a "
                    "head of another class count), bf16 as shipped",
                    {"pretrained_head": "fresh"}, {}),

@@ -17,6 +17,7 @@ close_mosaic: 0         # turn mosaic off for the last N epochs
 pretrained_head: box_rows  # fine-tuning into other classes: box_rows (copy the head's box and
                            # objectness rows) | fresh (a new head, as YOLOv5 does)
 autoanchor: true        # new anchors where fewer than 98% of the training boxes fit one
+warmup_accumulate: false  # true: during warm-up accumulate 1 batch at first, up to nbs/batch
 loss:
   box: 0.05
   obj: 1.0

@@ -186,3 +186,18 @@ def test_unmatched_elongated_targets_get_their_closest_anchor_only_when_asked():
         assert all(torch.equal(g, r) for g, r in zip(got, ref, strict=True))
     total, _ = fallback(p, both, 320)
     assert torch.isfinite(total)
+
+
+def test_warmup_accumulate_ramps_the_batches_per_step_like_yolov5(tmp_path):
+    data = make_dataset(tmp_path / "ds", n=4, size=64)
+    hyp = tmp_path / "hyp.yaml"
+    hyp.write_text("nbs: 8\nwarmup_accumulate: true\n")
+    tr = Trainer(TrainArgs(data=str(data), img=64, epochs=1, batch=2, workers=0, hyp=str(hyp),
+                           out=str(tmp_path / "run")))
+    assert tr.accumulate == 4
+    ramp = [tr._accumulate_at(ni, 9) for ni in range(12)]
+    assert ramp[0] == 1 and ramp[-3:] == [4, 4, 4] and ramp == sorted(ramp)
+    hyp.write_text("nbs: 8\n")
+    plain = Trainer(TrainArgs(data=str(data), img=64, epochs=1, batch=2, workers=0,
+                              hyp=str(hyp), out=str(tmp_path / "run2")))
+    assert [plain._accumulate_at(ni, 9) for ni in range(12)] == [4] * 12

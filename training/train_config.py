@@ -64,6 +64,9 @@ class TrainConfig:
     #: objectness rows (only the class rows start fresh); ``fresh`` re-initialises the whole head
     #: as YOLOv5 does (its checkpoint loader drops tensors whose shapes differ).
     pretrained_head: str = field(default="box_rows", metadata=choices("box_rows", "fresh"))
+    #: During warm-up, step the optimiser after 1 batch at first, rising to the nominal batch's
+    #: count by the end of it (YOLOv5's ramp); false: the nominal count from the start.
+    warmup_accumulate: bool = False
     #: Check the anchors against the training boxes before training and replace them where
     #: fewer than 98 % of the boxes fit one (:mod:`stairloc.training.anchors`).
     autoanchor: bool = True

@@ -448,6 +448,13 @@ class Trainer:
                 if "momentum" in group:
                     group["momentum"] = cfg.momentum
 
+    def _accumulate_at(self, ni: int, nw: int) -> int:
+        """Batches per optimiser step at iteration ``ni``: the nominal count, or with
+        ``warmup_accumulate`` during the ``nw`` warm-up iterations a ramp from 1 up to it."""
+        if self.cfg.warmup_accumulate and ni < nw:
+            return max(1, round(float(np.interp(ni, [0, nw], [1, self.accumulate]))))
+        return self.accumulate
+
     def freeze_bn(self) -> None:
         """BatchNorm layers in eval mode: fixed statistics (a DDP step then equals one big
         batch)."""
@@ -490,7 +497,7 @@ class Trainer:
                             "kept)") from None
                     raise
                 pending += 1
-                if pending >= self.accumulate:
+                if pending >= self._accumulate_at(ni, nw):
                     self.optimizer_step()
                     pending = 0
                 sums += parts.cpu() * len(images)
