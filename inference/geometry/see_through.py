@@ -43,7 +43,10 @@ def _point_at(nosing: Nosing, t: np.ndarray, frame: GroundFrame, nosing_dir_g: n
     return line.centroid + np.outer((t - here) / along, line.direction)
 
 
-def _span(nosing: Nosing, frame: GroundFrame, nosing_dir_g: np.ndarray) -> tuple[float, float]:
+def nosing_span(nosing: Nosing, frame: GroundFrame, nosing_dir_g: np.ndarray
+                ) -> tuple[float, float]:
+    """Where ``nosing``'s 3D line starts and ends along the ground direction ``nosing_dir_g``
+    (ground-frame metres)."""
     line = nosing.line
     ends = line.centroid + np.outer(line.extent, line.direction)
     t = frame.to_ground(ends) @ nosing_dir_g
@@ -69,7 +72,7 @@ def see_through_share(chain: list[Nosing], depth: np.ndarray, intr: Intrinsics,
         if abs(float(frame.to_ground(a.line.direction[None])[0] @ nosing_dir_g)) < 0.5 or \
                 abs(float(frame.to_ground(b.line.direction[None])[0] @ nosing_dir_g)) < 0.5:
             continue
-        (a0, a1), (b0, b1) = _span(a, frame, nosing_dir_g), _span(b, frame, nosing_dir_g)
+        (a0, a1), (b0, b1) = (nosing_span(n, frame, nosing_dir_g) for n in (a, b))
         t0, t1 = max(a0, b0), min(a1, b1)
         if t1 <= t0:
             continue

@@ -41,7 +41,7 @@ from stairloc.inference.geometry.fitting import (
     wrap_axial,
 )
 from stairloc.inference.geometry.gravity import GroundFrame, matrix_to_quaternion
-from stairloc.inference.geometry.see_through import see_through_share
+from stairloc.inference.geometry.see_through import nosing_span, see_through_share
 from stairloc.inference.geometry.steps import StepModel, fit_step_model
 
 
@@ -587,11 +587,7 @@ def _overlapping(chain: list[Nosing], frame: GroundFrame, nosing_dir_g: np.ndarr
     lines far apart across the ground) do not."""
     if min_share <= 0 or len(chain) < 2:
         return True
-    spans = []
-    for n in chain:
-        ends = n.line.centroid + np.outer(n.line.extent, n.line.direction)
-        t = frame.to_ground(ends) @ nosing_dir_g
-        spans.append((float(t.min()), float(t.max())))
+    spans = [nosing_span(n, frame, nosing_dir_g) for n in chain]
     for (a0, a1), (b0, b1) in itertools.pairwise(spans):
         shorter = max(min(a1 - a0, b1 - b0), 1e-6)
         if min(a1, b1) - max(a0, b0) < min_share * shorter:
