@@ -16,17 +16,21 @@ from conftest import one_line_error
 
 class _Leaky:
     """A pipeline stand-in that keeps 8 MiB of every frame and gets slower: what the soak is
-    there to catch."""
+    there to catch. Frame n takes n / 10 times its own localization time longer (4x by frame
+    40), so the slowdown stands out however busy or fast the machine is."""
 
     def __init__(self, real: Pipeline) -> None:
         self.real, self.kept, self.n = real, [], 0
 
     def localize(self, *frame):
+        import time
+
         self.kept.append(np.ones(2**20))             # 8 MiB a frame, never freed
         self.n += 1
-        import time
-        time.sleep(0.0002 * self.n)
-        return self.real.localize(*frame)
+        t0 = time.perf_counter()
+        result = self.real.localize(*frame)
+        time.sleep(0.1 * self.n * (time.perf_counter() - t0))
+        return result
 
 
 def _frames():
