@@ -249,8 +249,10 @@ def _write_map(path_png: Path, tracker, path: list, estimates: list, source: str
 
     from stairloc.inference.common.atomic import write_bytes_atomic
     from stairloc.inference.top_view import STAIR_COLOURS, TopViewStair, draw_map_view
+    from stairloc.rosio.messages import COLOURS
 
-    by_direction = {"up": (60, 180, 60), "down": (30, 120, 230), "ambiguous": (30, 200, 220)}
+    # The markers' colours by direction, as BGR.
+    by_direction = {d: tuple(int(255 * c) for c in rgba[2::-1]) for d, rgba in COLOURS.items()}
     nodes = [TopViewStair(f"node {n.node_id}: {n.direction}, {n.n_observations} frames",
                           (float(n.first_step_w[0]), float(n.first_step_w[1])), n.yaw_deg,
                           float(n.width_m or 1.0), STAIR_COLOURS[k % len(STAIR_COLOURS)],

@@ -11,12 +11,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: The lattice hash's per-axis primes.
+_PX, _PY, _PZ = np.uint32(73856093), np.uint32(19349663), np.uint32(83492791)
+
+
+def _seed_word(seed: int) -> np.uint32:
+    return np.uint32((seed * 2654435761) & 0xFFFFFFFF)
+
 
 def _hash(x: np.ndarray, y: np.ndarray, z: np.ndarray, seed: int) -> np.ndarray:
-    """A pseudo-random value in [0, 1] per integer lattice point (uint32 arithmetic)."""
-    h = (x * np.uint32(73856093)) ^ (y * np.uint32(19349663)) ^ (z * np.uint32(83492791))
-    h ^= np.uint32((seed * 2654435761) & 0xFFFFFFFF)
-    return _mix(h)
+    """A pseudo-random value in [0, 1] per integer lattice point (uint32 arithmetic); what
+    :func:`value_noise` evaluates at the corners around each point."""
+    return _mix((x * _PX) ^ (y * _PY) ^ (z * _PZ) ^ _seed_word(seed))
 
 
 def _mix(h: np.ndarray) -> np.ndarray:
@@ -37,11 +43,10 @@ def value_noise(p: np.ndarray, scale: float, seed: int) -> np.ndarray:
     f = f * f * (3.0 - 2.0 * f)
     i = fl.astype(np.int64).astype(np.uint32)          # wraps negatives: fine for hashing
     one = np.uint32(1)
-    seed_word = np.uint32((seed * 2654435761) & 0xFFFFFFFF)
-    hx = [i[:, 0] * np.uint32(73856093), (i[:, 0] + one) * np.uint32(73856093)]
-    hy = [i[:, 1] * np.uint32(19349663), (i[:, 1] + one) * np.uint32(19349663)]
-    hz = [(i[:, 2] * np.uint32(83492791)) ^ seed_word,
-          ((i[:, 2] + one) * np.uint32(83492791)) ^ seed_word]
+    seed_word = _seed_word(seed)
+    hx = [i[:, 0] * _PX, (i[:, 0] + one) * _PX]
+    hy = [i[:, 1] * _PY, (i[:, 1] + one) * _PY]
+    hz = [(i[:, 2] * _PZ) ^ seed_word, ((i[:, 2] + one) * _PZ) ^ seed_word]
     out = np.zeros(len(q), dtype=np.float32)
     for dx in (0, 1):
         wx = f[:, 0] if dx else 1 - f[:, 0]
