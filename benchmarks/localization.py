@@ -179,6 +179,7 @@ class BenchSpec:
     seed: int = 1000
     placements: tuple[str, ...] | None = None
     sensor: str | None = None            # the renderer's depth sensor model (None: configs')
+    open_risers: bool = False            # every flight with open risers
 
 
 @dataclass
@@ -265,6 +266,8 @@ def run_benchmark(variants: list[Variant], spec: BenchSpec,
     for name, scene_name, direction, (cam_name, pitch) in jobs:
         dist, lateral = PLACEMENTS[name]
         cfg = replace(scene_configs[scene_name], yaw_deg=(-10.0, 10.0), pitch_deg=(pitch, pitch))
+        if spec.open_risers:
+            cfg = replace(cfg, open_risers_probability=1.0)
         scores: list[list[FrameScore]] = [[] for _ in variants]
         for _ in range(spec.frames):
             scene = sample_scene(cfg, seed, direction=direction, distance_m=dist,
@@ -287,7 +290,8 @@ def run_benchmark(variants: list[Variant], spec: BenchSpec,
                                      if n_free else None),
              "false_positives": {kind: {"reported": t[0], "frames": t[1]}
                                  for kind, t in fp[k].items()},
-             "gt_roi": spec.gt_roi, "sensor": spec.sensor or "analytic", "models": v.models,
+             "gt_roi": spec.gt_roi, "sensor": spec.sensor or "analytic",
+             "open_risers": spec.open_risers, "models": v.models,
              "wall_s": wall, "machine": machine,
              "version": __version__} for k, v in enumerate(variants)]
 

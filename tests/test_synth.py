@@ -1,5 +1,7 @@
 """Synthetic scenes: truth consistent with the images, determinism, writers, bad configs."""
 
+import dataclasses
+import itertools
 import json
 import subprocess
 import sys
@@ -70,6 +72,45 @@ def test_tread_depth_is_the_analytic_distance(frames):
     assert checked >= 2
 
 
+@pytest.mark.parametrize("direction,least_open_share", [("up", 0.15), ("down", 0.0)])
+def test_open_risers_show_what_lies_beyond_the_next_nosing(direction, least_open_share):
+    # Between two nosings of a solid flight every pixel sees a tread or a riser, at or before the
+    # farther nosing along the run; with open risers an ascending flight shows through the gap
+    # under each tread what lies beyond. From a descending flight's top the gaps face away.
+    cfg = dataclasses.replace(load_synth_config("indoor"), yaw_deg=(0.0, 0.0),
+                              side_walls_probability=0.0, railing_probability=0.0,
+                              boxes=(0, 0), posts=(0, 0), person_probability=0.0)
+    shares = {}
+    for open_risers in (False, True):
+        c = dataclasses.replace(cfg, open_risers_probability=float(open_risers))
+        scene = sample_scene(c, 3, direction=direction, distance_m=1.6, lateral_m=0.0,
+                             pitch_deg=10.0, with_stairs=True)
+        assert scene.stair.open_risers is open_risers
+        f = render_scene(scene)
+        assert f.truth["stair"]["open_risers"] is open_risers
+        R, K = f.camera.world_R_camera, f.intrinsics.K
+        run_dir = scene.stair.R[:, 1]                        # world: up the run, away
+        beyond = seen = 0
+        nosings = [n for n in f.truth["stair"]["nosings"] if n["segment_px"] is not None]
+        assert len(nosings) >= 3
+        for a, b in itertools.pairwise(nosings[:3]):
+            pa = np.asarray(a["segment_px"]).reshape(2, 2).mean(axis=0)
+            pb = np.asarray(b["segment_px"]).reshape(2, 2).mean(axis=0)
+            far_w = (np.asarray(b["p0_m"]) + np.asarray(b["p1_m"])) / 2 @ R.T + f.camera.position
+            for t in np.linspace(0.2, 0.8, 13):
+                u, v = np.rint(pa + t * (pb - pa)).astype(int)
+                z = float(f.depth_exact[v, u])
+                ray = np.linalg.solve(K, [u, v, 1.0]) * z
+                hit_w = ray @ R.T + f.camera.position
+                beyond += int((hit_w - far_w) @ run_dir > 0.05)
+                seen += 1
+        shares[open_risers] = beyond / seen
+    assert shares[False] == 0.0
+    assert shares[True] >= least_open_share
+    if direction == "down":
+        assert shares[True] == 0.0
+
+
 def test_same_seed_same_bytes(tmp_path):
     args = ["--config", "outdoor", "--n", "2", "--seed", "7"]
     for d in ("a", "b"):
@@ -126,6 +167,7 @@ def test_writers_round_trip(tmp_path):
      "intrinsics: principal point"),
     ("direction", ["sideways"], "direction: expected 'up' and/or 'down'"),
     ("colour", 3, "colour: unknown field"),
+    ("open_risers_probability", 1.5, "open_risers_probability: expected a probability"),
 ])
 def test_bad_config_names_the_field(field, value, message):
     with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("(", r"\(")):

@@ -71,6 +71,8 @@ class SynthConfig:
     steps: tuple[int, int] = (3, 15)
     lip_probability: float = 0.4
     lip_m: Range = (0.01, 0.03)
+    #: Share of flights built with open risers (tread slabs on stringers; see StairSpec).
+    open_risers_probability: float = 0.0
     landing_m: Range = (0.8, 2.0)
     distance_m: Range = (1.0, 5.0)              # first nosing's distance along camera z
     lateral_m: Range = (-1.0, 1.0)              # staircase centre along camera x
@@ -175,6 +177,7 @@ class Scene:
             "stair": None if s is None else {
                 "direction": s.direction, "rise_m": s.rise, "run_m": s.run, "width_m": s.width,
                 "n_steps": s.n_steps, "lip_m": s.lip, "landing_m": s.landing,
+                "open_risers": s.open_risers,
                 "origin_xy_m": list(s.origin_xy), "yaw_deg": math.degrees(s.yaw_rad),
                 "tread": s.tread_surface, "riser": s.riser_surface},
             "lookalike": self.lookalike,
@@ -226,7 +229,8 @@ def _validate(cfg: SynthConfig, source: str) -> None:
         lo, hi = getattr(cfg, name)
         if lo < 0 or lo > hi:
             raise bad(name, f"expected [low, high] counts with 0 <= low <= high, got [{lo}, {hi}]")
-    for name in ("stairs_probability", "lip_probability", "side_walls_probability",
+    for name in ("stairs_probability", "lip_probability", "open_risers_probability",
+                 "side_walls_probability",
                  "railing_probability", "person_probability", "sun_probability"):
         v = getattr(cfg, name)
         if not 0 <= v <= 1:
@@ -463,6 +467,9 @@ def _sample_flight(cfg: SynthConfig, rng: np.random.Generator, direction: str | 
     stair = StairSpec(d, _u(rng, cfg.rise_m), _u(rng, cfg.run_m), width,
                       int(rng.integers(cfg.steps[0], cfg.steps[1] + 1)), (0.0, 0.0), yaw, lip,
                       _u(rng, cfg.landing_m), stair_surf, riser_surf, floor_surf)
+    # Drawn only where asked for, so that every other scene's random stream stays as it was.
+    if cfg.open_risers_probability > 0 and rng.random() < cfg.open_risers_probability:
+        stair = dataclasses.replace(stair, open_risers=True)
     first_mid = stair.nosings_world()[0].mean(axis=0)
     stair = dataclasses.replace(stair, origin_xy=(lateral - first_mid[0], near_y - first_mid[1]))
     boxes = stair.boxes()

@@ -16,6 +16,10 @@ import numpy as np
 from stairloc.data.synth.raycast import Box, BoxGroup
 
 LIP_THICKNESS_M = 0.03
+#: An open-riser flight's treads are slabs this thick, carried by a stringer on each side.
+OPEN_TREAD_THICKNESS_M = 0.04
+STRINGER_WIDTH_M = 0.05
+STRINGER_DEPTH_M = 0.25
 
 
 @dataclass(frozen=True)
@@ -23,7 +27,9 @@ class StairSpec:
     """A straight flight. Metres and radians; ``direction`` is 'up' or 'down'.
 
     ``landing`` is the depth of the top platform (up) or of the floor at the foot (down);
-    ``lip`` how far each tread's nosing overhangs the riser below it.
+    ``lip`` how far each tread's nosing overhangs the riser below it. ``open_risers``: no
+    risers, each tread a slab on two stringers, so the camera sees between the treads what lies
+    under and behind the flight (steel and timber stairs; the landing stays solid).
     """
 
     direction: str = "up"
@@ -38,6 +44,7 @@ class StairSpec:
     tread_surface: str = "concrete"
     riser_surface: str = "concrete"
     floor_surface: str = "tiles"
+    open_risers: bool = False
 
     def __post_init__(self) -> None:
         if self.direction not in ("up", "down"):
@@ -74,6 +81,8 @@ class StairSpec:
         the stairwell (the stairwell is cut into it) and the lower floor."""
         w2, r, t, n, lip = self.width / 2, self.rise, self.run, self.n_steps, self.lip
         tread, riser, floor = self.tread_surface, self.riser_surface, self.floor_surface
+        if self.open_risers:
+            return self._open_boxes(far)
         boxes: list[Box] = []
         if self.direction == "up":
             end = self.length + self.landing
@@ -96,6 +105,42 @@ class StairSpec:
                 if lip:
                     boxes.append(Box((-w2, i * t, -i * r - LIP_THICKNESS_M),
                                      (w2, i * t + lip, -i * r), tread, "stair"))
+            boxes.append(Box((-far, lower - t, bottom), (far, lower + self.landing + far, -n * r),
+                             floor, "lower_floor"))
+        return boxes
+
+    def _open_boxes(self, far: float) -> list[Box]:
+        """An open-riser flight: tread slabs (the nosing at each slab's front top edge) with a
+        sawtooth stringer on each side; the top landing (up) or the floor around the stairwell
+        and the lower floor (down) as in :meth:`boxes`."""
+        w2, r, t, n, lip = self.width / 2, self.rise, self.run, self.n_steps, self.lip
+        tread, floor = self.tread_surface, self.floor_surface
+        slab, sw, sd = OPEN_TREAD_THICKNESS_M, STRINGER_WIDTH_M, STRINGER_DEPTH_M
+        boxes: list[Box] = []
+
+        def step(front: float, back: float, top: float, bottom_limit: float) -> None:
+            boxes.append(Box((-w2, front, top - slab), (w2, back, top), tread, "stair"))
+            low = max(top - sd, bottom_limit)
+            for x0 in (-w2 - sw, w2):
+                boxes.append(Box((x0, front, low), (x0 + sw, back, top), tread, "stair"))
+
+        if self.direction == "up":
+            for i in range(1, n):
+                step((i - 1) * t - lip, i * t, i * r, 0.0)
+            # The top step is the landing's edge: solid, as a floor slab would be.
+            boxes.append(Box((-w2, (n - 1) * t - lip, 0.0), (w2, self.length + self.landing,
+                                                             n * r), tread, "stair"))
+        else:
+            bottom = -n * r - 0.5
+            lower = (n - 1) * t + t
+            boxes.append(Box((-far, -far, bottom), (far, 0.0, 0.0), floor, "floor"))
+            boxes.append(Box((-far, 0.0, bottom), (-w2 - sw, lower, 0.0), floor, "floor"))
+            boxes.append(Box((w2 + sw, 0.0, bottom), (far, lower, 0.0), floor, "floor"))
+            if lip:
+                boxes.append(Box((-w2, 0.0, -LIP_THICKNESS_M), (w2, lip, 0.0), floor, "stair"))
+            for i in range(1, n):
+                # Going down, a tread's nosing is its far edge.
+                step((i - 1) * t, i * t + lip, -i * r, -n * r)
             boxes.append(Box((-far, lower - t, bottom), (far, lower + self.landing + far, -n * r),
                              floor, "lower_floor"))
         return boxes

@@ -82,6 +82,7 @@ def frame_truth(scene, exact_depth: np.ndarray, stair_pixels: np.ndarray
         "direction": stair.direction,
         "rise_m": stair.rise, "run_m": stair.run, "width_m": stair.width,
         "n_steps": stair.n_steps, "lip_m": stair.lip, "landing_m": stair.landing,
+        "open_risers": stair.open_risers,
         "first_step_m": nos_c[0].mean(axis=0).tolist(),
         "position_m": mean_point,
         "yaw_deg": yaw,
