@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from stairloc.cli.args import add_model_args, pipeline_from_args
+from stairloc.inference.common.errors import InputError
 
 _WORLD = "the poses' world (z up); metres, degrees"
 
@@ -47,6 +48,10 @@ def _add_source_args(p: argparse.ArgumentParser, source_flags: tuple[str, ...]) 
                               "[ros] extra; the topics below")
     for flag, what in _TOPIC_FLAGS:
         p.add_argument(flag, default=None, help=f"bags: {what}")
+    p.add_argument("--tf", default=None, metavar="WORLD:CAMERA",
+                   help="bags: the pose from the TF tree (/tf, /tf_static) instead of a pose "
+                        "topic: frame CAMERA (the colour optical frame) in frame WORLD (z up), "
+                        "e.g. map:camera_color_optical_frame")
     p.add_argument("--intrinsics", default=None, metavar="YAML",
                    help="bags: intrinsics instead of the camera info")
     p.add_argument("--floor-z", type=float, default=None, metavar="Z",
@@ -92,12 +97,24 @@ def open_source(path: str | Path, bag: bool, args: argparse.Namespace):
         from stairloc.rosio.bag import BagSequence, BagTopics
 
         topics = BagTopics(args.rgb_topic, args.depth_topic,
-                           None if args.intrinsics else args.info_topic, args.pose_topic)
+                           None if args.intrinsics else args.info_topic, args.pose_topic,
+                           tf_frames(args.tf))
         intr = read_intrinsics(args.intrinsics) if args.intrinsics else None
         seq = BagSequence(path, topics, intr, args.depth_scale)
     if getattr(args, "base_to_camera", None):
         seq = CameraPosesFromBase(seq, read_extrinsics(args.base_to_camera)[0])
     return seq
+
+
+def tf_frames(spec: str | None) -> tuple[str, str] | None:
+    """``--tf WORLD:CAMERA`` as (world, camera); an InputError unless it is two frame names."""
+    if spec is None:
+        return None
+    world, sep, camera = spec.partition(":")
+    if not sep or not world.strip() or not camera.strip() or ":" in camera:
+        raise InputError(f"--tf: expected WORLD:CAMERA (two TF frame names, e.g. "
+                         f"map:camera_color_optical_frame), got {spec!r}")
+    return world.strip(), camera.strip()
 
 
 def is_bag(path: str | Path) -> bool:
@@ -173,7 +190,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     import shutil
 
     from stairloc import __version__
-    from stairloc.inference.common.errors import InputError
     from stairloc.inference.stair_nodes import StairNodeTracker, observe
 
     out = Path(args.out)

@@ -20,6 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--bag", default=None, metavar="OUT.bag|OUT_DIR",
                    help="with --sequence: also write it as a ROS bag (RealSense and pose "
                         "topics; .bag: ROS 1, else a ROS 2 MCAP folder; needs the [ros] extra)")
+    p.add_argument("--bag-poses", choices=("topic", "tf"), default="topic",
+                   help="the bag's camera poses: a PoseStamped topic (default) or a robot's TF "
+                        "tree (map -> odom -> base_link -> camera_link -> "
+                        "camera_color_optical_frame on /tf and /tf_static)")
     p.add_argument("--n", type=int, default=10, help="frames to render (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first frame (then +1 each)")
     p.add_argument("--val-fraction", type=float, default=0.1,
@@ -53,7 +57,7 @@ def cmd_synth(args: argparse.Namespace) -> int:
             from stairloc.rosio.write import write_bag
 
             fmt = "ros1" if str(args.bag).endswith(".bag") else "ros2-mcap"
-            print(f"-> {write_bag(args.out, args.bag, fmt)} ({fmt})")
+            print(f"-> {write_bag(args.out, args.bag, fmt, poses=args.bag_poses)} ({fmt})")
         return 0
     if args.bag:
         raise InputError("--bag: only with --sequence")

@@ -13,7 +13,9 @@ MCAP storage): ``rosbags``' AnyReader (the ``[ros]`` extra), imported when a bag
 - Pose (optional): ``geometry_msgs/PoseStamped``, ``PoseWithCovarianceStamped``,
   ``TransformStamped`` or ``nav_msgs/Odometry``: world_T_camera, the pose of the *colour
   camera's optical frame* (OpenCV optical: x right, y down, z forward) in a world whose z is up
-  (REP 103), metres.
+  (REP 103), metres. Or, from the TF tree (``/tf`` and ``/tf_static``, ``tf2_msgs/TFMessage``),
+  the named camera frame in the named world frame (:mod:`stairloc.rosio.tf`), e.g. ``map`` and
+  ``camera_color_optical_frame``.
 
 Times are the messages' header stamps (seconds). Each depth image is paired with the colour
 image nearest in time within ``max_dt_s`` and gets the pose nearest within it (TUM's rule,
@@ -37,11 +39,15 @@ from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import quaternion_to_matrix
 from stairloc.inference.sequence import MAX_DT_S, SequenceFrame
+from stairloc.rosio.tf import TransformTree
 
 POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
               "geometry_msgs/msg/TransformStamped", "nav_msgs/msg/Odometry")
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+#: TF messages: tf2's, and ROS 1's older tf package's (the same fields).
+TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
+TF_TOPICS = ("/tf", "/tf_static")
 
 
 COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
@@ -57,6 +63,8 @@ class BagTopics:
     depth: str | None = None
     info: str | None = None
     pose: str | None = None
+    #: (world frame, camera frame): the pose from the TF tree instead of a pose topic.
+    tf: tuple[str, str] | None = None
 
 
 def header_stamp(msg: Any) -> float:
@@ -184,6 +192,7 @@ class BagSequence:
             self._rgb_times = self._stamps(reader, conns["rgb"])
             depth_times = self._stamps(reader, conns["depth"])
             self._pose_times, self._poses = self._read_poses(reader, conns.get("pose"))
+            self._tf = self._read_tf(reader, conns["tf"]) if "tf" in conns else None
         self._pairs = {}
         for t in depth_times:
             k = nearest_index(self._rgb_times, t, max_dt_s)
@@ -247,7 +256,7 @@ class BagSequence:
                 raise InputError(f"{self.path}: which CameraInfo belongs to {rgb}? name it "
                                  f"(--info-topic) or give the intrinsics (topics: {have})")
             info = (beside or infos)[0]
-        return BagTopics(rgb, depth, info, t.pose)
+        return BagTopics(rgb, depth, info, t.pose, t.tf)
 
     def _connections(self, reader: Any) -> dict[str, list]:
         by_topic: dict[str, list] = {}
@@ -272,6 +281,16 @@ class BagSequence:
                 raise InputError(f"{self.path}: topic {topic!r} is {conns[0].msgtype}, expected "
                                  f"{' or '.join(types)}")
             out[role] = conns
+        if self.topics.tf is not None:
+            if self.topics.pose is not None:
+                raise InputError(f"{self.path}: a pose topic or the TF tree, not both")
+            tf = [c for name in TF_TOPICS for c in by_topic.get(name, [])
+                  if c.msgtype in TF_TYPES]
+            if not tf:
+                have = ", ".join(sorted(by_topic)) or "none"
+                raise InputError(f"{self.path}: no /tf or /tf_static ({TF_TYPES[0]}) for the "
+                                 f"pose from the TF tree (topics: {have})")
+            out["tf"] = tf
         return out
 
     def _read_info(self, reader: Any, conns: dict[str, list]) -> Intrinsics:
@@ -302,6 +321,21 @@ class BagSequence:
                          for c, _, raw in reader.messages(connections=conns))),
                        key=lambda item: item[0])
         return np.array([t for t, _ in items]), [T for _, T in items]
+
+    def _read_tf(self, reader: Any, conns: list) -> TransformTree:
+        """Every transform of ``/tf`` and ``/tf_static``, checked to connect the world and
+        camera frames asked for."""
+        tree = TransformTree()
+        for c, _, raw in reader.messages(connections=conns):
+            for ts in reader.deserialize(raw, c.msgtype).transforms:
+                tree.add(ts.header.frame_id, ts.child_frame_id, header_stamp(ts),
+                         pose_matrix(ts), static=c.topic == "/tf_static")
+        world, camera = self.topics.tf
+        try:
+            tree.check(world, camera)
+        except InputError as exc:
+            raise InputError(f"{self.path}: {exc}") from None
+        return tree
 
     def __len__(self) -> int:
         return len(self._pairs)
@@ -336,7 +370,10 @@ class BagSequence:
                              f"{rgb.shape[1]}x{rgb.shape[0]}, the depth ({self.topics.depth}) "
                              f"{depth.shape[1]}x{depth.shape[0]} and the intrinsics "
                              f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
-        k = nearest_index(self._pose_times, t, self.max_dt_s)
-        pose = self._poses[k] if k is not None else None
+        if self._tf is not None:
+            pose = self._tf.lookup(*self.topics.tf, t, self.max_dt_s)
+        else:
+            k = nearest_index(self._pose_times, t, self.max_dt_s)
+            pose = self._poses[k] if k is not None else None
         return SequenceFrame(f"{t:.6f}", t, rgb, depth, pose,
                              pose[:3, :3] if pose is not None else None)

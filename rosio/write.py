@@ -4,7 +4,10 @@ robot, and for the tests of :mod:`stairloc.rosio.bag`.
 
 Topics (:data:`DEFAULT_TOPICS`): colour ``sensor_msgs/Image`` rgb8, aligned depth 16UC1 in
 millimetres, ``sensor_msgs/CameraInfo`` with every colour image, and the camera's pose as
-``geometry_msgs/PoseStamped`` (world_T_camera of the colour optical frame, world z up, metres).
+``geometry_msgs/PoseStamped`` (world_T_camera of the colour optical frame, world z up, metres),
+or (``poses="tf"``) as a robot's TF tree: ``/tf`` with map -> odom and odom -> base_link at every
+frame, ``/tf_static`` with base_link -> camera_link -> camera_color_optical_frame
+(:data:`TF_FRAMES`).
 """
 
 from __future__ import annotations
@@ -24,9 +27,29 @@ DEFAULT_TOPICS = BagTopics(rgb="/camera/color/image_raw",
                            info="/camera/color/camera_info", pose="/camera/pose")
 #: Bag formats: a ROS 1 .bag file, or a ROS 2 bag folder with MCAP or SQLite storage.
 FORMATS = ("ros1", "ros2-mcap", "ros2-sqlite")
+#: The TF tree's frames, root first, with ``poses="tf"``.
+TF_FRAMES = ("map", "odom", "base_link", "camera_link", "camera_color_optical_frame")
+#: Its fixed parts (parent_T_child, metres): odometry drift, the camera on the robot, and the
+#: optical frame's axes (x right, y down, z forward) in camera_link's (x forward, z up).
+MAP_T_ODOM = np.array([[0.0, -1.0, 0.0, 0.5], [1.0, 0.0, 0.0, -0.2], [0.0, 0.0, 1.0, 0.0],
+                       [0.0, 0.0, 0.0, 1.0]])
+BASE_T_LINK = np.array([[1.0, 0.0, 0.0, 0.25], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.45],
+                        [0.0, 0.0, 0.0, 1.0]])
+LINK_T_OPTICAL = np.array([[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.015], [0.0, -1.0, 0.0, 0.0],
+                           [0.0, 0.0, 0.0, 1.0]])
 
 
-def _messages(ts: Any, seq: FolderSequence, frame_id: str):
+def _transform(t_: Any, head: Any, parent: str, child: str, T: np.ndarray) -> Any:
+    """A TransformStamped of ``child`` in ``parent`` (4x4 parent_T_child, metres)."""
+    q = matrix_to_quaternion(T[:3, :3])
+    x, y, z = (float(v) for v in T[:3, 3])
+    return t_["geometry_msgs/msg/TransformStamped"](
+        header=head(parent), child_frame_id=child, transform=t_["geometry_msgs/msg/Transform"](
+            translation=t_["geometry_msgs/msg/Vector3"](x=x, y=y, z=z),
+            rotation=t_["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
+
+
+def _messages(ts: Any, seq: FolderSequence, frame_id: str, poses: str = "topic"):
     """(topic, msgtype, time ns, message) of every frame, in time order."""
     t_ = ts.types
     Header, Time = t_["std_msgs/msg/Header"], t_["builtin_interfaces/msg/Time"]
@@ -34,6 +57,8 @@ def _messages(ts: Any, seq: FolderSequence, frame_id: str):
     k = [intr.fx, 0.0, intr.cx, 0.0, intr.fy, intr.cy, 0.0, 0.0, 1.0]
     p = [intr.fx, 0.0, intr.cx, 0.0, 0.0, intr.fy, intr.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     ros1 = "K" in t_["sensor_msgs/msg/CameraInfo"].__dataclass_fields__
+    tf_msg = t_["tf2_msgs/msg/TFMessage"]
+    first = True
     for f in seq:
         ns = int(round(f.time_s * 1e9))
         stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
@@ -57,7 +82,20 @@ def _messages(ts: Any, seq: FolderSequence, frame_id: str):
         yield DEFAULT_TOPICS.rgb, "sensor_msgs/msg/Image", ns, rgb
         yield DEFAULT_TOPICS.depth, "sensor_msgs/msg/Image", ns, depth
         yield DEFAULT_TOPICS.info, "sensor_msgs/msg/CameraInfo", ns, info
-        if f.world_T_camera is not None:
+        if poses == "tf":
+            map_, odom, base, link, optical = TF_FRAMES
+            if first:
+                yield "/tf_static", "tf2_msgs/msg/TFMessage", ns, tf_msg(transforms=[
+                    _transform(t_, head, base, link, BASE_T_LINK),
+                    _transform(t_, head, link, optical, LINK_T_OPTICAL)])
+                first = False
+            if f.world_T_camera is not None:
+                odom_T_base = (np.linalg.inv(MAP_T_ODOM) @ f.world_T_camera
+                               @ np.linalg.inv(BASE_T_LINK @ LINK_T_OPTICAL))
+                yield "/tf", "tf2_msgs/msg/TFMessage", ns, tf_msg(transforms=[
+                    _transform(t_, head, map_, odom, MAP_T_ODOM),
+                    _transform(t_, head, odom, base, odom_T_base)])
+        elif f.world_T_camera is not None:
             q = matrix_to_quaternion(f.world_T_camera[:3, :3])
             x, y, z = (float(v) for v in f.world_T_camera[:3, 3])
             pose = t_["geometry_msgs/msg/Pose"](
@@ -68,11 +106,15 @@ def _messages(ts: Any, seq: FolderSequence, frame_id: str):
 
 
 def write_bag(sequence: str | Path, out: str | Path, fmt: str = "ros1",
-              depth_scale: float = 0.001, frame_id: str = "camera_color_optical_frame") -> Path:
-    """Write the sequence folder ``sequence`` as a bag at ``out`` (``fmt``: :data:`FORMATS`);
-    returns ``out``. The [ros] extra (rosbags) is needed."""
+              depth_scale: float = 0.001, frame_id: str = "camera_color_optical_frame",
+              poses: str = "topic") -> Path:
+    """Write the sequence folder ``sequence`` as a bag at ``out`` (``fmt``: :data:`FORMATS`;
+    ``poses``: "topic", a PoseStamped topic, or "tf", a TF tree); returns ``out``. The [ros]
+    extra (rosbags) is needed."""
     if fmt not in FORMATS:
         raise InputError(f"bag format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    if poses not in ("topic", "tf"):
+        raise InputError(f"poses {poses!r}: expected 'topic' or 'tf'")
     try:
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
@@ -84,7 +126,11 @@ def write_bag(sequence: str | Path, out: str | Path, fmt: str = "ros1",
     seq = FolderSequence(sequence, depth_scale)
     if fmt == "ros1":
         from rosbags.rosbag1 import Writer
+        from rosbags.typesys import get_types_from_msg
         ts = get_typestore(Stores.ROS1_NOETIC)
+        if "tf2_msgs/msg/TFMessage" not in ts.types:        # not in rosbags' Noetic store
+            ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                           "tf2_msgs/msg/TFMessage"))
         writer, serialize = Writer(out), ts.serialize_ros1
     else:
         from rosbags.rosbag2 import StoragePlugin, Writer
@@ -93,7 +139,7 @@ def write_bag(sequence: str | Path, out: str | Path, fmt: str = "ros1",
         writer, serialize = Writer(out, version=9, storage_plugin=plugin), ts.serialize_cdr
     with writer:
         conns: dict[str, Any] = {}
-        for topic, msgtype, ns, msg in _messages(ts, seq, frame_id):
+        for topic, msgtype, ns, msg in _messages(ts, seq, frame_id, poses):
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
             writer.write(conns[topic], ns, serialize(msg, msgtype))

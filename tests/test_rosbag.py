@@ -97,6 +97,52 @@ def test_nodes_from_a_bag_are_the_true_stair(sequence, tmp_path, capsys):
     capsys.readouterr()
 
 
+TF = ("map", "camera_color_optical_frame")
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_poses_from_a_tf_tree_are_the_camera_poses(sequence, tmp_path, fmt):
+    # map -> odom -> base_link on /tf, base_link -> camera_link -> optical frame on /tf_static.
+    bag = write_bag(sequence, tmp_path / ("b.bag" if fmt == "ros1" else "b"), fmt, poses="tf")
+    seq = BagSequence(bag, BagTopics(DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth,
+                                     DEFAULT_TOPICS.info, tf=TF))
+    ref = list(FolderSequence(sequence))
+    got = list(seq)
+    assert len(got) == len(ref) == 4
+    for a, b in zip(ref, got, strict=True):
+        np.testing.assert_allclose(b.world_T_camera, a.world_T_camera, atol=1e-9)
+        np.testing.assert_allclose(b.world_R_camera, a.world_T_camera[:3, :3], atol=1e-9)
+    # Another frame of the same tree: the robot base, not the camera.
+    base = list(BagSequence(bag, BagTopics(DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth,
+                                           DEFAULT_TOPICS.info, tf=("map", "base_link"))))
+    assert not np.allclose(base[0].world_T_camera, ref[0].world_T_camera, atol=1e-3)
+
+
+def test_nodes_from_a_tf_tree_and_its_mistakes(sequence, tmp_path, capsys):
+    bag = write_bag(sequence, tmp_path / "tf.bag", "ros1", poses="tf")
+    truth = json.loads((sequence / "truth.json").read_text())["stairs"][0]
+    out = tmp_path / "nodes.json"
+    assert main(["nodes", "--bag", str(bag), "--tf", ":".join(TF), "--floor-z", "0",
+                 "--json", str(out)]) == 0
+    confirmed = [n for n in json.loads(out.read_text())["nodes"] if n["confirmed"]]
+    assert len(confirmed) == 1
+    assert np.linalg.norm(np.subtract(confirmed[0]["first_step_w_m"],
+                                      truth["first_step_w_m"])) < 0.05
+    capsys.readouterr()
+    assert main(["nodes", "--bag", str(bag), "--tf", "map", "--json", str(out)]) == 2
+    assert "--tf: expected WORLD:CAMERA" in _one_line_error(capsys)
+    assert main(["nodes", "--bag", str(bag), "--tf", "world:camera_link", "--json",
+                 str(out)]) == 2
+    err = _one_line_error(capsys)
+    assert "no frame 'world' (the world frame)" in err and "base_link, camera_color" in err
+    plain = write_bag(sequence, tmp_path / "plain.bag", "ros1")
+    assert main(["nodes", "--bag", str(plain), "--tf", ":".join(TF), "--pose-topic",
+                 DEFAULT_TOPICS.pose, "--json", str(out)]) == 2
+    assert "a pose topic or the TF tree, not both" in _one_line_error(capsys)
+    assert main(["nodes", "--bag", str(plain), "--tf", ":".join(TF), "--json", str(out)]) == 2
+    assert "no /tf or /tf_static" in _one_line_error(capsys)
+
+
 def _one_line_error(capsys) -> str:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "Traceback" not in err[0]
