@@ -76,13 +76,21 @@ MISS_STAGES = (
     ("nosings spaced like steps that do not overlap", "step model: nosings not side by side"),
     ("only ", "step model: too few nosings"),
 )
+#: A phrase anywhere in a reason that starts with a number -> its stage.
+MISS_PHRASES = (
+    ("of the depth between the nosings lies beyond them", "see-through: depth beyond nosings"),
+)
 OFF_TARGET = f"estimate off target (> {MATCH_RADIUS_M} m)"
 
 
 def miss_stage(reason: str | None) -> str:
     """The stage a pipeline's no-stair reason names (the reason itself when none matches)."""
+    text = reason or ""
     for start, stage in MISS_STAGES:
-        if (reason or "").startswith(start):
+        if text.startswith(start):
+            return stage
+    for phrase, stage in MISS_PHRASES:
+        if phrase in text:
             return stage
     return reason or "unknown"
 

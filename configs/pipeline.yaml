@@ -69,6 +69,7 @@ geometry:
   max_see_through: 0.1      # refuse a flight when more of the depth between its nosings lies beyond them
   see_through_tolerance_m: 0.08  # ... farther than the farther nosing by this plus 3 sigma of noise
   see_through_min_samples: 20    # ... judged with at least this many depth samples
+  see_through_riser_gaps: true   # ... not counting what one step of the flight shows through its open riser
 
 detector:
   conf_threshold: 0.25

@@ -16,6 +16,8 @@ def test_pipeline_reasons_map_to_their_stage():
                       "with a drop behind it") == "step model: too few nosings"
     assert miss_stage("no segment gave a horizontal 3D line (3 depth)") == \
         "depth: no horizontal 3D line"
+    assert miss_stage("47% of the depth between the nosings lies beyond them (shelves or an "
+                      "open frame, not steps)") == "see-through: depth beyond nosings"
     assert miss_stage("something new") == "something new" and miss_stage(None) == "unknown"
 
 

@@ -58,6 +58,43 @@ def test_a_wall_behind_shelf_boards_is_seen_through_and_a_riser_is_not(z, gap, b
     assert seen > 50 and share == 0.0
 
 
+def _open_riser_depth(y: float, z: float, run: float, wall_z: float) -> np.ndarray:
+    """Depth of an open-riser step seen by the level camera: the lower tread, the plane at
+    camera y = ``y`` (down) from depth ``z`` to ``z + run``, and through the opening above it a
+    wall at ``wall_z``."""
+    v = (np.arange(INTR.height, dtype=np.float64) - INTR.cy) / INTR.fy
+    with np.errstate(divide="ignore"):
+        hit = np.where(v > 0, y / v, np.inf)                 # depth where each row meets it
+    on_tread = (hit >= z) & (hit <= z + run)
+    col = np.where(on_tread, hit, wall_z).astype(np.float32)
+    return np.repeat(col[:, None], INTR.width, axis=1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(z=st.floats(1.0, 3.5), run=st.floats(0.22, 0.36), rise=st.floats(0.13, 0.2),
+       back=st.floats(0.4, 2.0), y=st.floats(0.2, 0.35))
+def test_an_open_riser_is_seen_through_only_where_the_flight_allows_it(z, run, rise, back, y):
+    # One ascending step with an open riser: between its nosings the camera sees the lower tread
+    # and, through the opening under the upper nosing, a wall far behind.
+    lower, upper = _nosing(y, z), _nosing(y - rise, z + run)
+    depth = _open_riser_depth(y, z, run, z + run + back)
+    strict, seen = see_through_share([lower, upper], depth, INTR, FRAME, NOSING_DIR, RUN_AXIS,
+                                     tolerance_m=0.08)
+    assert seen >= 20 and strict > 0.1                      # refused without the exemption
+    through_gap, _ = see_through_share([lower, upper], depth, INTR, FRAME, NOSING_DIR,
+                                       RUN_AXIS, 0.08, open_step=(run, rise))
+    assert through_gap == 0.0
+    # The same pair is no step of a flight with another run or rise: the exemption is not
+    # theirs, and a shelf's boards (one above the other, no run) never get it.
+    for other in ((2.0 * run, rise), (run, 2.0 * rise), (run, -rise)):
+        assert see_through_share([lower, upper], depth, INTR, FRAME, NOSING_DIR, RUN_AXIS,
+                                 0.08, open_step=other)[0] == strict
+    board = _nosing(y - rise, z)
+    shelf, _ = see_through_share([lower, board], _plane_depth(z + back), INTR, FRAME,
+                                 NOSING_DIR, RUN_AXIS, 0.08, open_step=(run, rise))
+    assert shelf == (1.0 if back > 0.08 + 3 * 0.0022 * (z + back) ** 2 else 0.0)
+
+
 def test_holes_lines_too_close_and_nosings_side_by_side_give_no_samples():
     lower, upper = _nosing(0.6, 2.0), _nosing(0.4, 2.0)
     holes = np.full((INTR.height, INTR.width), np.nan, dtype=np.float32)

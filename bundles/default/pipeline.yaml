@@ -70,6 +70,7 @@ geometry:
   max_see_through: 0.1
   see_through_tolerance_m: 0.08
   see_through_min_samples: 20
+  see_through_riser_gaps: true
 detector:
   conf_threshold: 0.25
   iou_threshold: 0.45

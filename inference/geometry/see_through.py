@@ -53,10 +53,40 @@ def nosing_span(nosing: Nosing, frame: GroundFrame, nosing_dir_g: np.ndarray
     return float(t.min()), float(t.max())
 
 
+#: A pair of nosings is one step of the flight when its run and rise are the flight's within
+#: this fraction.
+STEP_TOLERANCE = 0.25
+#: How far (metres) above or below the riser opening a ray may cross it and still count as
+#: passing through it (the nosings' height error, a tread slab's rounded edge).
+GAP_MARGIN_M = 0.03
+
+
+def _one_step_up(near_n: Nosing, far_n: Nosing, run_m: float, rise_m: float) -> bool:
+    """Are ``near_n`` and ``far_n`` one ascending step of a flight of ``run_m`` and (signed,
+    positive up) ``rise_m``, metres? (Pairs a missed nosing apart are not: allowing openings
+    there too let 6 of 240 corridor frames' shelves through.)"""
+    ds, dh = far_n.s - near_n.s, far_n.h - near_n.h
+    return (rise_m > 0 and abs(ds - run_m) <= STEP_TOLERANCE * run_m
+            and abs(dh - rise_m) <= STEP_TOLERANCE * rise_m)
+
+
+def _through_riser_gap(g: np.ndarray, s: np.ndarray, near_n: Nosing, far_n: Nosing
+                       ) -> np.ndarray:
+    """For ground-frame points ``g`` (n, 3) at run distances ``s`` beyond ``far_n``, one
+    ascending step above ``near_n``: does the ray from the camera to each cross the farther
+    nosing's riser plane (run ``far_n.s``) between the two nosings' heights, the only opening
+    an open-riser step has?
+
+    The crossing height depends on the pixel's ray only, not on its (noisy) depth.
+    """
+    crossing = far_n.s / np.maximum(s, 1e-9) * -g[:, 1]     # height relative to the camera, up
+    return (crossing >= near_n.h - GAP_MARGIN_M) & (crossing <= far_n.h + GAP_MARGIN_M)
+
+
 def see_through_share(chain: list[Nosing], depth: np.ndarray, intr: Intrinsics,
                       frame: GroundFrame, nosing_dir_g: np.ndarray, run_axis_g: np.ndarray,
-                      tolerance_m: float, depth_cfg: DepthSamplingConfig = DepthSamplingConfig()
-                      ) -> tuple[float, int]:
+                      tolerance_m: float, depth_cfg: DepthSamplingConfig = DepthSamplingConfig(),
+                      open_step: tuple[float, float] | None = None) -> tuple[float, int]:
     """Share of the depth samples between consecutive nosings of ``chain`` (nearest first)
     that lie farther along the run than the farther nosing of their pair by more than
     ``tolerance_m`` plus three times the depth noise; and how many samples had depth.
@@ -95,8 +125,12 @@ def see_through_share(chain: list[Nosing], depth: np.ndarray, intr: Intrinsics,
             continue
         z = z[valid]
         pts = unproject(np.column_stack((col[valid], row[valid])).astype(np.float64), z, intr)
-        s = frame.to_ground(pts) @ run_axis_g
-        far = max(a.s, b.s) + tolerance_m + 3.0 * depth_cfg.sigma(z)
-        beyond += int(np.count_nonzero(s > far))
+        g = frame.to_ground(pts)
+        s = g @ run_axis_g
+        near_n, far_n = (a, b) if a.s <= b.s else (b, a)
+        out = s > far_n.s + tolerance_m + 3.0 * depth_cfg.sigma(z)
+        if open_step is not None and _one_step_up(near_n, far_n, *open_step):
+            out &= ~_through_riser_gap(g, s, near_n, far_n)
+        beyond += int(np.count_nonzero(out))
         seen += int(len(z))
     return (beyond / seen if seen else 0.0), seen

@@ -95,6 +95,10 @@ class StairGeometryConfig:
     see_through_tolerance_m: float = 0.08
     #: ... and only with at least this many depth samples between the nosings.
     see_through_min_samples: int = 20
+    #: Seeing beyond an ascending pair through the opening between them (a ray that crosses the
+    #: farther nosing's riser plane between the two nosings' heights) is an open riser, not a
+    #: shelf's back: not counted.
+    see_through_riser_gaps: bool = True
 
 
 @dataclass
@@ -807,7 +811,9 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     counts["step_model"] = len(flight.chain)
     if flight.kind == "steps":
         share, seen = see_through_share(flight.chain, depth, intr, frame, nosing_dir_g,
-                                        run_axis_g, cfg.see_through_tolerance_m, depth_cfg)
+                                        run_axis_g, cfg.see_through_tolerance_m, depth_cfg,
+                                        (flight.model.run_m, flight.model.rise_m)
+                                        if cfg.see_through_riser_gaps else None)
         counts["see_through_pct"] = round(100 * share)
         if seen >= cfg.see_through_min_samples and share > cfg.max_see_through:
             return _no_stair(f"{100 * share:.0f}% of the depth between the nosings lies beyond "
