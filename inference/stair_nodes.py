@@ -10,6 +10,14 @@ error, floored at ``min_sigma_m``), its direction the majority of its non-ambigu
 observations; it is *confirmed* once ``min_observations`` frames saw it, so that one wrong frame
 never becomes a staircase on the map.
 
+A flight seen from its bottom (ascending: the first step is its lowest nosing) and from its top
+(descending: the first step is the brink) is one node when the geometry says so
+(``join_flights``): the same nosing direction, the two views looking across it from opposite
+sides, the brink up the run from the lowest nosing (within ``gate_m`` of its line) and above it
+at the flight's slope (``atan(rise / run)`` within ``join_slope_deg``; without a measured rise and
+run, any slope of a stair, 20-50 degrees). The node keeps both ends (``bottom_step_w``,
+``top_step_w``); its first step, direction and ``away_w`` are those of the robot's latest view.
+
 Points in the world frame, metres; yaw in degrees in the world's x-y plane, (-90, 90] (the
 nosing direction is a line: yaw and yaw + 180 are one).
 """
@@ -41,6 +49,11 @@ class NodeConfig:
     min_sigma_m: float = 0.03
     #: A node not seen for this long (seconds) is kept but no longer matched (0: never).
     forget_after_s: float = field(default=0.0, metadata=limits(NON_NEGATIVE))
+    #: Join a flight's bottom (ascending) and top (descending) views into one node.
+    join_flights: bool = True
+    #: ... when the line from the lowest nosing to the brink rises at the flight's slope within
+    #: this angle (degrees).
+    join_slope_deg: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -86,7 +99,12 @@ class StairNode:
     away_w: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     #: Median step count of the observations (1 for a lone brink).
     n_steps: int = 1
+    #: The flight's lowest nosing (seen ascending) and its brink (seen descending), world
+    #: frame, metres: weighted means of each view's observations; None where not seen.
+    bottom_step_w: np.ndarray | None = None
+    top_step_w: np.ndarray | None = None
     _obs: list[StairObservation] = field(default_factory=list, repr=False)
+    _sides: list[str] = field(default_factory=list, repr=False)   # "bottom" or "top" per obs
 
     def to_json(self) -> dict:
         """The node as a record (world frame, metres, degrees)."""
@@ -96,7 +114,13 @@ class StairNode:
                 "observations": self.n_observations, "confirmed": self.confirmed,
                 "first_seen_s": self.first_seen_s, "last_seen_s": self.last_seen_s,
                 "std_m": self.std_m, "rise_m": self.rise_m, "run_m": self.run_m,
-                "width_m": self.width_m, "n_steps": self.n_steps}
+                "width_m": self.width_m, "n_steps": self.n_steps,
+                "bottom_step_w_m": _listed(self.bottom_step_w),
+                "top_step_w_m": _listed(self.top_step_w)}
+
+
+def _listed(point: np.ndarray | None) -> list[float] | None:
+    return None if point is None else [float(v) for v in point]
 
 
 def observe(estimate, world_T_camera: np.ndarray, time_s: float,
@@ -132,13 +156,15 @@ class StairNodeTracker:
         if estimate is None:
             return None
         obs = observe(estimate, world_T_camera, time_s, self.cfg.min_sigma_m)
-        node = self._match(obs)
+        node, side = self._match(obs)
         if node is None:
             node = StairNode(len(self.nodes), obs.first_step_w.copy(),
                              math.degrees(obs.yaw_rad), obs.direction, 0, obs.time_s,
                              obs.time_s, obs.sigma_m)
             self.nodes.append(node)
+            side = "top" if obs.direction == "down" else "bottom"
         node._obs.append(obs)
+        node._sides.append(side)
         _refresh(node, self.cfg)
         return node
 
@@ -147,29 +173,91 @@ class StairNodeTracker:
         """The nodes seen often enough to plan with."""
         return [n for n in self.nodes if n.confirmed]
 
-    def _match(self, obs: StairObservation) -> StairNode | None:
-        """The node an observation joins: within the gates and not contradicting its
-        direction; a confirmed node before an unconfirmed one, then the nearest."""
-        best, best_key = None, (True, math.inf)
+    def _match(self, obs: StairObservation) -> tuple[StairNode | None, str | None]:
+        """The node an observation joins and the end it saw ("bottom" or "top"): within the
+        gates of that end and not contradicting its direction, or (``join_flights``) the
+        other end of a flight one of whose ends is known; a confirmed node before an
+        unconfirmed one, then the nearest."""
+        best, best_side, best_key = None, None, (True, math.inf)
+        cfg = self.cfg
         for node in self.nodes:
-            if self.cfg.forget_after_s and obs.time_s - node.last_seen_s > self.cfg.forget_after_s:
+            if cfg.forget_after_s and obs.time_s - node.last_seen_s > cfg.forget_after_s:
                 continue
-            d = float(np.linalg.norm((obs.first_step_w - node.first_step_w)[:2]))
             turn = abs(float(wrap_axial_deg(math.degrees(obs.yaw_rad) - node.yaw_deg)))
-            contradicts = {obs.direction, node.direction} == {"up", "down"}
-            key = (not node.confirmed, d)
-            if d <= self.cfg.gate_m and turn <= self.cfg.gate_deg and not contradicts \
-                    and key < best_key:
-                best, best_key = node, key
-        return best
+            if turn > cfg.gate_deg:
+                continue
+            for side, d in _candidate_ends(obs, node, cfg):
+                key = (not node.confirmed, d)
+                if key < best_key:
+                    best, best_side, best_key = node, side, key
+        return best, best_side
+
+
+_END_OF = {"up": "bottom", "down": "top"}
+
+
+def _candidate_ends(obs: StairObservation, node: StairNode, cfg: NodeConfig
+                    ) -> list[tuple[str, float]]:
+    """The ends of ``node`` that ``obs`` may have seen, with its ground distance (metres) to
+    the end it would join (0 for an end reached by :func:`_joins`)."""
+    ends = {"bottom": node.bottom_step_w, "top": node.top_step_w}
+    own = _END_OF.get(obs.direction)
+    out = []
+    for side, point in ends.items():
+        if point is None or (own is not None and side != own):
+            continue
+        d = float(np.linalg.norm((obs.first_step_w - point)[:2]))
+        if d <= cfg.gate_m:
+            out.append((side, d))
+    if own is not None and ends[own] is None and cfg.join_flights:
+        other = "top" if own == "bottom" else "bottom"
+        bottom, top = ((obs.first_step_w, ends[other]) if own == "bottom"
+                       else (ends[other], obs.first_step_w))
+        up_run = _side_away(node, other) * (1.0 if other == "bottom" else -1.0)
+        seen_up_run = obs.away_w * (1.0 if own == "bottom" else -1.0)
+        if float(up_run @ seen_up_run) > 0.5 and _joins(bottom, top, up_run, node, cfg):
+            out.append((own, 0.0))
+    return out
+
+
+def _side_away(node: StairNode, side: str) -> np.ndarray:
+    """The mean ``away_w`` of a node's observations of one end."""
+    v = np.sum([o.away_w for o, s in zip(node._obs, node._sides, strict=True) if s == side],
+               axis=0)
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def _joins(bottom: np.ndarray, top: np.ndarray, up_run: np.ndarray, node: StairNode,
+           cfg: NodeConfig) -> bool:
+    """Could ``bottom`` (a lowest nosing) and ``top`` (a brink) be the two ends of one flight
+    going up along the horizontal unit ``up_run`` (world frame, metres)?"""
+    rel = top - bottom
+    along = float(rel[:2] @ up_run[:2])
+    across = float(np.linalg.norm(rel[:2] - along * up_run[:2]))
+    if along <= 0.15 or across > cfg.gate_m or rel[2] <= 0.0:
+        return False
+    slope = math.degrees(math.atan2(float(rel[2]), along))
+    if node.rise_m and node.run_m:
+        expected = math.degrees(math.atan2(abs(node.rise_m), node.run_m))
+        return abs(slope - expected) <= cfg.join_slope_deg
+    return 20.0 <= slope <= 50.0
 
 
 def _refresh(node: StairNode, cfg: NodeConfig) -> None:
     """Recompute a node's estimate from its observations."""
     obs = node._obs
     w = np.array([1.0 / o.sigma_m**2 for o in obs])
-    pts = np.stack([o.first_step_w for o in obs])
-    node.first_step_w = (w[:, None] * pts).sum(axis=0) / w.sum()
+    sides = np.array(node._sides)
+    for side in ("bottom", "top"):
+        mine = sides == side
+        point = ((w[mine, None] * np.stack([o.first_step_w for o, m in zip(obs, mine,
+                                                                           strict=True) if m])
+                  ).sum(axis=0) / w[mine].sum()) if mine.any() else None
+        setattr(node, f"{side}_step_w", point)
+    # The robot's latest view: the end its last observation saw.
+    latest = sides[-1]
+    view = sides == latest
+    node.first_step_w = getattr(node, f"{latest}_step_w")
     doubled = np.sum(w * np.exp(2j * np.array([o.yaw_rad for o in obs])))
     node.yaw_deg = float(wrap_axial_deg(math.degrees(0.5 * np.angle(doubled))))
     if len(obs) > 1:
@@ -177,17 +265,21 @@ def _refresh(node: StairNode, cfg: NodeConfig) -> None:
         node.yaw_std_deg = float(np.sqrt(np.average(dev**2, weights=w) / (len(obs) - 1)))
     else:
         node.yaw_std_deg = 0.0
-    away = (w[:, None] * np.stack([o.away_w for o in obs])).sum(axis=0)
+    away = (w[view, None] * np.stack([o.away_w for o in obs])[view]).sum(axis=0)
     if float(np.linalg.norm(away)) > 1e-9:
         node.away_w = away / np.linalg.norm(away)
     node.n_steps = int(round(float(np.median([o.n_steps for o in obs]))))
     votes = {d: sum(o.direction == d for o in obs) for d in ("up", "down")}
-    node.direction = ("ambiguous" if votes["up"] == votes["down"]
-                      else max(votes, key=votes.get))
+    if votes["up"] and votes["down"] and node.bottom_step_w is not None \
+            and node.top_step_w is not None:
+        node.direction = "up" if latest == "bottom" else "down"    # both ends: as seen now
+    else:
+        node.direction = ("ambiguous" if votes["up"] == votes["down"]
+                          else max(votes, key=votes.get))
     node.n_observations = len(obs)
     node.first_seen_s = min(o.time_s for o in obs)
     node.last_seen_s = max(o.time_s for o in obs)
-    node.std_m = float(1.0 / math.sqrt(w.sum()))
+    node.std_m = float(1.0 / math.sqrt(w[view].sum()))
     for name in ("rise_m", "run_m", "width_m"):
         values = [getattr(o, name) for o in obs if getattr(o, name) is not None]
         setattr(node, name, float(np.median(values)) if values else None)

@@ -7,6 +7,7 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -129,3 +130,79 @@ def test_rendered_frames_from_several_poses_fuse_into_the_true_staircase():
     assert np.linalg.norm(node.first_step_w - truth[0]) < 0.05
     nosing = stair.R[:, 0]
     assert abs(wrap_axial_deg(node.yaw_deg - math.degrees(math.atan2(nosing[1], nosing[0])))) < 1.0
+
+
+def _bottom_and_top(rise: float = 0.17, run: float = 0.28, n: int = 6):
+    """A flight going up along world +y: its lowest nosing, its brink, and a camera pose below
+    it (looking up the run) and one on its landing (looking back down)."""
+    bottom = np.array([0.0, 3.0, rise])
+    top = bottom + np.array([0.0, (n - 1) * run, (n - 1) * rise])
+    below = pose([0.1, 1.2, 0.7], math.pi / 2)
+    above = pose([-0.1, top[1] + 1.5, top[2] + 0.7], -math.pi / 2)
+    return bottom, top, below, above
+
+
+def test_a_flight_seen_from_its_bottom_and_its_top_is_one_node_with_both_ends():
+    bottom, top, below, above = _bottom_and_top()
+    tracker = StairNodeTracker()
+    t = 0.0
+    for _ in range(4):                      # climbing towards it: the lowest nosing, ascending
+        tracker.update(seen_from(below, bottom, 0.0, "up"), below, t)
+        t += 1
+    for _ in range(4):                      # from its landing: the brink, descending
+        tracker.update(seen_from(above, top, 180.0, "down"), above, t)
+        t += 1
+    assert len(tracker.nodes) == 1
+    node = tracker.nodes[0]
+    np.testing.assert_allclose(node.bottom_step_w, bottom, atol=1e-9)
+    np.testing.assert_allclose(node.top_step_w, top, atol=1e-9)
+    # As seen from the robot's latest view: the brink, going down, away = down the run.
+    assert node.direction == "down" and node.n_observations == 8 and node.confirmed
+    np.testing.assert_allclose(node.first_step_w, top, atol=1e-9)
+    np.testing.assert_allclose(node.away_w, [0.0, -1.0, 0.0], atol=1e-9)
+    rec = node.to_json()
+    assert rec["bottom_step_w_m"] == pytest.approx(list(bottom))
+    assert rec["top_step_w_m"] == pytest.approx(list(top))
+    tracker.update(seen_from(below, bottom, 0.0, "up"), below, t)     # back at the bottom
+    assert len(tracker.nodes) == 1 and node.direction == "up"
+    np.testing.assert_allclose(node.first_step_w, bottom, atol=1e-9)
+    np.testing.assert_allclose(node.away_w, [0.0, 1.0, 0.0], atol=1e-9)
+
+
+@pytest.mark.parametrize("case", ["level", "behind", "rotated", "same_side", "off_line",
+                                  "no_join"])
+def test_ends_that_geometry_does_not_join_stay_separate_nodes(case):
+    bottom, top, below, above = _bottom_and_top()
+    cfg = NodeConfig(join_flights=case != "no_join")
+    brink, yaw, cam = top.copy(), 180.0, above
+    if case == "level":                   # a drop at floor height up the run: another flight
+        brink[2] = bottom[2]
+    elif case == "behind":                # the brink before the lowest nosing
+        brink[1] = bottom[1] - 1.0
+    elif case == "rotated":
+        yaw = 150.0
+    elif case == "same_side":             # a flight going down beyond the top (a hump),
+        cam = pose([0.1, 1.2, brink[2] + 0.7], math.pi / 2)   # seen from the bottom's side
+        yaw = 0.0
+    elif case == "off_line":              # beside the flight, not up its run
+        brink[0] += 1.5
+    tracker = StairNodeTracker(cfg)
+    for k in range(3):
+        tracker.update(seen_from(below, bottom, 0.0, "up"), below, k)
+    tracker.update(seen_from(cam, brink, yaw, "down"), cam, 3)
+    assert len(tracker.nodes) == 2
+    assert tracker.nodes[0].top_step_w is None and tracker.nodes[1].bottom_step_w is None
+
+
+def test_without_a_measured_rise_and_run_any_stair_slope_joins():
+    bottom, _top, below, above = _bottom_and_top(rise=0.17, run=0.28)
+    for steep, joined in ((0.17, True), (0.9, False)):       # 31 deg; 73 deg is no stair
+        brink = bottom + np.array([0.0, 1.4, 1.4 * steep / 0.28])
+        tracker = StairNodeTracker()
+        up = seen_from(below, bottom, 0.0, "up")
+        up.rise_m = up.run_m = None
+        tracker.update(up, below, 0.0)
+        down = seen_from(above, brink, 180.0, "down")
+        down.rise_m = down.run_m = None
+        tracker.update(down, above, 1.0)
+        assert (len(tracker.nodes) == 1) is joined
