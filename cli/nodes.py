@@ -52,16 +52,24 @@ def _add_source_args(p: argparse.ArgumentParser, source_flags: tuple[str, ...]) 
                    help="bags: the pose from the TF tree (/tf, /tf_static) instead of a pose "
                         "topic: frame CAMERA (the colour optical frame) in frame WORLD (z up), "
                         "e.g. map:camera_color_optical_frame")
+    p.add_argument("--tf-base", default=None, metavar="FRAME",
+                   help="bags, with --tf: the robot base's frame on the floor (e.g. "
+                        "base_footprint); each frame's camera height is its height above it, "
+                        "on whatever floor the robot is (unless --floor-z is given)")
     p.add_argument("--intrinsics", default=None, metavar="YAML",
                    help="bags: intrinsics instead of the camera info")
     p.add_argument("--floor-z", type=float, default=None, metavar="Z",
                    help="the floor's height in the poses' world frame (metres; gives each frame "
-                        "its camera height, and so the direction from it)")
+                        "its camera height, and so the direction from it; one floor for all "
+                        "frames, so not where the robot climbs: see --base-to-camera, "
+                        "--tf-base)")
     p.add_argument("--depth-scale", type=float, default=0.001,
                    help="metres per depth unit (default 0.001: millimetres)")
     p.add_argument("--base-to-camera", default=None, metavar="BASE_FROM_CAMERA.yaml",
-                   help="the poses are the robot base's (its odometry): each camera pose is the "
-                        "pose times this base_T_camera (localize --extrinsics' YAML)")
+                   help="the poses are the robot base's (its odometry, its origin on the "
+                        "floor): each camera pose is the pose times this base_T_camera "
+                        "(localize --extrinsics' YAML), its height above the base's floor "
+                        "(unless --floor-z is given)")
     add_model_args(p)
 
 
@@ -98,7 +106,9 @@ def open_source(path: str | Path, bag: bool, args: argparse.Namespace):
 
         topics = BagTopics(args.rgb_topic, args.depth_topic,
                            None if args.intrinsics else args.info_topic, args.pose_topic,
-                           tf_frames(args.tf))
+                           tf_frames(args.tf), args.tf_base)
+        if args.tf_base and not args.tf:
+            raise InputError("--tf-base: only with --tf WORLD:CAMERA")
         intr = read_intrinsics(args.intrinsics) if args.intrinsics else None
         seq = BagSequence(path, topics, intr, args.depth_scale)
     if getattr(args, "base_to_camera", None):
@@ -127,7 +137,8 @@ def is_bag(path: str | Path) -> bool:
 def localize_and_fuse(seq, pipeline, tracker, floor_z: float | None
                       ) -> Iterator[tuple[Any, Any, Any]]:
     """(frame, result, node or None) for every frame of ``seq``: gravity from its pose (else
-    its IMU orientation), the camera height from ``floor_z``; frames with a pose are fused by
+    its IMU orientation), the camera height above ``floor_z`` (world z), else above the frame's
+    own floor (``SequenceFrame.floor_z``: a base pose's); frames with a pose are fused by
     ``tracker`` (a :class:`~stairloc.inference.stair_nodes.StairNodeTracker`) as they go."""
     import sys
 
@@ -139,7 +150,8 @@ def localize_and_fuse(seq, pipeline, tracker, floor_z: float | None
                   disable=not sys.stderr.isatty()):
         frame = None
         if f.world_R_camera is not None:   # gravity from the pose or the IMU: world z up
-            frame = ground_frame_from_pose(f.world_R_camera, f.world_T_camera, floor_z)
+            floor = floor_z if floor_z is not None else f.floor_z
+            frame = ground_frame_from_pose(f.world_R_camera, f.world_T_camera, floor)
         result = pipeline.localize(f.rgb, f.depth, seq.intrinsics, frame=frame)
         node = (tracker.update(result.estimate, f.world_T_camera, f.time_s)
                 if f.world_T_camera is not None else None)

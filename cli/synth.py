@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "topics; .bag: ROS 1, else a ROS 2 MCAP folder; needs the [ros] extra)")
     p.add_argument("--bag-poses", choices=("topic", "tf"), default="topic",
                    help="the bag's camera poses: a PoseStamped topic (default) or a robot's TF "
-                        "tree (map -> odom -> base_link -> camera_link -> "
+                        "tree (map -> odom -> base_footprint -> camera_link -> "
                         "camera_color_optical_frame on /tf and /tf_static)")
     p.add_argument("--n", type=int, default=10, help="frames to render (default 10)")
     p.add_argument("--seed", type=int, default=0, help="seed of the first frame (then +1 each)")

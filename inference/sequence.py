@@ -40,6 +40,10 @@ class SequenceFrame:
     world_T_camera: np.ndarray | None  # noqa: N815 - (4, 4), metres, world z up; None: none near
     #: The camera's orientation (3, 3), world z up: the pose's, else the IMU's nearest in time.
     world_R_camera: np.ndarray | None = None  # noqa: N815
+    #: World z (metres) of the floor the robot stands on, where the sequence knows it (a robot
+    #: base's pose, its origin on the floor): the camera height is the camera's z above it, on
+    #: whatever floor or landing the robot has climbed to.
+    floor_z: float | None = None
 
 
 def _stamped_rotations(path: Path, fields: str, what: str
@@ -160,8 +164,9 @@ class FolderSequence:
 class CameraPosesFromBase:
     """A sequence whose poses are a robot base's (world_T_base, e.g. its odometry) seen as the
     camera's: each frame's pose becomes world_T_base @ ``base_T_camera`` (4 x 4, metres: the
-    camera's optical frame in the base frame, as ``localize --extrinsics`` takes it), and its
-    orientation the pose's; frames without a pose are left as they are."""
+    camera's optical frame in the base frame, as ``localize --extrinsics`` takes it), its
+    orientation the pose's, and its ``floor_z`` the base's z (a base frame on the floor, as
+    ROS's base_footprint); frames without a pose are left as they are."""
 
     def __init__(self, seq, base_T_camera: np.ndarray) -> None:
         self.seq = seq
@@ -177,4 +182,5 @@ class CameraPosesFromBase:
                 yield f
                 continue
             T = f.world_T_camera @ self.base_T_camera
-            yield dataclasses.replace(f, world_T_camera=T, world_R_camera=T[:3, :3].copy())
+            yield dataclasses.replace(f, world_T_camera=T, world_R_camera=T[:3, :3].copy(),
+                                      floor_z=float(f.world_T_camera[2, 3]))

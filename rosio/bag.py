@@ -65,6 +65,9 @@ class BagTopics:
     pose: str | None = None
     #: (world frame, camera frame): the pose from the TF tree instead of a pose topic.
     tf: tuple[str, str] | None = None
+    #: With ``tf``: the robot base's frame on the floor (e.g. base_footprint), whose z in the
+    #: world is each frame's ``floor_z``.
+    tf_base: str | None = None
 
 
 def header_stamp(msg: Any) -> float:
@@ -256,7 +259,7 @@ class BagSequence:
                 raise InputError(f"{self.path}: which CameraInfo belongs to {rgb}? name it "
                                  f"(--info-topic) or give the intrinsics (topics: {have})")
             info = (beside or infos)[0]
-        return BagTopics(rgb, depth, info, t.pose, t.tf)
+        return BagTopics(rgb, depth, info, t.pose, t.tf, t.tf_base)
 
     def _connections(self, reader: Any) -> dict[str, list]:
         by_topic: dict[str, list] = {}
@@ -333,6 +336,8 @@ class BagSequence:
         world, camera = self.topics.tf
         try:
             tree.check(world, camera)
+            if self.topics.tf_base is not None:
+                tree.check(world, self.topics.tf_base)
         except InputError as exc:
             raise InputError(f"{self.path}: {exc}") from None
         return tree
@@ -370,10 +375,14 @@ class BagSequence:
                              f"{rgb.shape[1]}x{rgb.shape[0]}, the depth ({self.topics.depth}) "
                              f"{depth.shape[1]}x{depth.shape[0]} and the intrinsics "
                              f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
+        floor_z = None
         if self._tf is not None:
             pose = self._tf.lookup(*self.topics.tf, t, self.max_dt_s)
+            if self.topics.tf_base is not None and pose is not None:
+                base = self._tf.lookup(self.topics.tf[0], self.topics.tf_base, t, self.max_dt_s)
+                floor_z = float(base[2, 3]) if base is not None else None
         else:
             k = nearest_index(self._pose_times, t, self.max_dt_s)
             pose = self._poses[k] if k is not None else None
         return SequenceFrame(f"{t:.6f}", t, rgb, depth, pose,
-                             pose[:3, :3] if pose is not None else None)
+                             pose[:3, :3] if pose is not None else None, floor_z)

@@ -5,8 +5,8 @@ robot, and for the tests of :mod:`stairloc.rosio.bag`.
 Topics (:data:`DEFAULT_TOPICS`): colour ``sensor_msgs/Image`` rgb8, aligned depth 16UC1 in
 millimetres, ``sensor_msgs/CameraInfo`` with every colour image, and the camera's pose as
 ``geometry_msgs/PoseStamped`` (world_T_camera of the colour optical frame, world z up, metres),
-or (``poses="tf"``) as a robot's TF tree: ``/tf`` with map -> odom and odom -> base_link at every
-frame, ``/tf_static`` with base_link -> camera_link -> camera_color_optical_frame
+or (``poses="tf"``) as a robot's TF tree: ``/tf`` with map -> odom and odom -> base_footprint
+at every frame, ``/tf_static`` with base_footprint -> camera_link -> camera_color_optical_frame
 (:data:`TF_FRAMES`).
 """
 
@@ -28,15 +28,27 @@ DEFAULT_TOPICS = BagTopics(rgb="/camera/color/image_raw",
 #: Bag formats: a ROS 1 .bag file, or a ROS 2 bag folder with MCAP or SQLite storage.
 FORMATS = ("ros1", "ros2-mcap", "ros2-sqlite")
 #: The TF tree's frames, root first, with ``poses="tf"``.
-TF_FRAMES = ("map", "odom", "base_link", "camera_link", "camera_color_optical_frame")
-#: Its fixed parts (parent_T_child, metres): odometry drift, the camera on the robot, and the
-#: optical frame's axes (x right, y down, z forward) in camera_link's (x forward, z up).
+TF_FRAMES = ("map", "odom", "base_footprint", "camera_link", "camera_color_optical_frame")
+#: Its fixed parts (parent_T_child, metres): odometry drift, and the optical frame's axes (x
+#: right, y down, z forward) in camera_link's (x forward, z up). The camera on the robot
+#: (base_footprint -> camera_link) is the first pose's, seen from a level base on the floor
+#: under it, heading where the camera looks (:func:`_base_T_optical`).
 MAP_T_ODOM = np.array([[0.0, -1.0, 0.0, 0.5], [1.0, 0.0, 0.0, -0.2], [0.0, 0.0, 1.0, 0.0],
                        [0.0, 0.0, 0.0, 1.0]])
-BASE_T_LINK = np.array([[1.0, 0.0, 0.0, 0.25], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.45],
-                        [0.0, 0.0, 0.0, 1.0]])
 LINK_T_OPTICAL = np.array([[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.015], [0.0, -1.0, 0.0, 0.0],
                            [0.0, 0.0, 0.0, 1.0]])
+
+
+def _base_T_optical(world_T_camera: np.ndarray) -> np.ndarray:
+    """The camera's optical frame in a level base frame on the floor (z = 0) right under it,
+    its x axis the camera's heading (4 x 4, metres)."""
+    forward = world_T_camera[:3, 2]
+    heading = float(np.arctan2(forward[1], forward[0]))
+    c, s = np.cos(heading), np.sin(heading)
+    world_T_base = np.eye(4)
+    world_T_base[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    world_T_base[:2, 3] = world_T_camera[:2, 3]
+    return np.linalg.inv(world_T_base) @ world_T_camera
 
 
 def _transform(t_: Any, head: Any, parent: str, child: str, T: np.ndarray) -> Any:
@@ -58,7 +70,7 @@ def _messages(ts: Any, seq: FolderSequence, frame_id: str, poses: str = "topic")
     p = [intr.fx, 0.0, intr.cx, 0.0, 0.0, intr.fy, intr.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     ros1 = "K" in t_["sensor_msgs/msg/CameraInfo"].__dataclass_fields__
     tf_msg = t_["tf2_msgs/msg/TFMessage"]
-    first = True
+    base_T_optical = None
     for f in seq:
         ns = int(round(f.time_s * 1e9))
         stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
@@ -82,20 +94,20 @@ def _messages(ts: Any, seq: FolderSequence, frame_id: str, poses: str = "topic")
         yield DEFAULT_TOPICS.rgb, "sensor_msgs/msg/Image", ns, rgb
         yield DEFAULT_TOPICS.depth, "sensor_msgs/msg/Image", ns, depth
         yield DEFAULT_TOPICS.info, "sensor_msgs/msg/CameraInfo", ns, info
-        if poses == "tf":
+        if poses == "tf" and f.world_T_camera is not None:
             map_, odom, base, link, optical = TF_FRAMES
-            if first:
+            if base_T_optical is None:
+                base_T_optical = _base_T_optical(f.world_T_camera)
                 yield "/tf_static", "tf2_msgs/msg/TFMessage", ns, tf_msg(transforms=[
-                    _transform(t_, head, base, link, BASE_T_LINK),
+                    _transform(t_, head, base, link,
+                               base_T_optical @ np.linalg.inv(LINK_T_OPTICAL)),
                     _transform(t_, head, link, optical, LINK_T_OPTICAL)])
-                first = False
-            if f.world_T_camera is not None:
-                odom_T_base = (np.linalg.inv(MAP_T_ODOM) @ f.world_T_camera
-                               @ np.linalg.inv(BASE_T_LINK @ LINK_T_OPTICAL))
-                yield "/tf", "tf2_msgs/msg/TFMessage", ns, tf_msg(transforms=[
-                    _transform(t_, head, map_, odom, MAP_T_ODOM),
-                    _transform(t_, head, odom, base, odom_T_base)])
-        elif f.world_T_camera is not None:
+            odom_T_base = (np.linalg.inv(MAP_T_ODOM) @ f.world_T_camera
+                           @ np.linalg.inv(base_T_optical))
+            yield "/tf", "tf2_msgs/msg/TFMessage", ns, tf_msg(transforms=[
+                _transform(t_, head, map_, odom, MAP_T_ODOM),
+                _transform(t_, head, odom, base, odom_T_base)])
+        elif poses == "topic" and f.world_T_camera is not None:
             q = matrix_to_quaternion(f.world_T_camera[:3, :3])
             x, y, z = (float(v) for v in f.world_T_camera[:3, 3])
             pose = t_["geometry_msgs/msg/Pose"](

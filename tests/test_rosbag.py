@@ -102,7 +102,8 @@ TF = ("map", "camera_color_optical_frame")
 
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_poses_from_a_tf_tree_are_the_camera_poses(sequence, tmp_path, fmt):
-    # map -> odom -> base_link on /tf, base_link -> camera_link -> optical frame on /tf_static.
+    # map -> odom -> base_footprint on /tf; base_footprint -> camera_link -> optical frame on
+    # /tf_static.
     bag = write_bag(sequence, tmp_path / ("b.bag" if fmt == "ros1" else "b"), fmt, poses="tf")
     seq = BagSequence(bag, BagTopics(DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth,
                                      DEFAULT_TOPICS.info, tf=TF))
@@ -114,7 +115,7 @@ def test_poses_from_a_tf_tree_are_the_camera_poses(sequence, tmp_path, fmt):
         np.testing.assert_allclose(b.world_R_camera, a.world_T_camera[:3, :3], atol=1e-9)
     # Another frame of the same tree: the robot base, not the camera.
     base = list(BagSequence(bag, BagTopics(DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth,
-                                           DEFAULT_TOPICS.info, tf=("map", "base_link"))))
+                                           DEFAULT_TOPICS.info, tf=("map", "base_footprint"))))
     assert not np.allclose(base[0].world_T_camera, ref[0].world_T_camera, atol=1e-3)
 
 
@@ -128,13 +129,27 @@ def test_nodes_from_a_tf_tree_and_its_mistakes(sequence, tmp_path, capsys):
     assert len(confirmed) == 1
     assert np.linalg.norm(np.subtract(confirmed[0]["first_step_w_m"],
                                       truth["first_step_w_m"])) < 0.05
+    # The base frame gives each frame its floor: the same node without --floor-z.
+    out2 = tmp_path / "nodes_base.json"
+    assert main(["nodes", "--bag", str(bag), "--tf", ":".join(TF), "--tf-base",
+                 "base_footprint", "--json", str(out2)]) == 0
+    again = [n for n in json.loads(out2.read_text())["nodes"] if n["confirmed"]]
+    assert len(again) == 1 and again[0]["direction"] == "up"
+    np.testing.assert_allclose(again[0]["first_step_w_m"], confirmed[0]["first_step_w_m"],
+                               atol=1e-6)
+    seq = BagSequence(bag, BagTopics(DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth,
+                                     DEFAULT_TOPICS.info, tf=TF, tf_base="base_footprint"))
+    np.testing.assert_allclose([f.floor_z for f in seq], 0.0, atol=1e-9)
     capsys.readouterr()
+    assert main(["nodes", "--bag", str(bag), "--tf-base", "base_footprint", "--json",
+                 str(out)]) == 2
+    assert "--tf-base: only with --tf" in _one_line_error(capsys)
     assert main(["nodes", "--bag", str(bag), "--tf", "map", "--json", str(out)]) == 2
     assert "--tf: expected WORLD:CAMERA" in _one_line_error(capsys)
     assert main(["nodes", "--bag", str(bag), "--tf", "world:camera_link", "--json",
                  str(out)]) == 2
     err = _one_line_error(capsys)
-    assert "no frame 'world' (the world frame)" in err and "base_link, camera_color" in err
+    assert "no frame 'world' (the world frame)" in err and "base_footprint, camera_color" in err
     plain = write_bag(sequence, tmp_path / "plain.bag", "ros1")
     assert main(["nodes", "--bag", str(plain), "--tf", ":".join(TF), "--pose-topic",
                  DEFAULT_TOPICS.pose, "--json", str(out)]) == 2

@@ -181,3 +181,48 @@ def test_run_writes_its_folder_whole_or_not_at_all(tmp_path, capsys):
     assert main(["run", "--source", str(seq), "--out", str(tmp_path / "run2")]) == 2
     assert stems[2] in one_line_error(capsys)
     assert not (tmp_path / "run2").exists()
+
+
+def test_the_camera_height_is_above_the_floor_the_base_stands_on():
+    """A base pose gives each frame its own floor (a robot that climbed a flight stands a floor
+    higher): the camera height is measured from it unless --floor-z names one floor."""
+    from types import SimpleNamespace
+
+    from stairloc.cli.nodes import localize_and_fuse
+    from stairloc.inference.sequence import CameraPosesFromBase, SequenceFrame
+
+    base_T_cam = np.eye(4)
+    base_T_cam[:3, :3] = [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]   # level
+    base_T_cam[:3, 3] = [0.2, 0.0, 0.65]
+    frames = []
+    for k, floor in enumerate((0.0, 0.0, 2.55)):          # the last one on the landing
+        base = np.eye(4)
+        base[:3, 3] = [k * 0.5, 0.0, floor]
+        frames.append(SequenceFrame(str(k), float(k), np.zeros((4, 4, 3), np.uint8),
+                                    np.ones((4, 4), np.float32), base, base[:3, :3]))
+    seq = list(CameraPosesFromBase(_Listed(frames), base_T_cam))
+    assert [f.floor_z for f in seq] == [0.0, 0.0, 2.55]
+    np.testing.assert_allclose([f.world_T_camera[2, 3] for f in seq], [0.65, 0.65, 3.2])
+
+    class Heights:
+        def __init__(self):
+            self.seen = []
+
+        def localize(self, rgb, depth, intr, frame=None):
+            self.seen.append(frame.camera_height_m)
+            return SimpleNamespace(estimate=None)
+
+    class Tracker:
+        def update(self, *a):
+            return None
+
+    for floor_z, want in ((None, [0.65, 0.65, 0.65]), (0.0, [0.65, 0.65, 3.2])):
+        pipe = Heights()
+        list(localize_and_fuse(_Listed(seq), pipe, Tracker(), floor_z))
+        np.testing.assert_allclose(pipe.seen, want, atol=1e-12)
+
+
+class _Listed(list):
+    """Frames as a sequence (no intrinsics needed by the stand-in pipeline)."""
+
+    intrinsics = None
