@@ -1,10 +1,11 @@
 """``stairloc bench nodes``: stair nodes from synthetic sequences with exact poses and truth.
 
 Each seed draws one flight per sequence kind (``approach``: walking towards an ascending flight;
-``walk-by``: passing a descending flight's brink; :func:`stairloc.data.synth.sequence.
-sequence_stair`) and one stair-free ``corridor`` with stair-like things in it, renders the
-sequence, localizes every frame (gravity from the exact pose, the
-camera height from the floor at z = 0) and fuses the estimates (:class:`~stairloc.inference.
+``walk-by``: passing a descending flight's brink; ``turn``; ``climb``: up to a flight, then
+from its landing looking back down; :func:`stairloc.data.synth.sequence.sequence_stair`) and one
+stair-free ``corridor`` with stair-like things in it, renders the sequence, localizes every frame
+(gravity from the exact pose, the camera height above the floor the frame stands on: z = 0, or
+a climb's landing) and fuses the estimates (:class:`~stairloc.inference.
 stair_nodes.StairNodeTracker`); then once more with a share of the frames dropped at random.
 Scored per sequence: confirmed nodes (exactly one is right), its direction, the first step's
 error across the nosing (horizontal), in height and along the nosing (world frame, the truth is
@@ -34,11 +35,14 @@ from stairloc.inference.sequence import FolderSequence
 from stairloc.inference.stair_nodes import StairNodeTracker
 
 
-def _localize_all(pipeline: Pipeline, seq: FolderSequence) -> list[tuple[float, Any, Any]]:
-    """(time, estimate or None, world_T_camera) per frame, gravity and height from the pose."""
+def _localize_all(pipeline: Pipeline, seq: FolderSequence, floors: list[float] | None = None
+                  ) -> list[tuple[float, Any, Any]]:
+    """(time, estimate or None, world_T_camera) per frame, gravity from the pose and the
+    height above the frame's floor (``floors``, world z; default 0: the ground floor)."""
     out = []
-    for f in seq:
+    for k, f in enumerate(seq):
         R, z = f.world_T_camera[:3, :3], float(f.world_T_camera[2, 3])
+        z -= floors[k] if floors else 0.0
         frame = ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), z, "pose")
         est = pipeline.localize(f.rgb, f.depth, seq.intrinsics, frame=frame).estimate
         out.append((f.time_s, est, f.world_T_camera))
@@ -70,9 +74,21 @@ def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any] | 
     yaw = math.radians(truth["yaw_deg"])
     along_dir = np.array([math.cos(yaw), math.sin(yaw), 0.0])
     across_dir = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-    err = np.asarray(node.first_step_w) - np.asarray(truth["first_step_w_m"])
+    # The truth's first step is the end the sequence's first frames see.
+    seen_first = node.bottom_step_w if truth["direction"] == "up" else node.top_step_w
+    seen_first = node.first_step_w if seen_first is None else seen_first
+    err = np.asarray(seen_first) - np.asarray(truth["first_step_w_m"])
+    other = "top" if truth["direction"] == "up" else "bottom"
+    other_w = getattr(node, f"{other}_step_w")
+    last_seen = truth.get("direction_last_seen", truth["direction"])
     row.update({
-        "direction_ok": node.direction == truth["direction"],
+        "direction_ok": node.direction == last_seen,
+        # The other end, where the sequence sees both (a climb): joined into the node, and off
+        # by how much (3D, cm).
+        "both_ends": (other_w is not None) if last_seen != truth["direction"] else None,
+        "other_end_cm": (100 * float(np.linalg.norm(np.asarray(other_w)
+                                                    - np.asarray(truth[f"{other}_step_w_m"])))
+                         if other_w is not None and f"{other}_step_w_m" in truth else None),
         "across_cm": 100 * float(err @ across_dir), "height_cm": 100 * float(err[2]),
         "along_cm": 100 * float(err @ along_dir),
         "yaw_err_deg": float(wrap_axial_deg(node.yaw_deg - truth["yaw_deg"])),
@@ -98,7 +114,8 @@ def run_nodes_benchmark(seeds: int = 4, n_frames: int = 20, drop: float = 0.6,
             with tempfile.TemporaryDirectory() as tmp:
                 truth = write_sequence(Path(tmp) / "seq", kind, n_frames, seed=1000 * seed,
                                        variant=seed, sensor=sensor)
-                observed = _localize_all(pipeline, FolderSequence(Path(tmp) / "seq"))
+                observed = _localize_all(pipeline, FolderSequence(Path(tmp) / "seq"),
+                                         truth.get("floor_z"))
             flight = truth["stairs"][0] if truth["stairs"] else None
             rng = np.random.default_rng([seed, SEQUENCE_KINDS.index(kind)])
             keep = rng.random(len(observed)) >= drop
@@ -137,9 +154,11 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             entry = {"kind": kind, "dropped": dropped, "sequences": len(rs),
                      "one_node": len(one), "direction_ok": sum(bool(r["direction_ok"])
                                                                for r in one)}
+            if any(r.get("both_ends") is not None for r in one):
+                entry["both_ends"] = sum(bool(r["both_ends"]) for r in one)
             for key in ("across_cm", "height_cm", "along_cm", "yaw_err_deg", "rise_err_mm",
-                        "run_err_mm", "frames_to_node"):
-                vals = [r[key] for r in one]
+                        "run_err_mm", "frames_to_node", "other_end_cm"):
+                vals = [r.get(key) for r in one]
                 entry[key] = {"median": _q(vals, 50), "max": _q(vals, 100)}
             out.append(entry)
     return out
@@ -167,6 +186,10 @@ def format_table(record: dict[str, Any]) -> str:
         lines.append(f"| {e['kind']} (stair-free) | {e['dropped']:.0%} | no node in "
                      f"{e['no_node']}/{e['sequences']} | frames with a false stair: "
                      f"{e['false_frames']}/{e['frames']} | | | | | | | |")
+    for e in (e for e in record["summary"] if "both_ends" in e):
+        lines.append(f"| {e['kind']}: the other end | {e['dropped']:.0%} | in the node in "
+                     f"{e['both_ends']}/{e['one_node']} | 3D error cm: "
+                     f"{_fmt(e['other_end_cm'])} | | | | | | | |")
     lines.append("")
     lines.append(f"Median / max over the sequences with one node; {record['seeds']} seed(s) per "
                  f"kind, {record['frames_per_sequence']} frames each, {record['sensor']} depth; "

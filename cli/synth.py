@@ -13,9 +13,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("synth", help="render synthetic RGB-D staircases with exact truth")
     p.add_argument("--config", default=None, metavar="configs/synth/NAME.yaml",
                    help="synth config: a YAML path, or a packaged name (indoor, outdoor)")
-    p.add_argument("--sequence", default=None, choices=("approach", "walk-by", "corridor", "turn"),
+    p.add_argument("--sequence", default=None,
+                   choices=("approach", "walk-by", "corridor", "turn", "climb"),
                    help="instead of single frames: a sequence folder with exact poses "
-                        "(poses.txt, TUM format) and truth.json, for stairloc nodes")
+                        "(poses.txt, TUM format) and truth.json, for stairloc nodes (climb: "
+                        "up to a flight, then from its landing looking back down)")
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--bag", default=None, metavar="OUT.bag|OUT_DIR",
                    help="with --sequence: also write it as a ROS bag (RealSense and pose "

@@ -230,11 +230,14 @@ def _side_away(node: StairNode, side: str) -> np.ndarray:
 def _joins(bottom: np.ndarray, top: np.ndarray, up_run: np.ndarray, node: StairNode,
            cfg: NodeConfig) -> bool:
     """Could ``bottom`` (a lowest nosing) and ``top`` (a brink) be the two ends of one flight
-    going up along the horizontal unit ``up_run`` (world frame, metres)?"""
+    going up along the horizontal unit ``up_run`` (world frame, metres), at most ``gate_m``
+    plus half the node's width apart along the nosings?"""
     rel = top - bottom
     along = float(rel[:2] @ up_run[:2])
-    across = float(np.linalg.norm(rel[:2] - along * up_run[:2]))
-    if along <= 0.15 or across > cfg.gate_m or rel[2] <= 0.0:
+    # Each end's first step is the middle of the part of its nosing a frame saw: the two may lie
+    # apart along the nosings by up to the flight's width.
+    sideways = float(np.linalg.norm(rel[:2] - along * up_run[:2]))
+    if along <= 0.15 or sideways > cfg.gate_m + 0.5 * (node.width_m or 0.0) or rel[2] <= 0.0:
         return False
     slope = math.degrees(math.atan2(float(rel[2]), along))
     if node.rise_m and node.run_m:

@@ -103,3 +103,28 @@ def test_a_turn_sequence_turns_on_the_spot_past_the_flight(tmp_path):
     centre = np.array([0.0, -0.15])
     r = [np.linalg.norm(f.world_T_camera[:2, 3] - centre) for f in frames]
     np.testing.assert_allclose(r, 0.15, atol=1e-6)
+
+
+def test_a_climb_is_one_node_with_both_ends_going_down_at_the_end(tmp_path):
+    """Up to a flight's foot, then from its landing looking back: the lowest nosing and the
+    brink of one flight fuse into one node, told "down" from the landing; each frame's camera
+    height is above the floor it stands on (truth's floor_z)."""
+    from stairloc.benchmarks.nodes import _localize_all
+    from stairloc.data.synth.sequence import write_sequence
+    from stairloc.inference.pipeline import Pipeline
+    from stairloc.inference.sequence import FolderSequence
+
+    truth = write_sequence(tmp_path / "climb", "climb", 12, seed=0)
+    flight = truth["stairs"][0]
+    assert truth["floor_z"][:6] == [0.0] * 6
+    assert truth["floor_z"][6:] == pytest.approx([6 * 0.17] * 6)
+    assert flight["direction"] == "up" and flight["direction_last_seen"] == "down"
+    frames = list(FolderSequence(tmp_path / "climb"))
+    # The last frames stand on the landing, beyond the brink, looking back down the run.
+    assert all(f.world_T_camera[2, 3] == pytest.approx(6 * 0.17 + 0.7) for f in frames[6:])
+    observed = _localize_all(Pipeline.open(), FolderSequence(tmp_path / "climb"),
+                             truth["floor_z"])
+    row = score_nodes(observed, flight)
+    assert row["one_node"] and row["direction_ok"] and row["both_ends"]
+    assert row["other_end_cm"] < 3.0
+    assert abs(row["across_cm"]) < 2.0 and abs(row["height_cm"]) < 2.0

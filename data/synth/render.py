@@ -179,13 +179,15 @@ def render_scene(scene: Scene, clean: bool = False) -> Frame:
 
 
 def render(stair: StairSpec, camera: Camera | None = None, seed: int = 0,
-           sensor: SensorConfig | None = None) -> Frame:
-    """A frame of one staircase alone: clean (exact depth; for tests and the demo), or with
-    ``sensor``'s depth (analytic noise or active stereo; the colour stays clean)."""
+           sensor: SensorConfig | None = None, walls: bool = False) -> Frame:
+    """A frame of one staircase alone (``walls``: between its side walls): clean (exact depth;
+    for tests and the demo), or with ``sensor``'s depth (analytic noise or active stereo; the
+    colour stays clean)."""
     stair = dataclasses.replace(stair, tread_surface="concrete", riser_surface="concrete",
                                 floor_surface="tiles")
     camera = camera or Camera()
     light = Light(np.array([0.3, -0.5, 0.8]) / math.sqrt(0.98), 0.65, 0.35, 1.0)
-    scene = Scene(stair, (stair.frame_group(stair.boxes()),), stair.direction == "up", "tiles",
+    boxes = stair.boxes() + (stair.side_walls("plaster") if walls else [])
+    scene = Scene(stair, (stair.frame_group(boxes),), stair.direction == "up", "tiles",
                   light, camera, sensor or SensorConfig(), 0.0, seed, 0.0, 0.0, 0.0, "outdoor")
     return render_scene(scene, clean=sensor is None)

@@ -329,18 +329,6 @@ def _railings(stair: StairSpec, rng: np.random.Generator, surface: str) -> list[
     return groups
 
 
-def _side_walls(stair: StairSpec, surface: str) -> list[Box]:
-    w2, n, r = stair.width / 2, stair.n_steps, stair.rise
-    if stair.direction == "up":
-        top = n * r + 1.5
-        end = stair.length + stair.landing
-        return [Box((-w2 - 0.15, -0.3, 0.0), (-w2, end, top), surface, "wall"),
-                Box((w2, -0.3, 0.0), (w2 + 0.15, end, top), surface, "wall")]
-    lower = -n * r
-    return [Box((-w2 - 0.15, 0.0, lower), (-w2, n * stair.run, 0.0), surface, "wall"),
-            Box((w2, 0.0, lower), (w2 + 0.15, n * stair.run, 0.0), surface, "wall")]
-
-
 def _distractors(cfg: SynthConfig, rng: np.random.Generator, stair: StairSpec | None,
                  near_y: float) -> list[BoxGroup]:
     """Boxes, posts, a person and foliage between the camera and the stairs or beside them."""
@@ -474,7 +462,7 @@ def _sample_flight(cfg: SynthConfig, rng: np.random.Generator, direction: str | 
     stair = dataclasses.replace(stair, origin_xy=(lateral - first_mid[0], near_y - first_mid[1]))
     boxes = stair.boxes()
     if rng.random() < cfg.side_walls_probability:
-        boxes += _side_walls(stair, wall_surf)
+        boxes += stair.side_walls(wall_surf)
     groups = [stair.frame_group(boxes)]
     if rng.random() < cfg.railing_probability:
         groups += _railings(stair, rng, "metal")

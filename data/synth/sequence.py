@@ -33,7 +33,10 @@ from stairloc.inference.common.atomic import write_bytes_atomic
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.gravity import matrix_to_quaternion
 
-SEQUENCE_KINDS = ("approach", "walk-by", "corridor", "turn")
+SEQUENCE_KINDS = ("approach", "walk-by", "corridor", "turn", "climb")
+#: ``climb``: frames of the approach from the foot of an ascending flight between walls, then
+#: (the robot has climbed it) frames from its landing looking back down over the brink.
+CLIMB_TOP_PITCH_DEG = 25.0
 
 
 def _poses(kind: str, n: int) -> list[tuple[float, float, float]]:
@@ -58,7 +61,7 @@ def sequence_stair(kind: str, variant: int | None = None) -> StairSpec:
     """The flight of a ``kind`` sequence: the fixed one, or for ``variant`` (a seed) one drawn
     around it (place +-0.4 m, yaw +-15 deg, rise 0.14-0.19 m, run 0.25-0.32 m, width 1.0-2.0 m,
     4-8 steps): the benchmark's scenes."""
-    if kind in ("approach", "turn"):
+    if kind in ("approach", "turn", "climb"):
         stair = StairSpec("up", origin_xy=(0.2, 3.8), yaw_rad=math.radians(10))
     else:
         stair = StairSpec("down", origin_xy=(0.0, 2.6), yaw_rad=math.radians(-5))
@@ -71,6 +74,22 @@ def sequence_stair(kind: str, variant: int | None = None) -> StairSpec:
         yaw_rad=stair.yaw_rad + math.radians(rng.uniform(-15, 15)),
         rise=rng.uniform(0.14, 0.19), run=rng.uniform(0.25, 0.32), width=rng.uniform(1.0, 2.0),
         n_steps=int(rng.integers(4, 9)))
+
+
+def _climb_poses(stair: StairSpec, n: int) -> list[tuple[float, float, float, float, float]]:
+    """(x, y, floor z, yaw_deg, pitch_down_deg) per frame of a ``climb``: the first half
+    walking towards the flight's foot, the rest on its landing, 1.0 to 0.6 m beyond the brink,
+    looking back down the run (world frame)."""
+    bottom = n // 2
+    out = [(x, y, 0.0, yaw, 8.0) for x, y, yaw in _poses("approach", bottom)]
+    yaw_run = math.degrees(stair.yaw_rad)
+    for k in range(n - bottom):
+        s = k / max(n - bottom - 1, 1)
+        local = np.array([0.15 * math.sin(3 * s), stair.length + 1.0 - 0.4 * s, 0.0])
+        x, y, _ = stair.R @ local + stair.origin
+        out.append((float(x), float(y), stair.n_steps * stair.rise,
+                    yaw_run + 180.0 + 5.0 * math.sin(4 * s), CLIMB_TOP_PITCH_DEG))
+    return out
 
 
 def corridor_groups(variant: int | None = None) -> list[BoxGroup]:
@@ -118,14 +137,20 @@ def write_sequence(out: str | Path, kind: str = "approach", n: int = 8, fps: flo
     stair = sequence_stair(kind, variant) if kind != "corridor" else None
     corridor = corridor_groups(variant) if kind == "corridor" else None
     first_w, pose_lines = None, ["# timestamp tx ty tz qx qy qz qw (world_T_camera, world z up)"]
-    for k, (x, y, yaw) in enumerate(_poses(kind, n)):
-        cam = CameraSpec(yaw_deg=yaw, x_m=x, pitch_down_deg=8.0)
+    poses = (_climb_poses(stair, n) if kind == "climb"
+             else [(x, y, 0.0, yaw, 8.0) for x, y, yaw in _poses(kind, n)])
+    floors = []
+    for k, (x, y, floor, yaw, pitch) in enumerate(poses):
+        cam = CameraSpec(height_m=CameraSpec().height_m + floor, yaw_deg=yaw, x_m=x,
+                         pitch_down_deg=pitch)
+        floors.append(floor)
         if stair is None:
             frame = _render_corridor(corridor, y, cam, seed + k, depth_sensor)
         else:
             moved = dataclasses.replace(stair, origin_xy=(stair.origin_xy[0],
                                                           stair.origin_xy[1] - y))
-            frame = render(moved, cam, seed=seed + k, sensor=depth_sensor)
+            frame = render(moved, cam, seed=seed + k, sensor=depth_sensor,
+                           walls=kind == "climb")
         R = cam.world_R_camera
         position = np.array([x, y, cam.height_m])
         if first_w is None and stair is not None:
@@ -146,10 +171,16 @@ def write_sequence(out: str | Path, kind: str = "approach", n: int = 8, fps: flo
     stairs = []
     if stair is not None:
         nosing = stair.R[:, 0]
+        ends = [stair.nosings_world()[i].mean(axis=0).tolist() for i in (0, -1)]
+        bottom, top = ends if stair.direction == "up" else ends[::-1]
         stairs = [{"direction": stair.direction, "first_step_w_m": first_w.tolist(),
                    "yaw_deg": math.degrees(math.atan2(nosing[1], nosing[0])),
-                   "rise_m": stair.rise, "run_m": stair.run, "width_m": stair.width}]
+                   "rise_m": stair.rise, "run_m": stair.run, "width_m": stair.width,
+                   "n_steps": stair.n_steps, "bottom_step_w_m": bottom, "top_step_w_m": top,
+                   # The way the last frames see it: from its landing, a climb's goes down.
+                   "direction_last_seen": "down" if kind == "climb" else stair.direction}]
     truth = {"kind": kind, "frames": n, "sensor": sensor,
-             "world_frame": "x right, y forward, z up; floor z = 0", "stairs": stairs}
+             "world_frame": "x right, y forward, z up; floor z = 0", "stairs": stairs,
+             "floor_z": floors}
     write_bytes_atomic(out / "truth.json", json.dumps(truth, indent=2).encode())
     return truth

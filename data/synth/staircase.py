@@ -145,6 +145,19 @@ class StairSpec:
                              floor, "lower_floor"))
         return boxes
 
+    def side_walls(self, surface: str) -> list[Box]:
+        """A wall along each side of the flight, in the staircase frame: up the flight and
+        along its landing (1.5 m above it), or down the stairwell."""
+        w2, n, r = self.width / 2, self.n_steps, self.rise
+        if self.direction == "up":
+            top = n * r + 1.5
+            end = self.length + self.landing
+            return [Box((-w2 - 0.15, -0.3, 0.0), (-w2, end, top), surface, "wall"),
+                    Box((w2, -0.3, 0.0), (w2 + 0.15, end, top), surface, "wall")]
+        lower = -n * r
+        return [Box((-w2 - 0.15, 0.0, lower), (-w2, n * self.run, 0.0), surface, "wall"),
+                Box((w2, 0.0, lower), (w2 + 0.15, n * self.run, 0.0), surface, "wall")]
+
     def nosings_local(self) -> np.ndarray:
         """(M, 2, 3) nosing segments in the staircase frame, nearest first (the brink first for
         'down'), each from -x to +x."""
