@@ -112,7 +112,7 @@ def open_source(path: str | Path, bag: bool, args: argparse.Namespace):
         intr = read_intrinsics(args.intrinsics) if args.intrinsics else None
         seq = BagSequence(path, topics, intr, args.depth_scale)
     if getattr(args, "base_to_camera", None):
-        seq = CameraPosesFromBase(seq, read_extrinsics(args.base_to_camera)[0])
+        seq = CameraPosesFromBase(seq, *read_extrinsics(args.base_to_camera))
     return seq
 
 

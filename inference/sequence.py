@@ -165,12 +165,14 @@ class CameraPosesFromBase:
     """A sequence whose poses are a robot base's (world_T_base, e.g. its odometry) seen as the
     camera's: each frame's pose becomes world_T_base @ ``base_T_camera`` (4 x 4, metres: the
     camera's optical frame in the base frame, as ``localize --extrinsics`` takes it), its
-    orientation the pose's, and its ``floor_z`` the base's z (a base frame on the floor, as
-    ROS's base_footprint); frames without a pose are left as they are."""
+    orientation the pose's, and its ``floor_z`` the base's z less ``base_height_m`` (the base
+    origin's height above the floor it stands on: 0 for ROS's base_footprint); frames without a
+    pose are left as they are."""
 
-    def __init__(self, seq, base_T_camera: np.ndarray) -> None:
+    def __init__(self, seq, base_T_camera: np.ndarray, base_height_m: float = 0.0) -> None:
         self.seq = seq
         self.base_T_camera = np.asarray(base_T_camera, dtype=np.float64).reshape(4, 4)
+        self.base_height_m = float(base_height_m)
         self.intrinsics = seq.intrinsics
 
     def __len__(self) -> int:
@@ -183,4 +185,5 @@ class CameraPosesFromBase:
                 continue
             T = f.world_T_camera @ self.base_T_camera
             yield dataclasses.replace(f, world_T_camera=T, world_R_camera=T[:3, :3].copy(),
-                                      floor_z=float(f.world_T_camera[2, 3]))
+                                      floor_z=float(f.world_T_camera[2, 3])
+                                      - self.base_height_m)

@@ -59,8 +59,16 @@ class StairNodeCore:
     def __init__(self, pipeline: Any, frame_id: str = "map", floor_z: float | None = None,
                  depth_scale: float = 0.001, max_dt_s: float = MAX_DT_S, keep: int = 30,
                  tracker: StairNodeTracker | None = None, colour_topic: str = "colour",
-                 depth_topic: str = "depth") -> None:
+                 depth_topic: str = "depth", base_T_camera: np.ndarray | None = None,
+                 base_height_m: float = 0.0) -> None:
+        """``base_T_camera`` (4 x 4, metres): the poses are the robot base's (its odometry)
+        and this is the colour optical frame in the base frame; each frame's camera height is
+        then above the floor the base stands on (its origin ``base_height_m`` above it) unless
+        ``floor_z`` names one floor."""
         self.pipeline, self.frame_id, self.floor_z = pipeline, frame_id, floor_z
+        self.base_T_camera = (None if base_T_camera is None
+                              else np.asarray(base_T_camera, dtype=np.float64).reshape(4, 4))
+        self.base_height_m = float(base_height_m)
         self.depth_scale, self.max_dt_s = depth_scale, max_dt_s
         self.colour_topic, self.depth_topic = colour_topic, depth_topic
         self.tracker = tracker or StairNodeTracker()
@@ -107,7 +115,12 @@ class StairNodeCore:
                              f"{rgb.shape[1]}x{rgb.shape[0]}, the depth "
                              f"{depth.shape[1]}x{depth.shape[0]} and the camera info "
                              f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
-        frame = ground_frame_from_pose(pose[:3, :3], pose, self.floor_z)
+        floor_z = self.floor_z
+        if self.base_T_camera is not None:
+            if floor_z is None:
+                floor_z = float(pose[2, 3]) - self.base_height_m   # the base's floor
+            pose = pose @ self.base_T_camera
+        frame = ground_frame_from_pose(pose[:3, :3], pose, floor_z)
         result = self.pipeline.localize(rgb, depth, self.intrinsics, frame=frame)
         out = CoreOutput(result)
         if result.estimate is not None:
@@ -129,8 +142,10 @@ def main(argv: list[str] | None = None) -> int:
     through). Parameters: ``bundle`` (default: the packaged one), ``precision``,
     ``colour_topic``, ``compressed`` (the colour topic is a CompressedImage), ``depth_topic``,
     ``info_topic``, ``pose_topic``, ``pose_type`` (``odometry``, ``pose`` or
-    ``pose_with_covariance``: the colour optical frame's pose, world z up), ``frame_id``
-    (default ``map``), ``floor_z`` (NaN: unknown), ``depth_scale``."""
+    ``pose_with_covariance``: the colour optical frame's pose, world z up), ``base_to_camera``
+    (a YAML as ``localize --extrinsics`` takes it: the poses are then the robot base's, e.g.
+    ``/odom``, and this the camera on it), ``frame_id`` (default ``map``), ``floor_z`` (NaN:
+    unknown; with ``base_to_camera``, the floor the base stands on), ``depth_scale``."""
     try:
         import rclpy
         from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped
@@ -153,11 +168,17 @@ def main(argv: list[str] | None = None) -> int:
         ("info_topic", "/camera/color/camera_info"), ("pose_topic", "/odom"),
         ("pose_type", "odometry"),
         ("compressed", False), ("frame_id", "map"), ("floor_z", float("nan")),
-        ("depth_scale", 0.001))}
+        ("depth_scale", 0.001), ("base_to_camera", ""))}
+    base_T_camera, base_height = None, 0.0
+    if p["base_to_camera"]:
+        from stairloc.inference.frames import read_extrinsics
+
+        base_T_camera, base_height = read_extrinsics(p["base_to_camera"])
     core = StairNodeCore(Pipeline.open(bundle=p["bundle"], precision=p["precision"] or None),
                          p["frame_id"], None if np.isnan(p["floor_z"]) else p["floor_z"],
                          p["depth_scale"], colour_topic=p["colour_topic"],
-                         depth_topic=p["depth_topic"])
+                         depth_topic=p["depth_topic"], base_T_camera=base_T_camera,
+                         base_height_m=base_height)
     markers_pub = node.create_publisher(MarkerArray, "~/stairs", 10)
     pose_pub = node.create_publisher(PoseWithCovarianceStamped, "~/stair", 10)
 

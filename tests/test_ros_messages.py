@@ -160,3 +160,55 @@ def test_the_node_core_turns_bag_messages_into_a_confirmed_stair(tmp_path):
         stamp=type(depth.header.stamp)(sec=int(gap), nanosec=int(round(gap % 1 * 1e9))),
         frame_id="x")})
     assert core.on_depth(stray) == [] and not core._pending
+
+
+def test_the_node_core_takes_base_odometry_and_the_camera_on_the_base(tmp_path):
+    """The poses as a robot base's /odom (origin 0.2 m above the floor) with the camera 0.5 m
+    above it: the same stair, each frame's camera height 0.7 m above the base's floor."""
+    pytest.importorskip("rosbags")
+    from types import SimpleNamespace
+
+    from rosbags.highlevel import AnyReader
+
+    from stairloc.cli import main
+    from stairloc.inference.geometry.gravity import matrix_to_quaternion
+    from stairloc.inference.pipeline import Pipeline
+    from stairloc.rosio.bag import pose_matrix
+    from stairloc.rosio.node import StairNodeCore
+    from stairloc.rosio.write import DEFAULT_TOPICS, write_bag
+
+    seq = tmp_path / "approach"
+    assert main(["synth", "--sequence", "approach", "--out", str(seq), "--n", "5"]) == 0
+    truth = json.loads((seq / "truth.json").read_text())["stairs"][0]
+    bag = write_bag(seq, tmp_path / "b.mcap.d", "ros2-mcap")
+    # The camera as it sits on a level base whose origin is 0.2 m above the floor under it.
+    from stairloc.inference.sequence import FolderSequence
+    from stairloc.rosio.write import _base_T_optical
+
+    base_T_cam = _base_T_optical(next(iter(FolderSequence(seq))).world_T_camera)
+    base_T_cam[2, 3] -= 0.2
+    assert base_T_cam[2, 3] == pytest.approx(0.5)
+
+    def as_base(msg):
+        B = pose_matrix(msg) @ np.linalg.inv(base_T_cam)
+        q = matrix_to_quaternion(B[:3, :3])
+        pose = SimpleNamespace(position=SimpleNamespace(x=B[0, 3], y=B[1, 3], z=B[2, 3]),
+                               orientation=SimpleNamespace(x=q[0], y=q[1], z=q[2], w=q[3]))
+        return SimpleNamespace(header=msg.header, pose=pose)
+
+    core = StairNodeCore(Pipeline.open(), frame_id="odom", base_T_camera=base_T_cam,
+                         base_height_m=0.2)
+    outs = []
+    with AnyReader([bag]) as reader:
+        for conn, _, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == DEFAULT_TOPICS.pose:
+                outs += core.on_pose(as_base(msg))
+            else:
+                outs += {DEFAULT_TOPICS.info: core.on_info, DEFAULT_TOPICS.rgb: core.on_colour,
+                         DEFAULT_TOPICS.depth: core.on_depth}[conn.topic](msg)
+    assert len(outs) == 5
+    np.testing.assert_allclose([o.result.frame.camera_height_m for o in outs], 0.7, atol=1e-9)
+    last = [o for o in outs if o.markers is not None][-1]
+    p = last.poses[0]["pose"]["pose"]["position"]
+    assert np.linalg.norm(np.subtract([p["x"], p["y"], p["z"]], truth["first_step_w_m"])) < 0.05
