@@ -252,3 +252,27 @@ def test_benchmark_compares_variants_on_the_same_frames(tmp_path, monkeypatch):
     assert table.startswith("| variant |") and "| a | lsd |" in table and "### b" in table
     assert json.loads(out.read_text())["variants"][1]["label"] == "b"
     assert (tmp_path / "cmp_a.png").is_file() and (tmp_path / "cmp_b.png").is_file()
+
+
+def test_open_risers_benchmark_builds_every_flight_open(tmp_path, monkeypatch):
+    import stairloc.benchmarks.localization as loc
+    from stairloc.inference.pipeline import Pipeline
+
+    seen = []
+    real = loc.render_scene
+
+    def spy(scene):
+        seen.append(scene.stair.open_risers if scene.stair is not None else None)
+        return real(scene)
+
+    monkeypatch.setattr(loc, "render_scene", spy)
+    for open_risers in (False, True):
+        seen.clear()
+        out = tmp_path / f"b{open_risers}.json"
+        loc.bench_localization([loc.Variant("lsd", Pipeline(), {"lines": "lsd"})],
+                               loc.BenchSpec(frames=1, quick=True, gt_roi=True,
+                                             no_stair_frames=0, lookalike_frames=0,
+                                             placements=("3m-front",), open_risers=open_risers),
+                               out)
+        assert seen == [open_risers] * 2                     # up and down, level
+        assert json.loads(out.read_text())["open_risers"] is open_risers
