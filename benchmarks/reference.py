@@ -51,7 +51,7 @@ class TorchMLSDLines:
         return out
 
     def decode(self, raw: np.ndarray, size: tuple[int, int]) -> Segments:
-        return mlsd_decode(raw[0], size, self.input_size, self.cfg)
+        return mlsd_decode(raw[0], size, self.cfg)
 
     def detect(self, rgb: np.ndarray) -> Segments:
         x, size = self.prepare(rgb)

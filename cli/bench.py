@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     bench = p.add_subparsers(dest="bench", required=True, metavar="WHAT")
     for add in (_register_localization, _register_latency, _register_real, _register_nodes,
                 _register_fuzz,
-                _register_soak, _register_depth, _register_synth):
+                _register_soak, _register_depth, _register_synth, _register_mlsd_input):
         add(bench)
 
 
@@ -182,6 +182,40 @@ def _register_synth(bench: argparse._SubParsersAction) -> None:
     add_sensor_arg(q)
     q.add_argument("--json", default=None, metavar="OUT.json")
     q.set_defaults(func=cmd_bench_synth)
+
+
+def _register_mlsd_input(bench: argparse._SubParsersAction) -> None:
+    q = bench.add_parser("mlsd-input", help="what smaller M-LSD inputs keep of 512's lines on "
+                                            "real photos' true boxes, and their cost")
+    q.add_argument("--lines", required=True, metavar="MLSD.onnx",
+                   help="an M-LSD exported with --dynamic")
+    q.add_argument("--data", required=True, metavar="DATA.yaml", help="a YOLO dataset")
+    q.add_argument("--split", default="val")
+    q.add_argument("--images", type=int, default=100, help="the first N images (100)")
+    q.add_argument("--sizes", default="384,320,256,region", metavar="SIDE|region,...",
+                   help="candidates (default 384,320,256,region)")
+    q.add_argument("--json", default=None, metavar="OUT.json")
+    q.set_defaults(func=cmd_bench_mlsd_input)
+
+
+def cmd_bench_mlsd_input(args: argparse.Namespace) -> int:
+    from stairloc.benchmarks.machine import machine_line, machine_record
+    from stairloc.benchmarks.mlsd_input import bench_mlsd_input, format_table, true_box_crops
+    from stairloc.inference.common.atomic import check_output_path, write_json_atomic
+
+    positive(args.images, "--images")
+    if args.json:
+        check_output_path(args.json)
+    crops = true_box_crops(args.data, args.split, args.images)
+    record = bench_mlsd_input(args.lines, crops, [c for c in args.sizes.split(",") if c])
+    machine = machine_record()
+    print(machine_line(machine))
+    print(format_table(record))
+    if args.json:
+        write_json_atomic(args.json, {**record, "lines": str(args.lines), "data": str(args.data),
+                                      "split": args.split, "images": args.images,
+                                      "machine": machine})
+    return 0
 
 
 def cmd_bench_localization(args: argparse.Namespace) -> int:

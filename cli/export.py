@@ -16,7 +16,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     q = ex.add_parser("mlsd", help="official M-LSD-tiny weights -> one ONNX file")
     q.add_argument("--weights", required=True, metavar="PTH")
     q.add_argument("--out", required=True, metavar="FILE.onnx")
-    q.add_argument("--img", type=int, default=512, help="input size (default 512)")
+    q.add_argument("--img", type=int, default=512,
+                   help="input size (default 512); with --dynamic, the size it is checked at")
+    q.add_argument("--dynamic", action="store_true",
+                   help="any multiple of 32 (the pipeline runs it at lines.mlsd.input_size, "
+                        "256 by default); bundles always export it so")
     q.set_defaults(func=cmd_export_mlsd)
 
     q = ex.add_parser("detector", help="a detector checkpoint -> one ONNX file")
@@ -52,7 +56,7 @@ def cmd_export_mlsd(args: argparse.Namespace) -> int:
     needs_torch()
     from stairloc.export.mlsd import export_mlsd
 
-    report = export_mlsd(args.weights, args.out, args.img)
+    report = export_mlsd(args.weights, args.out, args.img, dynamic=args.dynamic)
     print(f"wrote {report.path}: onnxruntime vs torch max abs diff {report.max_abs_diff:.2e} "
           f"({report.relative_diff:.1e} of the output range; centre logits "
           f"{report.max_abs_diff_center:.2e}); {report.segments_onnx} segments on the test "

@@ -21,8 +21,10 @@ lines:
   merge_gap_px: 25.0        # ... and that are at most this far apart along it
   mlsd:                     # M-LSD decoding (the published defaults)
     score_threshold: 0.10
-    length_threshold: 20.0  # output-map pixels (a 256 grid at 512 input)
+    length_threshold: 20.0  # output-map pixels at 512 input (a 256 grid), scaled with the input
     top_k: 200
+    input_size: 512         # a model exported with a dynamic size (every bundle's) sees a region
+    min_input_size: 256     # at its own resolution within these (multiples of 32); a fixed one at its own
   depth_edges:              # segments of the depth image's level surfaces (treads vs risers)
     mode: fallback          # only where the image's segments give no stair; or always, never
     window_px: 7            # plane fitted per pixel over this square (inverse depth)

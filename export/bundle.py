@@ -85,8 +85,8 @@ def _compare_detector(ref: list[np.ndarray], got: list[np.ndarray], conf: float)
 def _compare_lines(ref: list[np.ndarray], got: list[np.ndarray], size: int) -> dict:
     n_ref = n_got = matched = 0
     for r, g in zip(ref, got, strict=True):
-        sr = mlsd_decode(r[0], (size, size), size)
-        sg = mlsd_decode(g[0], (size, size), size)
+        sr = mlsd_decode(r[0], (size, size))
+        sg = mlsd_decode(g[0], (size, size))
         n_ref, n_got = n_ref + len(sr), n_got + len(sg)
         matched += match_segments(sr.xyxy, sg.xyxy, 2.0)
     return {"images": len(ref), "segments_fp32": n_ref, "segments": n_got,
@@ -251,7 +251,8 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
 
     mlsd_meta = None
     if mlsd:
-        mlsd_meta = _add_mlsd(mlsd, images, int8, half, files, models, parity)
+        mlsd_meta = _add_mlsd(mlsd, images, int8, half, files, models, parity,
+                              pipeline_cfg.lines.mlsd)
     self_check = _self_check(files, det, images, conf, pipeline_cfg.lines.mlsd, parity)
     if self_check:
         files[SELF_CHECK_FILE] = references_bytes(self_check)
@@ -271,24 +272,29 @@ def export_bundle(detector: str | Path, out: str | Path, mlsd: str | Path | None
 
 
 def _add_mlsd(weights: str | Path, images: list, int8: bool, half: bool, files: dict,
-              models: dict, parity: dict) -> dict:
-    """Export the official M-LSD-tiny (512) into ``files`` with its int8 / fp16 variants,
-    recording them in ``models`` and their parity in ``parity``; its manifest entry."""
+              models: dict, parity: dict, mlsd_cfg) -> dict:
+    """Export the official M-LSD-tiny into ``files`` with its int8 / fp16 variants, recording
+    them in ``models`` and their parity in ``parity``; its manifest entry. The model takes any
+    multiple of 32: exported and checked against torch at the published 512; int8 calibrated on
+    each image at the smallest and the largest input the pipeline gives it
+    (``lines.mlsd.min_input_size``, ``input_size``) and compared at the largest."""
     from stairloc.export.mlsd import build_mlsd_onnx
     from stairloc.export.precision import quantize_int8, simplify, to_fp16
 
-    size = 512
-    blob, rep = build_mlsd_onnx(weights, size, out="mlsd.onnx")
+    blob, rep = build_mlsd_onnx(weights, 512, out="mlsd.onnx", dynamic=True)
     blob = simplify(blob)
     files["mlsd.onnx"] = blob
-    models["lines"] = {"backend": "mlsd", "fp32": "mlsd.onnx", "input_size": size}
+    sizes = sorted({min(mlsd_cfg.min_input_size, mlsd_cfg.input_size), mlsd_cfg.input_size})
+    models["lines"] = {"backend": "mlsd", "fp32": "mlsd.onnx", "input_size": "dynamic"}
     parity["lines"] = {"fp32": {"torch_vs_onnxruntime": {
-        "max_abs_diff": rep.max_abs_diff, "relative_diff": rep.relative_diff,
+        "input_size": 512, "max_abs_diff": rep.max_abs_diff, "relative_diff": rep.relative_diff,
         "segments_torch": rep.segments_torch, "segments_onnx": rep.segments_onnx}}}
+    size = sizes[-1]
     line_inputs = [mlsd_preprocess(im, size) for im in images]
+    calib_inputs = [mlsd_preprocess(im, s) for im in images for s in sizes]
     ref_lines = _session_outputs(blob, "image", line_inputs) if line_inputs else []
     if int8:
-        q = quantize_int8(blob, "image", line_inputs, float_head_convs=1)
+        q = quantize_int8(blob, "image", calib_inputs, float_head_convs=1)
         files["mlsd.int8.onnx"] = q
         models["lines"]["int8"] = "mlsd.int8.onnx"
         got = _session_outputs(q, "image", line_inputs)
@@ -355,7 +361,8 @@ def _self_check(files: dict[str, bytes], det: _DetectorPart, images: list[np.nda
                 runner(files["detector.onnx"]), [letterbox(im, det.img)[0] for im in images],
                 conf))
     if "mlsd.int8.onnx" in files and images:
-        arrays.update(make_lines_references(runner(files["mlsd.onnx"]), images, 512, mlsd_cfg))
+        arrays.update(make_lines_references(runner(files["mlsd.onnx"]), images,
+                                            mlsd_cfg.input_size, mlsd_cfg))
     for kind in kinds_in(arrays):
         model = "detector.int8.onnx" if kind == "detector" else "mlsd.int8.onnx"
         check = check_detector if kind == "detector" else check_lines

@@ -49,20 +49,24 @@ def _stripes(size: int) -> np.ndarray:
 
 
 def export_mlsd(weights: str | Path, out: str | Path, input_size: int = 512,
-                seed: int = 0) -> MLSDExportReport:
+                seed: int = 0, dynamic: bool = False) -> MLSDExportReport:
     """Load ``weights`` strictly, export, verify onnxruntime against torch, then write ``out``.
+    ``dynamic``: the model takes any multiple of 32 (verified at ``input_size``); the pipeline
+    then runs it at ``lines.mlsd.input_size``.
 
     Nothing is written when the weights do not load or the parity check fails.
     """
-    blob, report = build_mlsd_onnx(weights, input_size, seed, out)
+    blob, report = build_mlsd_onnx(weights, input_size, seed, out, dynamic)
     write_model(out, blob)
     return report
 
 
 def build_mlsd_onnx(weights: str | Path, input_size: int = 512, seed: int = 0,
-                    out: str | Path = "mlsd.onnx") -> tuple[bytes, MLSDExportReport]:
+                    out: str | Path = "mlsd.onnx", dynamic: bool = False
+                    ) -> tuple[bytes, MLSDExportReport]:
     """The verified ONNX bytes of the official weights and the parity report (nothing written;
-    ``out`` only names the file in messages)."""
+    ``out`` only names the file in messages). ``dynamic``: batch, height and width vary (any
+    multiple of 32); checked at ``input_size``."""
     import torch
 
     from stairloc import __version__
@@ -75,7 +79,7 @@ def build_mlsd_onnx(weights: str | Path, input_size: int = 512, seed: int = 0,
     x = x.astype(np.float32)
     metadata = {
         "stairloc_model": "mlsd_tiny",
-        "input_size": str(input_size),
+        "input_size": "dynamic" if dynamic else str(input_size),
         "input_format": "RGB resized to SxS (INTER_AREA), 4th channel of ones, x/127.5-1, NCHW",
         "output_format": "9 tri-point maps at S/2: centre logit, dx_start, dy_start, dx_end, "
                          "dy_end",
@@ -83,15 +87,16 @@ def build_mlsd_onnx(weights: str | Path, input_size: int = 512, seed: int = 0,
         "license": "Apache-2.0 (M-LSD, NAVER Corp.)",
         "stairloc_version": __version__,
     }
-    blob = export_onnx(model, x, input_name="image", output_name="tp_maps", metadata=metadata)
+    blob = export_onnx(model, x, input_name="image", output_name="tp_maps", metadata=metadata,
+                       dynamic_size_multiple=32 if dynamic else None)
     # Two checks: a random input (raw maps) and a drawn picture of stripes (decoded segments).
     x = np.concatenate([x, mlsd_preprocess(_stripes(input_size), input_size)])
     with torch.no_grad():
         ref = model(torch.from_numpy(x)).numpy()
-    got = MLSDOnnxLineDetector(blob).raw(x)
+    got = MLSDOnnxLineDetector(blob).raw(x)  # a dynamic model: at input_size, as torch
     diff = np.abs(got - ref)
     size = (input_size, input_size)
-    seg_ref, seg_got = mlsd_decode(ref[1], size, input_size), mlsd_decode(got[1], size, input_size)
+    seg_ref, seg_got = mlsd_decode(ref[1], size), mlsd_decode(got[1], size)
     end_diff = (float(np.abs(seg_ref.xyxy - seg_got.xyxy).max())
                 if len(seg_ref) == len(seg_got) and len(seg_ref) else 0.0)
     report = MLSDExportReport(Path(out), input_size, float(diff.max()), float(diff[:, 0].max()),

@@ -109,6 +109,11 @@ class PipelineConfig:
             lo, hi = getattr(self.geometry, name)
             if not 0 < lo < hi:
                 raise ConfigError(f"geometry.{name}: expected 0 < low < high, got [{lo}, {hi}]")
+        for name in ("input_size", "min_input_size"):
+            value = getattr(self.lines.mlsd, name)
+            if value % 32:
+                raise ConfigError(f"lines.mlsd.{name}: expected a multiple of 32 (M-LSD's "
+                                  f"stride), got {value}")
         return self
 
 

@@ -119,13 +119,14 @@ def _boxes(raw: np.ndarray, conf: float) -> np.ndarray:
 
 def _segments(raw: np.ndarray, size: int, cfg: MLSDDecodeConfig) -> np.ndarray:
     """(k, 5) x0 y0 x1 y1 score of one M-LSD output, input pixels."""
-    s = mlsd_decode(raw[0], (size, size), size, cfg)
+    s = mlsd_decode(raw[0], (size, size), cfg)
     return np.column_stack([s.xyxy, s.scores]).reshape(-1, 5).astype(np.float32)
 
 
 def _lenient(cfg: MLSDDecodeConfig) -> MLSDDecodeConfig:
     return MLSDDecodeConfig(max(cfg.score_threshold - LINE_SCORE_MARGIN, 0.0),
-                            max(cfg.length_threshold - LINE_LENGTH_MARGIN, 0.0), cfg.top_k)
+                            max(cfg.length_threshold - LINE_LENGTH_MARGIN, 0.0), cfg.top_k,
+                            cfg.input_size)
 
 
 def make_detector_references(run, letterboxed: list[np.ndarray], conf: float) -> dict:
@@ -237,8 +238,8 @@ def check_lines(run, arrays: dict[str, np.ndarray], precision: str, repeat: int 
         got = _segments(_timed(run, x, times), size, _lenient(cfg))
         for _ in range(repeat - 1):
             _timed(run, x, times)
-        r_hi = ref[(ref[:, 4] > score) & _longer(ref, length)]
-        g_hi = got[(got[:, 4] > score) & _longer(got, length)]
+        r_hi = ref[(ref[:, 4] > score) & _longer(ref, length, size)]
+        g_hi = got[(got[:, 4] > score) & _longer(got, length, size)]
         n, k = line_coverage(r_hi[:, :4], got[:, :4])
         reference, recalled = reference + n, recalled + k
         n, k = line_coverage(g_hi[:, :4], ref[:, :4])
@@ -247,10 +248,11 @@ def check_lines(run, arrays: dict[str, np.ndarray], precision: str, repeat: int 
                        MIN_MATCH["lines"], float(np.median(times)))
 
 
-def _longer(seg: np.ndarray, length_map_px: float) -> np.ndarray:
-    """Segments (input pixels) longer than the decoder's threshold, which is in output-map
-    pixels (the map is half the input's size)."""
-    return np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) > 2.0 * length_map_px
+def _longer(seg: np.ndarray, length_map_px: float, size: int) -> np.ndarray:
+    """Segments (input pixels of an S x S input) longer than the decoder's threshold, which is
+    in output-map pixels at a 512 input (the map is half the input; see ``mlsd_decode``)."""
+    return (np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+            > 2.0 * length_map_px * size / 512.0)
 
 
 def check_models(root: Path, models: dict[str, Path], precision: str, repeat: int = 1,

@@ -95,3 +95,14 @@ def mlsd_onnx(tmp_path_factory, mlsd_weights) -> Path:
     out = tmp_path_factory.mktemp("mlsd") / "mlsd_tiny_512.onnx"
     export_mlsd(mlsd_weights, out)
     return out
+
+
+@pytest.fixture(scope="session")
+def mlsd_dynamic_onnx(tmp_path_factory, mlsd_weights) -> Path:
+    """The official M-LSD-tiny exported once per test session with a dynamic input size."""
+    pytest.importorskip("torch")
+    from stairloc.export.mlsd import export_mlsd
+
+    out = tmp_path_factory.mktemp("mlsd") / "mlsd_tiny_dynamic.onnx"
+    export_mlsd(mlsd_weights, out, dynamic=True)
+    return out

@@ -219,6 +219,14 @@ def test_bundle_with_the_official_mlsd_added_to_an_existing_bundle(bundle, tmp_p
     for precision in ("fp32", "int8"):
         pipe = Pipeline.from_bundle(out, precision)
         assert pipe.lines.name == f"mlsd-onnx-{precision}"
+        # Exported with a dynamic size: a region at its own resolution, within 256..512.
+        assert pipe.lines.dynamic and (pipe.lines.min_input_size, pipe.lines.input_size) == (
+            256, 512)
+        x, size = pipe.lines.prepare(np.zeros((120, 200, 3), np.uint8))
+        assert x.shape == (1, 4, 256, 256) and size == (200, 120)
+        assert pipe.lines.raw(x).shape == (1, 9, 128, 128)
+        assert pipe.lines.prepare(np.zeros((300, 330, 3), np.uint8))[0].shape == (1, 4, 352, 352)
+        assert pipe.lines.prepare(np.zeros((480, 640, 3), np.uint8))[0].shape == (1, 4, 512, 512)
     parity = json.loads((out / "parity.json").read_text())
     assert parity["lines"]["fp32"]["torch_vs_onnxruntime"]["relative_diff"] < 1e-4
     # The detector models are the source bundle's, byte for byte, with their parity.

@@ -66,3 +66,45 @@ def test_lines_vis_draws_the_segments_of_an_image_or_a_folder(tmp_path, capsys):
     assert main(["lines", "--source", str(folder), "--lines", "lsd",
                  "--json", str(tmp_path / "l3.json"), "--vis", str(out)]) == 2
     assert "--vis" in capsys.readouterr().err and not (tmp_path / "l3.json").exists()
+
+
+def _one_segment_map(side: int, half_length: float) -> np.ndarray:
+    """An M-LSD output (9, side, side) with one peak in the middle: a horizontal segment of
+    2 * half_length map pixels."""
+    tp = np.full((9, side, side), 0.0, np.float32)
+    tp[0] = -10.0
+    c = side // 2
+    tp[0, c, c] = 5.0
+    tp[1:5, c, c] = (-half_length, 0.0, half_length, 0.0)
+    return tp
+
+
+def test_mlsd_decoding_scales_with_the_input_size():
+    from stairloc.inference.lines.mlsd import MLSDDecodeConfig, mlsd_decode
+
+    cfg = MLSDDecodeConfig()  # length threshold 20 map pixels at a 512 input (a 256 map)
+    # 12 map pixels of a 128 map (input 256) are 24 of a 256 map: above the scaled threshold.
+    seg = mlsd_decode(_one_segment_map(128, 6.0), (640, 480), cfg)
+    assert len(seg) == 1
+    np.testing.assert_allclose(seg.xyxy[0], [58 * 5, 64 * 3.75, 70 * 5, 64 * 3.75], atol=1e-4)
+    # The same 12 pixels on a 256 map (input 512) are below the threshold of 20.
+    assert len(mlsd_decode(_one_segment_map(256, 6.0), (640, 480), cfg)) == 0
+    assert len(mlsd_decode(_one_segment_map(256, 10.5), (640, 480), cfg)) == 1
+    # Non-square maps scale each axis by its own size.
+    tp = np.zeros((9, 64, 256), np.float32)
+    tp[0] = -10.0
+    tp[0, 32, 100], tp[1:5, 32, 100] = 5.0, np.array([-10.0, 0.0, 10.0, 0.0])
+    seg = mlsd_decode(tp, (512, 256), cfg)
+    assert len(seg) == 1 and np.allclose(seg.xyxy[0], [90 * 2, 32 * 4, 110 * 2, 32 * 4])
+
+
+def test_an_mlsd_input_size_that_is_not_a_multiple_of_32_is_refused(tmp_path):
+    import pytest
+
+    from stairloc.inference.common.errors import ConfigError
+    from stairloc.inference.config import load_config
+
+    path = tmp_path / "p.yaml"
+    path.write_text("lines:\n  mlsd:\n    input_size: 300\n")
+    with pytest.raises(ConfigError, match=r"lines\.mlsd\.input_size: expected a multiple of 32"):
+        load_config(path)

@@ -12,6 +12,7 @@ from stairloc.inference.lines.mlsd import (  # noqa: E402
     mlsd_decode,
     mlsd_preprocess,
 )
+from stairloc.inference.parity import line_coverage  # noqa: E402
 from stairloc.training.mlsd import MLSDTiny, load_mlsd_tiny  # noqa: E402
 
 from conftest import REFERENCE_RTOL, reference_error, shared_path  # noqa: E402
@@ -63,7 +64,7 @@ def test_decoded_segments_match_the_reference_picture(mlsd_weights, mlsd_referen
     model = load_mlsd_tiny(mlsd_weights)
     with torch.no_grad():
         tp = model(torch.from_numpy(mlsd_preprocess(rgb, 512))).numpy()[0]
-    seg = mlsd_decode(tp, (rgb.shape[1], rgb.shape[0]), 512)
+    seg = mlsd_decode(tp, (rgb.shape[1], rgb.shape[0]))
     expected = ref["image_lines_xyxy"]
     assert len(seg) == len(expected) == 135
     assert _match(seg.xyxy, expected) <= 0.5
@@ -145,3 +146,59 @@ def _tiny_onnx(tmp_path, in_shape, out_shape):
     path = tmp_path / "tiny.onnx"
     path.write_bytes(constant_output_model(in_shape, np.zeros(out_shape, np.float32)))
     return path
+
+
+def test_a_dynamic_export_runs_at_the_size_the_config_gives(mlsd_dynamic_onnx, mlsd_reference):
+    from stairloc.inference.lines.mlsd import MLSDDecodeConfig
+
+    onnx = pytest.importorskip("onnx")
+    path = mlsd_dynamic_onnx
+    meta = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+    assert meta["input_size"] == "dynamic"
+    ref = np.load(mlsd_reference)
+    rgb = _reference_picture(ref)
+    # At 512 it is the published model: the reference picture's 135 segments.
+    at512 = MLSDOnnxLineDetector(path, MLSDDecodeConfig(input_size=512, min_input_size=512))
+    assert at512.dynamic and at512.input_size == 512
+    seg = at512.detect(rgb)
+    assert len(seg) == 135 and _match(seg.xyxy, ref["image_lines_xyxy"]) <= 0.5
+    # By default a region at its own resolution: the 416 x 416 photo at 416.
+    assert MLSDOnnxLineDetector(path).prepare(rgb)[0].shape == (1, 4, 416, 416)
+    # At 256 for every region: a quarter of 512's work, most of the long lines still found.
+    at256 = MLSDOnnxLineDetector(path, MLSDDecodeConfig(input_size=256))
+    assert (at256.min_input_size, at256.input_size) == (256, 256)
+    x, _ = at256.prepare(rgb)
+    assert x.shape == (1, 4, 256, 256) and at256.raw(x).shape == (1, 9, 128, 128)
+    want = ref["image_lines_xyxy"]
+    long = want[np.hypot(want[:, 2] - want[:, 0], want[:, 3] - want[:, 1]) > 80]
+    points, covered = line_coverage(long, at256.detect(rgb).xyxy, 3.0)
+    assert covered >= 0.6 * points
+
+
+def test_bench_mlsd_input_scores_smaller_inputs_against_512(mlsd_dynamic_onnx, mlsd_onnx,
+                                                           tmp_path, capsys):
+    import json
+    import shutil
+
+    from stairloc.cli import main
+
+    valid = shared_path("datasets", "stairs-rf", "valid")
+    for sub in ("images", "labels"):
+        (tmp_path / "ds" / sub).mkdir(parents=True)
+    for image in sorted((valid / "images").iterdir())[:3]:
+        shutil.copy(image, tmp_path / "ds" / "images")
+        shutil.copy(valid / "labels" / (image.stem + ".txt"), tmp_path / "ds" / "labels")
+    data = tmp_path / "data.yaml"
+    data.write_text(f"path: {tmp_path / 'ds'}\nval: images\nnames: [stair_down, stair_up]\n")
+    out = tmp_path / "r.json"
+    assert main(["bench", "mlsd-input", "--lines", str(mlsd_dynamic_onnx), "--data", str(data),
+                 "--sizes", "512,256,region", "--json", str(out)]) == 0
+    rows = {r["input"]: r for r in json.loads(out.read_text())["rows"]}
+    assert rows["512"]["coverage"] == 1.0 and rows["512"]["reference_points"] > 100
+    assert rows["256"]["input_side_median"] == 256
+    assert 0.3 < rows["256"]["coverage"] < 1.0 and 0.3 < rows["region"]["coverage"] < 1.0
+    assert "long lines of 512 kept" in capsys.readouterr().out
+    # A model of a fixed size cannot be run at others: one line, exit 2.
+    assert main(["bench", "mlsd-input", "--lines", str(mlsd_onnx), "--data", str(data)]) == 2
+    err = capsys.readouterr().err
+    assert "exported at a fixed size" in err and "Traceback" not in err

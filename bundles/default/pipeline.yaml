@@ -20,6 +20,8 @@ lines:
     score_threshold: 0.1
     length_threshold: 20.0
     top_k: 200
+    input_size: 512
+    min_input_size: 256
   depth_edges:
     mode: fallback
     window_px: 7
