@@ -25,6 +25,8 @@ _TOPIC_FLAGS = (
     ("--pose-topic", "PoseStamped, PoseWithCovarianceStamped, TransformStamped or Odometry: "
                      "the colour optical frame's pose, world z up (default: none, nothing is "
                      "fused)"),
+    ("--imu-topic", "sensor_msgs/Imu: gravity from its accelerometer for the frames without a "
+                    "pose (e.g. /camera/imu; default: none)"),
 )
 
 
@@ -106,7 +108,7 @@ def open_source(path: str | Path, bag: bool, args: argparse.Namespace):
 
         topics = BagTopics(args.rgb_topic, args.depth_topic,
                            None if args.intrinsics else args.info_topic, args.pose_topic,
-                           tf_frames(args.tf), args.tf_base)
+                           tf_frames(args.tf), args.tf_base, args.imu_topic)
         if args.tf_base and not args.tf:
             raise InputError("--tf-base: only with --tf WORLD:CAMERA")
         intr = read_intrinsics(args.intrinsics) if args.intrinsics else None

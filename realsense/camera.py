@@ -22,13 +22,14 @@ import numpy as np
 
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.gravity import (  # noqa: F401 - gravity_from_accel: this
+    ACCEL_TOLERANCE,  # module's API since it came (one implementation with the ROS bags')
+    gravity_from_accel,
+    world_R_from_gravity,
+)
 from stairloc.inference.sequence import SequenceFrame
 
 log = logging.getLogger(__name__)
-
-#: Accelerometer readings (m/s^2) this far from 9.81 are no rest reading (the camera moving).
-ACCEL_TOLERANCE = 1.5
-
 
 def intrinsics_from_stream(fx: float, fy: float, ppx: float, ppy: float, width: int,
                            height: int, model: str, coeffs: list[float]) -> Intrinsics:
@@ -46,29 +47,6 @@ def intrinsics_from_stream(fx: float, fy: float, ppx: float, ppy: float, width: 
     return Intrinsics(float(fx), float(fy), float(ppx), float(ppy), int(width), int(height), dist)
 
 
-def gravity_from_accel(accel_xyz: np.ndarray, accel_to_colour_R: np.ndarray | None = None
-                       ) -> np.ndarray | None:
-    """Unit gravity (down) in the colour camera frame from an accelerometer reading (m/s^2,
-    the accel stream's frame) and the rotation from that frame to the colour one (3 x 3, the
-    SDK's extrinsics; identity when None); None when the reading is not at rest."""
-    a = np.asarray(accel_xyz, dtype=np.float64).reshape(3)
-    norm = float(np.linalg.norm(a))
-    if not np.isfinite(norm) or abs(norm - 9.81) > ACCEL_TOLERANCE:
-        return None
-    R = np.eye(3) if accel_to_colour_R is None else np.asarray(accel_to_colour_R).reshape(3, 3)
-    return R @ (-a / norm)
-
-
-def _world_R_from_gravity(g_cam: np.ndarray) -> np.ndarray:
-    """A camera orientation in a z-up world (3 x 3) whose world -z is ``g_cam`` in the camera
-    frame; its heading is arbitrary (only gravity is known)."""
-    from stairloc.inference.geometry.gravity import ground_frame_from_gravity
-
-    G = ground_frame_from_gravity(g_cam).R                 # columns: x_G, y_G = g, z_G
-    camera_R_world = np.column_stack((G[:, 0], G[:, 2], -G[:, 1]))   # world x, y, z in camera
-    return camera_R_world.T
-
-
 def frame_from_arrays(index: int, time_ms: float, colour: np.ndarray, depth_units: np.ndarray,
                       depth_scale: float, colour_format: str = "rgb8",
                       gravity_cam: np.ndarray | None = None) -> SequenceFrame:
@@ -84,7 +62,7 @@ def frame_from_arrays(index: int, time_ms: float, colour: np.ndarray, depth_unit
                          f"{depth_units.shape}: expected depth aligned to the colour image")
     rgb = colour if colour_format == "rgb8" else colour[:, :, ::-1]
     depth = depth_units.astype(np.float32) * np.float32(depth_scale)
-    world_R = _world_R_from_gravity(gravity_cam) if gravity_cam is not None else None
+    world_R = world_R_from_gravity(gravity_cam) if gravity_cam is not None else None
     return SequenceFrame(f"{index:06d}", float(time_ms) / 1000.0, np.ascontiguousarray(rgb),
                          depth, None, world_R)
 

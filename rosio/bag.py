@@ -17,6 +17,11 @@ MCAP storage): ``rosbags``' AnyReader (the ``[ros]`` extra), imported when a bag
   the named camera frame in the named world frame (:mod:`stairloc.rosio.tf`), e.g. ``map`` and
   ``camera_color_optical_frame``.
 
+- IMU (optional, for the frames without a pose): ``sensor_msgs/Imu``; gravity from its
+  accelerometer, averaged over 50 ms around each frame, turned into the colour camera's frame by
+  ``/tf_static`` where it links the two (else the IMU's axes are taken as the camera's, as a
+  RealSense's ``camera_imu_optical_frame`` has them).
+
 Times are the messages' header stamps (seconds). Each depth image is paired with the colour
 image nearest in time within ``max_dt_s`` and gets the pose nearest within it (TUM's rule,
 20 ms); a depth image without a colour partner is skipped, one without a pose is localized but
@@ -25,6 +30,7 @@ cannot be fused into stair nodes.
 
 from __future__ import annotations
 
+import logging
 import struct
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -37,14 +43,24 @@ import numpy as np
 
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.camera import Intrinsics
-from stairloc.inference.geometry.gravity import quaternion_to_matrix
+from stairloc.inference.geometry.gravity import (
+    gravity_from_accel,
+    quaternion_to_matrix,
+    world_R_from_gravity,
+)
 from stairloc.inference.sequence import MAX_DT_S, SequenceFrame
 from stairloc.rosio.tf import TransformTree
 
 POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
               "geometry_msgs/msg/TransformStamped", "nav_msgs/msg/Odometry")
+log = logging.getLogger(__name__)
+
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+IMU_TYPE = "sensor_msgs/msg/Imu"
+#: An IMU's samples within this of a frame are averaged for its gravity (s); a mean that is no
+#: rest reading (a robot accelerating) gives none (``gravity_from_accel``).
+IMU_WINDOW_S = 0.05
 #: TF messages: tf2's, and ROS 1's older tf package's (the same fields).
 TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 TF_TOPICS = ("/tf", "/tf_static")
@@ -68,6 +84,9 @@ class BagTopics:
     #: With ``tf``: the robot base's frame on the floor (e.g. base_footprint), whose z in the
     #: world is each frame's ``floor_z``.
     tf_base: str | None = None
+    #: A ``sensor_msgs/Imu`` topic: gravity for the frames without a pose, from its
+    #: accelerometer (a RealSense's ``/camera/imu``).
+    imu: str | None = None
 
 
 def header_stamp(msg: Any) -> float:
@@ -196,6 +215,8 @@ class BagSequence:
             depth_times = self._stamps(reader, conns["depth"])
             self._pose_times, self._poses = self._read_poses(reader, conns.get("pose"))
             self._tf = self._read_tf(reader, conns["tf"]) if "tf" in conns else None
+            self._imu_times, self._imu_gravity = (self._read_imu(reader, conns)
+                                                  if "imu" in conns else (np.zeros(0), None))
         self._pairs = {}
         for t in depth_times:
             k = nearest_index(self._rgb_times, t, max_dt_s)
@@ -259,7 +280,7 @@ class BagSequence:
                 raise InputError(f"{self.path}: which CameraInfo belongs to {rgb}? name it "
                                  f"(--info-topic) or give the intrinsics (topics: {have})")
             info = (beside or infos)[0]
-        return BagTopics(rgb, depth, info, t.pose, t.tf, t.tf_base)
+        return BagTopics(rgb, depth, info, t.pose, t.tf, t.tf_base, t.imu)
 
     def _connections(self, reader: Any) -> dict[str, list]:
         by_topic: dict[str, list] = {}
@@ -270,7 +291,7 @@ class BagSequence:
             self.topics = self.guess(reader, by_topic)
         wanted = {"rgb": (self.topics.rgb, IMAGE_TYPES), "depth": (self.topics.depth, IMAGE_TYPES),
                   "info": (self.topics.info, (INFO_TYPE,)),
-                  "pose": (self.topics.pose, POSE_TYPES)}
+                  "pose": (self.topics.pose, POSE_TYPES), "imu": (self.topics.imu, (IMU_TYPE,))}
         out = {}
         for role, (topic, types) in wanted.items():
             if topic is None:
@@ -342,6 +363,51 @@ class BagSequence:
             raise InputError(f"{self.path}: {exc}") from None
         return tree
 
+    def _read_imu(self, reader: Any, conns: dict[str, list]) -> tuple[np.ndarray, np.ndarray]:
+        """The IMU's sample times and accelerometer readings (m/s^2) in the colour camera's
+        frame. The IMU's axes in the camera's come from ``/tf_static`` where it links
+        the two frames, else they are taken as the camera's (a RealSense's
+        ``camera_imu_optical_frame`` has the optical axes), with a warning."""
+        times, accel, imu_frame = [], [], ""
+        for c, _, raw in reader.messages(connections=conns["imu"]):
+            m = reader.deserialize(raw, c.msgtype)
+            a = m.linear_acceleration
+            times.append(header_stamp(m))
+            accel.append((a.x, a.y, a.z))
+            imu_frame = imu_frame or m.header.frame_id
+        if not times:
+            raise InputError(f"{self.path}: topic {self.topics.imu!r} has no message")
+        order = np.argsort(times)
+        a = np.asarray(accel, np.float64)[order]
+        camera_R_imu = self._camera_R_imu(reader, conns, imu_frame)
+        return np.asarray(times, np.float64)[order], a @ camera_R_imu.T
+
+    def _camera_R_imu(self, reader: Any, conns: dict[str, list], imu_frame: str) -> np.ndarray:
+        camera = self._first(reader, conns["rgb"]).header.frame_id
+        static = [c for c in reader.connections if c.topic == "/tf_static"
+                  and c.msgtype in TF_TYPES]
+        tree = TransformTree()
+        # (no connections given, rosbags' reader would yield every message of the bag)
+        for c, _, raw in reader.messages(connections=static) if static else ():
+            for ts in reader.deserialize(raw, c.msgtype).transforms:
+                tree.add(ts.header.frame_id, ts.child_frame_id, 0.0, pose_matrix(ts), static=True)
+        try:
+            tree.check(camera, imu_frame)
+            return tree.lookup(camera, imu_frame, 0.0, self.max_dt_s)[:3, :3]
+        except InputError:
+            log.warning("%s: no /tf_static between the IMU's frame %r and the camera's %r: its "
+                        "axes are taken as the camera's", self.path, imu_frame, camera)
+            return np.eye(3)
+
+    def imu_gravity(self, t: float) -> np.ndarray | None:
+        """Gravity (unit, pointing down, camera optical frame) from the IMU's samples within
+        :data:`IMU_WINDOW_S` of ``t``; None without an IMU, without samples there, or while
+        their mean is no rest reading."""
+        if self._imu_gravity is None:
+            return None
+        near = np.abs(self._imu_times - t) <= IMU_WINDOW_S
+        return gravity_from_accel(self._imu_gravity[near].mean(axis=0)) if near.any() else None
+
     def __len__(self) -> int:
         return len(self._pairs)
 
@@ -384,5 +450,10 @@ class BagSequence:
         else:
             k = nearest_index(self._pose_times, t, self.max_dt_s)
             pose = self._poses[k] if k is not None else None
-        return SequenceFrame(f"{t:.6f}", t, rgb, depth, pose,
-                             pose[:3, :3] if pose is not None else None, floor_z)
+        if pose is not None:
+            rotation = pose[:3, :3]
+        else:
+            down = self.imu_gravity(t)
+            rotation = None if down is None else world_R_from_gravity(down)
+        return SequenceFrame(f"{t:.6f}", t, rgb, depth, pose, rotation, floor_z)
+

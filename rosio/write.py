@@ -25,6 +25,8 @@ from stairloc.rosio.bag import BagTopics
 DEFAULT_TOPICS = BagTopics(rgb="/camera/color/image_raw",
                            depth="/camera/aligned_depth_to_color/image_raw",
                            info="/camera/color/camera_info", pose="/camera/pose")
+#: The IMU's topic and frame with ``imu``: a RealSense's.
+IMU_TOPIC, IMU_FRAME = "/camera/imu", "camera_imu_optical_frame"
 #: Bag formats: a ROS 1 .bag file, or a ROS 2 bag folder with MCAP or SQLite storage.
 FORMATS = ("ros1", "ros2-mcap", "ros2-sqlite")
 #: The TF tree's frames, root first, with ``poses="tf"``.
@@ -61,7 +63,23 @@ def _transform(t_: Any, head: Any, parent: str, child: str, T: np.ndarray) -> An
             rotation=t_["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
 
 
-def _messages(ts: Any, seq: FolderSequence, frame_id: str, poses: str = "topic"):
+def _imu(t_: Any, head: Any, world_R_camera: np.ndarray, camera_R_imu: np.ndarray) -> Any:
+    """An Imu message at rest: the accelerometer reads 9.81 m/s^2 along up (in the IMU's axes),
+    no orientation (covariance -1, as a RealSense publishes)."""
+    up_imu = camera_R_imu.T @ (world_R_camera.T @ np.array([0.0, 0.0, 1.0]))
+    v3, cov = t_["geometry_msgs/msg/Vector3"], np.zeros(9)
+    return t_["sensor_msgs/msg/Imu"](
+        header=head(IMU_FRAME), orientation=t_["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0,
+                                                                             z=0.0, w=1.0),
+        orientation_covariance=np.r_[-1.0, np.zeros(8)], angular_velocity=v3(x=0.0, y=0.0, z=0.0),
+        angular_velocity_covariance=cov,
+        linear_acceleration=v3(**dict(zip("xyz", (float(v) for v in 9.81 * up_imu),
+                                          strict=True))),
+        linear_acceleration_covariance=cov)
+
+
+def _messages(ts: Any, seq: FolderSequence, frame_id: str, poses: str = "topic",
+              camera_R_imu: np.ndarray | None = None):
     """(topic, msgtype, time ns, message) of every frame, in time order."""
     t_ = ts.types
     Header, Time = t_["std_msgs/msg/Header"], t_["builtin_interfaces/msg/Time"]
@@ -70,7 +88,7 @@ def _messages(ts: Any, seq: FolderSequence, frame_id: str, poses: str = "topic")
     p = [intr.fx, 0.0, intr.cx, 0.0, 0.0, intr.fy, intr.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     ros1 = "K" in t_["sensor_msgs/msg/CameraInfo"].__dataclass_fields__
     tf_msg = t_["tf2_msgs/msg/TFMessage"]
-    base_T_optical = None
+    base_T_optical, imu_static = None, False
     for f in seq:
         ns = int(round(f.time_s * 1e9))
         stamp = Time(sec=ns // 10**9, nanosec=ns % 10**9)
@@ -94,6 +112,15 @@ def _messages(ts: Any, seq: FolderSequence, frame_id: str, poses: str = "topic")
         yield DEFAULT_TOPICS.rgb, "sensor_msgs/msg/Image", ns, rgb
         yield DEFAULT_TOPICS.depth, "sensor_msgs/msg/Image", ns, depth
         yield DEFAULT_TOPICS.info, "sensor_msgs/msg/CameraInfo", ns, info
+        if camera_R_imu is not None and f.world_T_camera is not None:
+            if not imu_static and not np.allclose(camera_R_imu, np.eye(3)):
+                imu_static = True   # the IMU's extrinsics, once (as a driver latches them)
+                camera_T_imu = np.eye(4)
+                camera_T_imu[:3, :3] = camera_R_imu
+                yield "/tf_static", "tf2_msgs/msg/TFMessage", ns, tf_msg(transforms=[
+                    _transform(t_, head, frame_id, IMU_FRAME, camera_T_imu)])
+            yield IMU_TOPIC, "sensor_msgs/msg/Imu", ns, _imu(t_, head, f.world_T_camera[:3, :3],
+                                                             camera_R_imu)
         if poses == "tf" and f.world_T_camera is not None:
             map_, odom, base, link, optical = TF_FRAMES
             if base_T_optical is None:
@@ -119,10 +146,12 @@ def _messages(ts: Any, seq: FolderSequence, frame_id: str, poses: str = "topic")
 
 def write_bag(sequence: str | Path, out: str | Path, fmt: str = "ros1",
               depth_scale: float = 0.001, frame_id: str = "camera_color_optical_frame",
-              poses: str = "topic") -> Path:
+              poses: str = "topic", camera_R_imu: np.ndarray | None = None) -> Path:
     """Write the sequence folder ``sequence`` as a bag at ``out`` (``fmt``: :data:`FORMATS`;
-    ``poses``: "topic", a PoseStamped topic, or "tf", a TF tree); returns ``out``. The [ros]
-    extra (rosbags) is needed."""
+    ``poses``: "topic", a PoseStamped topic, or "tf", a TF tree); returns ``out``.
+    ``camera_R_imu``: also an IMU at rest at every frame with a pose (:data:`IMU_TOPIC`), its
+    axes these in the camera's (3 x 3; other than identity, with their ``/tf_static``). The
+    [ros] extra (rosbags) is needed."""
     if fmt not in FORMATS:
         raise InputError(f"bag format {fmt!r}: expected one of {', '.join(FORMATS)}")
     if poses not in ("topic", "tf"):
@@ -151,7 +180,7 @@ def write_bag(sequence: str | Path, out: str | Path, fmt: str = "ros1",
         writer, serialize = Writer(out, version=9, storage_plugin=plugin), ts.serialize_cdr
     with writer:
         conns: dict[str, Any] = {}
-        for topic, msgtype, ns, msg in _messages(ts, seq, frame_id, poses):
+        for topic, msgtype, ns, msg in _messages(ts, seq, frame_id, poses, camera_R_imu):
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=ts)
             writer.write(conns[topic], ns, serialize(msg, msgtype))

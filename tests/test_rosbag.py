@@ -322,3 +322,60 @@ def test_an_ambiguous_bag_names_its_topics_and_sizes_must_agree(tmp_path):
     with pytest.raises(InputError, match=r"colour \(/color\) is 4x4, the depth \(/depth\) 4x3.*"
                                          r"expected depth aligned to the colour image"):
         list(seq)
+
+
+def _down(world_R_camera: np.ndarray) -> np.ndarray:
+    return world_R_camera.T @ np.array([0.0, 0.0, -1.0])
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap"])
+@pytest.mark.parametrize("rotated", [False, True])
+def test_an_imu_topic_gives_gravity_to_frames_without_a_pose(sequence, tmp_path, caplog, fmt,
+                                                             rotated):
+    from stairloc.inference.geometry.gravity import quaternion_to_matrix
+    from stairloc.rosio.write import IMU_TOPIC
+
+    # The IMU's axes: the camera's (a RealSense's), or turned 90 deg about x and 20 about z
+    # with their /tf_static, which the reader must apply.
+    camera_R_imu = (quaternion_to_matrix(np.array([0.2588190, 0.0, 0.0, 0.9659258]))
+                    @ quaternion_to_matrix(np.array([0.0, 0.0, 0.1736482, 0.9848078]))
+                    if rotated else np.eye(3))
+    bag = write_bag(sequence, tmp_path / ("b.bag" if fmt == "ros1" else "b"), fmt,
+                    camera_R_imu=camera_R_imu)
+    topics = BagTopics(DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth, DEFAULT_TOPICS.info,
+                       imu=IMU_TOPIC)   # no pose topic: gravity from the IMU alone
+    with caplog.at_level("WARNING"):
+        got = list(BagSequence(bag, topics))
+    assert ("axes are taken as the camera's" in caplog.text) is not rotated
+    ref = list(FolderSequence(sequence))
+    for a, b in zip(ref, got, strict=True):
+        assert b.world_T_camera is None and b.world_R_camera is not None
+        cos = float(_down(a.world_T_camera[:3, :3]) @ _down(b.world_R_camera))
+        assert math.degrees(math.acos(min(1.0, cos))) < 0.01
+        assert np.allclose(b.world_R_camera @ b.world_R_camera.T, np.eye(3), atol=1e-9)
+        assert np.linalg.det(b.world_R_camera) > 0.999
+    if fmt == "ros1" and not rotated:   # stairloc nodes --imu-topic: each frame's gravity
+        out = tmp_path / "n.json"
+        assert main(["nodes", "--bag", str(bag), "--imu-topic", IMU_TOPIC,
+                     "--json", str(out)]) == 0
+        frames = json.loads(out.read_text())["frames"]
+        assert [f["gravity_source"] for f in frames] == ["imu"] * 4
+        assert sum(f["detected"] for f in frames) >= 3
+    # Without the IMU topic those frames have no gravity; a wrong topic type is named.
+    assert all(f.world_R_camera is None for f in BagSequence(bag, BagTopics(
+        DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth, DEFAULT_TOPICS.info)))
+    with pytest.raises(InputError, match="expected sensor_msgs/msg/Imu"):
+        BagSequence(bag, BagTopics(DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth, DEFAULT_TOPICS.info,
+                                   imu=DEFAULT_TOPICS.info))
+
+
+
+def test_the_orientation_from_gravity_points_world_z_up():
+    from stairloc.inference.geometry.gravity import world_R_from_gravity
+
+    for down in ([0.0, 1.0, 0.0], [0.0, 0.6, 0.8], [0.0, 0.0, 1.0], [0.3, -0.1, 0.9]):
+        d = np.asarray(down) / np.linalg.norm(down)
+        R = world_R_from_gravity(d)
+        np.testing.assert_allclose(R @ d, [0.0, 0.0, -1.0], atol=1e-12)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(R) == pytest.approx(1.0)

@@ -175,3 +175,30 @@ def ground_frame_from_extrinsics(base_T_camera: np.ndarray,
         raise InputError(f"extrinsics: the camera is {height:.3f} m above the floor; "
                          "expected a positive height (is the base frame z up?)")
     return ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), height, "extrinsics")
+
+
+#: Accelerometer readings (m/s^2) this far from 9.81 are no rest reading (the sensor moving).
+ACCEL_TOLERANCE = 1.5
+
+
+def gravity_from_accel(accel_xyz: np.ndarray, sensor_to_camera_R: np.ndarray | None = None
+                       ) -> np.ndarray | None:
+    """Unit gravity (down) in the camera frame from an accelerometer reading (m/s^2, in the
+    sensor's frame) and the rotation from that frame to the camera's (3 x 3; identity when
+    None); None when the reading is not at rest (:data:`ACCEL_TOLERANCE`). An accelerometer at
+    rest reads the reaction to gravity, pointing up: gravity is its opposite."""
+    a = np.asarray(accel_xyz, dtype=np.float64).reshape(3)
+    norm = float(np.linalg.norm(a))
+    if not np.isfinite(norm) or abs(norm - 9.81) > ACCEL_TOLERANCE:
+        return None
+    R = np.eye(3) if sensor_to_camera_R is None else np.asarray(sensor_to_camera_R).reshape(3, 3)
+    return R @ (-a / norm)
+
+
+def world_R_from_gravity(down_camera: np.ndarray) -> np.ndarray:
+    """A camera orientation world_R_camera (3 x 3) in a z-up world whose -z is ``down_camera``
+    (unit gravity, camera frame); its heading is arbitrary, as gravity alone gives none."""
+    G = ground_frame_from_gravity(down_camera).R                 # columns: x_G, y_G = g, z_G
+    camera_R_world = np.column_stack((G[:, 0], G[:, 2], -G[:, 1]))   # world x, y, z in camera
+    return camera_R_world.T
+
