@@ -22,6 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--bag", default=None, metavar="OUT.bag|OUT_DIR",
                    help="with --sequence: also write it as a ROS bag (RealSense and pose "
                         "topics; .bag: ROS 1, else a ROS 2 MCAP folder; needs the [ros] extra)")
+    p.add_argument("--bag-imu", action="store_true",
+                   help="the bag also holds an IMU at rest (/camera/imu, a RealSense's axes), "
+                        "for stairloc nodes --imu-topic")
     p.add_argument("--bag-poses", choices=("topic", "tf"), default="topic",
                    help="the bag's camera poses: a PoseStamped topic (default) or a robot's TF "
                         "tree (map -> odom -> base_footprint -> camera_link -> "
@@ -56,13 +59,17 @@ def cmd_synth(args: argparse.Namespace) -> int:
         print(f"{args.n} frame(s) of '{args.sequence}' -> {args.out} (rgb/ depth/ poses.txt "
               f"truth.json); the flight: {flights}")
         if args.bag:
+            import numpy as np
+
             from stairloc.rosio.write import write_bag
 
             fmt = "ros1" if str(args.bag).endswith(".bag") else "ros2-mcap"
-            print(f"-> {write_bag(args.out, args.bag, fmt, poses=args.bag_poses)} ({fmt})")
+            imu = np.eye(3) if args.bag_imu else None
+            print(f"-> {write_bag(args.out, args.bag, fmt, poses=args.bag_poses, camera_R_imu=imu)}"
+                  f" ({fmt})")
         return 0
-    if args.bag:
-        raise InputError("--bag: only with --sequence")
+    if args.bag or args.bag_imu:
+        raise InputError("--bag, --bag-imu: only with --sequence")
     if args.config is None:
         raise InputError("--config: give a synth config (or --sequence for a sequence)")
     if not 0 <= args.val_fraction < 1:

@@ -379,3 +379,19 @@ def test_the_orientation_from_gravity_points_world_z_up():
         np.testing.assert_allclose(R @ d, [0.0, 0.0, -1.0], atol=1e-12)
         np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
         assert np.linalg.det(R) == pytest.approx(1.0)
+
+
+def test_synth_writes_a_bag_with_an_imu(tmp_path, capsys):
+    from stairloc.rosio.write import IMU_TOPIC
+
+    bag = tmp_path / "s.bag"
+    assert main(["synth", "--sequence", "approach", "--out", str(tmp_path / "seq"), "--n", "2",
+                 "--bag", str(bag), "--bag-imu"]) == 0
+    frames = list(BagSequence(bag, BagTopics(DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth,
+                                             DEFAULT_TOPICS.info, imu=IMU_TOPIC)))
+    truth = list(FolderSequence(tmp_path / "seq"))
+    for a, b in zip(truth, frames, strict=True):
+        assert float(_down(a.world_T_camera[:3, :3]) @ _down(b.world_R_camera)) > 0.99999
+    assert main(["synth", "--config", "indoor", "--out", str(tmp_path / "x"), "--n", "1",
+                 "--bag-imu"]) == 2
+    assert "--bag-imu: only with --sequence" in capsys.readouterr().err
