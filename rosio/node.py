@@ -38,6 +38,10 @@ from stairloc.rosio.bag import (
     pose_matrix,
 )
 from stairloc.rosio.messages import node_markers, node_pose
+from stairloc.rosio.tf import TransformTree
+
+#: With poses from TF, dynamic transforms older than this before the newest are forgotten (s).
+TF_HORIZON_S = 10.0
 
 
 @dataclass
@@ -60,11 +64,23 @@ class StairNodeCore:
                  depth_scale: float = 0.001, max_dt_s: float = MAX_DT_S, keep: int = 30,
                  tracker: StairNodeTracker | None = None, colour_topic: str = "colour",
                  depth_topic: str = "depth", base_T_camera: np.ndarray | None = None,
-                 base_height_m: float = 0.0) -> None:
+                 base_height_m: float = 0.0, tf_frames: tuple[str, str] | None = None,
+                 tf_base: str | None = None) -> None:
         """``base_T_camera`` (4 x 4, metres): the poses are the robot base's (its odometry)
         and this is the colour optical frame in the base frame; each frame's camera height is
         then above the floor the base stands on (its origin ``base_height_m`` above it) unless
-        ``floor_z`` names one floor."""
+        ``floor_z`` names one floor. ``tf_frames`` (world, camera): the camera's pose comes
+        from the TF tree (:meth:`on_tf`) instead of pose messages, as ``stairloc nodes --tf``
+        reads it from a bag; ``tf_base`` then names the robot base's frame on the floor, whose
+        world z is each frame's floor unless ``floor_z`` names one."""
+        if tf_frames is not None and base_T_camera is not None:
+            raise InputError("the camera's pose from TF or a base pose with base_to_camera, "
+                             "not both (TF already holds the camera on the base)")
+        if tf_base is not None and tf_frames is None:
+            raise InputError("tf_base: only with the pose from TF (tf_world, tf_camera)")
+        self.tf_frames, self.tf_base = tf_frames, tf_base
+        self._tf = TransformTree()
+        self._tf_newest = -np.inf
         self.pipeline, self.frame_id, self.floor_z = pipeline, frame_id, floor_z
         self.base_T_camera = (None if base_T_camera is None
                               else np.asarray(base_T_camera, dtype=np.float64).reshape(4, 4))
@@ -85,6 +101,39 @@ class StairNodeCore:
         self._poses.append((header_stamp(msg), pose_matrix(msg)))
         return self._drain()
 
+    def on_tf(self, msg: Any, static: bool = False) -> list[CoreOutput]:
+        """A ``tf2_msgs/TFMessage`` of ``/tf`` (or, ``static``, of ``/tf_static``)."""
+        for ts in msg.transforms:
+            t = header_stamp(ts)
+            self._tf.add(ts.header.frame_id, ts.child_frame_id, t, pose_matrix(ts),
+                         static=static)
+            if not static:
+                self._tf_newest = max(self._tf_newest, t)
+        if np.isfinite(self._tf_newest):
+            self._tf.forget_before(self._tf_newest - TF_HORIZON_S)
+        return self._drain()
+
+    def _tf_pose(self, t: float) -> tuple[np.ndarray, float | None] | None:
+        """The camera's pose in the world at ``t`` from the TF tree and the floor's world z
+        (from ``tf_base``), or None while the tree cannot give them."""
+        world, camera = self.tf_frames
+        try:
+            self._tf.check(world, camera)
+            if self.tf_base is not None:
+                self._tf.check(world, self.tf_base)
+        except InputError:
+            return None                    # frames not (yet) connected
+        pose = self._tf.lookup(world, camera, t, self.max_dt_s)
+        if pose is None:
+            return None
+        floor = None
+        if self.tf_base is not None:
+            base = self._tf.lookup(world, self.tf_base, t, self.max_dt_s)
+            if base is None:
+                return None
+            floor = float(base[2, 3])
+        return pose, floor
+
     def on_colour(self, msg: Any) -> list[CoreOutput]:
         self._colour.append((header_stamp(msg), msg))  # decoded only when a depth image pairs
         return self._drain()
@@ -96,17 +145,24 @@ class StairNodeCore:
     def _drain(self) -> list[CoreOutput]:
         out, waiting = [], deque(maxlen=self._pending.maxlen)
         newest_colour = max((s for s, _ in self._colour), default=-np.inf)
-        newest_pose = max((s for s, _ in self._poses), default=-np.inf)
+        newest_pose = (self._tf_newest if self.tf_frames is not None
+                       else max((s for s, _ in self._poses), default=-np.inf))
         for t, msg in self._pending:
-            colour, pose = self._pick(self._colour, t), self._pick(self._poses, t)
+            colour, floor = self._pick(self._colour, t), None
+            if self.tf_frames is not None:
+                found = self._tf_pose(t)
+                pose, floor = found if found is not None else (None, None)
+            else:
+                pose = self._pick(self._poses, t)
             if self.intrinsics is not None and colour is not None and pose is not None:
-                out.append(self._process(t, msg, colour, pose))
+                out.append(self._process(t, msg, colour, pose, floor))
             elif min(newest_colour, newest_pose) <= t + self.max_dt_s or self.intrinsics is None:
                 waiting.append((t, msg))          # its partners may still come
         self._pending = waiting
         return out
 
-    def _process(self, t: float, msg: Any, colour: Any, pose: np.ndarray) -> CoreOutput:
+    def _process(self, t: float, msg: Any, colour: Any, pose: np.ndarray,
+                 tf_floor_z: float | None = None) -> CoreOutput:
         rgb = decode_colour(colour, self.colour_topic)
         depth = decode_depth(msg, self.depth_topic, self.depth_scale)
         size = (self.intrinsics.height, self.intrinsics.width)
@@ -115,7 +171,7 @@ class StairNodeCore:
                              f"{rgb.shape[1]}x{rgb.shape[0]}, the depth "
                              f"{depth.shape[1]}x{depth.shape[0]} and the camera info "
                              f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
-        floor_z = self.floor_z
+        floor_z = self.floor_z if self.floor_z is not None else tf_floor_z
         if self.base_T_camera is not None:
             if floor_z is None:
                 floor_z = float(pose[2, 3]) - self.base_height_m   # the base's floor
@@ -144,15 +200,20 @@ def main(argv: list[str] | None = None) -> int:
     ``info_topic``, ``pose_topic``, ``pose_type`` (``odometry``, ``pose`` or
     ``pose_with_covariance``: the colour optical frame's pose, world z up), ``base_to_camera``
     (a YAML as ``localize --extrinsics`` takes it: the poses are then the robot base's, e.g.
-    ``/odom``, and this the camera on it), ``frame_id`` (default ``map``), ``floor_z`` (NaN:
-    unknown; with ``base_to_camera``, the floor the base stands on), ``depth_scale``."""
+    ``/odom``, and this the camera on it), ``tf_world`` and ``tf_camera`` (both set: the
+    camera's pose from ``/tf`` and ``/tf_static`` instead of ``pose_topic``, e.g. ``map`` and
+    ``camera_color_optical_frame``), ``tf_base`` (with them: the base's frame on the floor,
+    e.g. ``base_footprint``, giving each frame its floor), ``frame_id`` (default ``map``),
+    ``floor_z`` (NaN: unknown; with ``base_to_camera``, the floor the base stands on),
+    ``depth_scale``."""
     try:
         import rclpy
         from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped
         from nav_msgs.msg import Odometry
         from rclpy.node import Node
-        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
         from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+        from tf2_msgs.msg import TFMessage
         from visualization_msgs.msg import Marker, MarkerArray
     except ImportError:
         raise InputError("stairloc ros2 needs a ROS 2 installation (rclpy and the common "
@@ -168,7 +229,12 @@ def main(argv: list[str] | None = None) -> int:
         ("info_topic", "/camera/color/camera_info"), ("pose_topic", "/odom"),
         ("pose_type", "odometry"),
         ("compressed", False), ("frame_id", "map"), ("floor_z", float("nan")),
-        ("depth_scale", 0.001), ("base_to_camera", ""))}
+        ("depth_scale", 0.001), ("base_to_camera", ""), ("tf_world", ""), ("tf_camera", ""),
+        ("tf_base", ""))}
+    if bool(p["tf_world"]) != bool(p["tf_camera"]):
+        raise InputError("tf_world and tf_camera: give both (the camera's pose from TF) or "
+                         "neither (from pose_topic)")
+    tf_frames = (p["tf_world"], p["tf_camera"]) if p["tf_world"] else None
     base_T_camera, base_height = None, 0.0
     if p["base_to_camera"]:
         from stairloc.inference.frames import read_extrinsics
@@ -178,7 +244,8 @@ def main(argv: list[str] | None = None) -> int:
                          p["frame_id"], None if np.isnan(p["floor_z"]) else p["floor_z"],
                          p["depth_scale"], colour_topic=p["colour_topic"],
                          depth_topic=p["depth_topic"], base_T_camera=base_T_camera,
-                         base_height_m=base_height)
+                         base_height_m=base_height, tf_frames=tf_frames,
+                         tf_base=p["tf_base"] or None)
     markers_pub = node.create_publisher(MarkerArray, "~/stairs", 10)
     pose_pub = node.create_publisher(PoseWithCovarianceStamped, "~/stair", 10)
 
@@ -200,10 +267,16 @@ def main(argv: list[str] | None = None) -> int:
                              qos_profile_sensor_data)
     pose_types = {"odometry": Odometry, "pose": PoseStamped,
                   "pose_with_covariance": PoseWithCovarianceStamped}
-    if p["pose_type"] not in pose_types:
-        raise InputError(f"pose_type {p['pose_type']!r}: expected {', '.join(pose_types)}")
-    node.create_subscription(pose_types[p["pose_type"]], p["pose_topic"],
-                             publishing(core.on_pose), 50)
+    if tf_frames is not None:
+        latched = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(TFMessage, "/tf", publishing(core.on_tf), 100)
+        node.create_subscription(TFMessage, "/tf_static",
+                                 publishing(lambda m: core.on_tf(m, static=True)), latched)
+    else:
+        if p["pose_type"] not in pose_types:
+            raise InputError(f"pose_type {p['pose_type']!r}: expected {', '.join(pose_types)}")
+        node.create_subscription(pose_types[p["pose_type"]], p["pose_topic"],
+                                 publishing(core.on_pose), 50)
     try:
         rclpy.spin(node)
     except KeyboardInterrupt:

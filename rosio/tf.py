@@ -54,6 +54,17 @@ class _Edge:
         self.times.append(t)
         self.transforms.append(T)
 
+    def forget_before(self, t: float) -> None:
+        """Drop the samples older than ``t`` but the last of them (still needed to interpolate
+        up to the next one)."""
+        if self.static or not self.times:
+            return
+        if not self._sorted:
+            self.at(t, 0.0)             # sorts
+        k = int(np.searchsorted(self.times, t)) - 1
+        if k > 0:
+            del self.times[:k], self.transforms[:k]
+
     def at(self, t: float, max_dt_s: float) -> np.ndarray | None:
         if self.static:
             return self.transforms[-1]
@@ -100,6 +111,12 @@ class TransformTree:
         if edge is None or edge.static != static:
             edge = self._edges[child] = _Edge(static)
         edge.add(float(t), np.asarray(parent_T_child, dtype=np.float64))
+
+    def forget_before(self, t: float) -> None:
+        """Drop dynamic samples older than ``t`` (seconds) that no lookup at ``t`` or later
+        needs: a live node's tree stays bounded."""
+        for edge in self._edges.values():
+            edge.forget_before(t)
 
     def frames(self) -> list[str]:
         """Every frame named, sorted."""

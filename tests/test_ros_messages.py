@@ -212,3 +212,63 @@ def test_the_node_core_takes_base_odometry_and_the_camera_on_the_base(tmp_path):
     last = [o for o in outs if o.markers is not None][-1]
     p = last.poses[0]["pose"]["pose"]["position"]
     assert np.linalg.norm(np.subtract([p["x"], p["y"], p["z"]], truth["first_step_w_m"])) < 0.05
+
+
+def test_the_node_core_takes_the_camera_pose_from_tf(tmp_path):
+    """/tf (map -> odom -> base_footprint) and /tf_static (base -> camera_link -> optical), as
+    a robot publishes them: the same stair as from the pose topic, each frame's floor from
+    base_footprint; depth frames wait for TF to reach their time."""
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+
+    from stairloc.cli import main
+    from stairloc.inference.common.errors import InputError
+    from stairloc.inference.pipeline import Pipeline
+    from stairloc.inference.sequence import FolderSequence
+    from stairloc.rosio import node as node_mod
+    from stairloc.rosio.node import StairNodeCore
+    from stairloc.rosio.write import DEFAULT_TOPICS, TF_FRAMES, write_bag
+
+    seq = tmp_path / "approach"
+    assert main(["synth", "--sequence", "approach", "--out", str(seq), "--n", "5"]) == 0
+    truth = json.loads((seq / "truth.json").read_text())["stairs"][0]
+    bag = write_bag(seq, tmp_path / "b.mcap.d", "ros2-mcap", poses="tf")
+    with AnyReader([bag]) as reader:
+        msgs = [(conn.topic, reader.deserialize(raw, conn.msgtype))
+                for conn, _, raw in reader.messages()]
+    core = StairNodeCore(Pipeline.open(), frame_id="map", tf_frames=(TF_FRAMES[0],
+                                                                      TF_FRAMES[-1]),
+                         tf_base="base_footprint")
+    handlers = {DEFAULT_TOPICS.info: core.on_info, DEFAULT_TOPICS.rgb: core.on_colour,
+                DEFAULT_TOPICS.depth: core.on_depth, "/tf": core.on_tf,
+                "/tf_static": lambda m: core.on_tf(m, static=True)}
+    # Images first: nothing can be done before TF comes.
+    outs = []
+    for topic in (DEFAULT_TOPICS.info, DEFAULT_TOPICS.rgb, DEFAULT_TOPICS.depth, "/tf_static",
+                  "/tf"):
+        for t, msg in msgs:
+            if t == topic:
+                outs += handlers[topic](msg)
+        if topic == DEFAULT_TOPICS.depth:
+            assert outs == [] and len(core._pending) == 5
+    assert len(outs) == 5 and not core._pending
+    heights = [o.result.frame.camera_height_m for o in outs]
+    poses = [f.world_T_camera for f in FolderSequence(seq)]
+    np.testing.assert_allclose(heights, [p[2, 3] for p in poses], atol=1e-6)  # floor z = 0
+    last = [o for o in outs if o.markers is not None][-1]
+    p = last.poses[0]["pose"]["pose"]["position"]
+    assert np.linalg.norm(np.subtract([p["x"], p["y"], p["z"]], truth["first_step_w_m"])) < 0.05
+    # The tree stays bounded: samples older than the horizon before the newest are dropped.
+    edge = core._tf._edges["base_footprint"]
+    newest = max(edge.times)
+    for k in range(3):
+        stamp = newest + node_mod.TF_HORIZON_S + 1.0 + k
+        core._tf.add("odom", "base_footprint", stamp, np.eye(4))
+        core._tf_newest = stamp
+        core._tf.forget_before(stamp - node_mod.TF_HORIZON_S)
+    assert len(edge.times) <= 4 and min(edge.times) >= newest
+    # TF and a base pose together, or a base frame without TF: one line each.
+    with pytest.raises(InputError, match="not both"):
+        StairNodeCore(Pipeline.open(), tf_frames=("map", "cam"), base_T_camera=np.eye(4))
+    with pytest.raises(InputError, match="tf_base: only with"):
+        StairNodeCore(Pipeline.open(), tf_base="base_footprint")
