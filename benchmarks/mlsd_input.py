@@ -2,8 +2,8 @@
 real photos, and what it costs.
 
 A model exported with a dynamic size (``stairloc export mlsd --dynamic``, every bundle's) is run
-on the true boxes of a YOLO dataset's photos (each box widened by the pipeline's 5 % margin and
-cropped, as the detector's region would be), once at 512 for every region (the reference: the
+on the true boxes of a YOLO dataset's photos (each box widened by ``detector.roi_margin`` and
+cropped, as a detection's region is), once at 512 for every region (the reference: the
 published operating point) and once per candidate: a fixed side, or ``region`` (the pipeline's
 rule: the region at its own resolution within ``lines.mlsd.min_input_size`` ..
 ``input_size``). Scored per candidate: of the points every 4 px along the reference's segments
@@ -32,12 +32,16 @@ from stairloc.inference.parity import line_coverage
 #: most of a stair's box; short texture lines are not what the geometry needs).
 LONG_SHARE = 0.25
 TOLERANCE_PX = 3.0
-MARGIN = 0.05
 
 
 def true_box_crops(data_yaml: str | Path, split: str, images: int) -> list[np.ndarray]:
-    """RGB crops of the first ``images`` photos' true boxes (widened by the 5 % margin)."""
+    """RGB crops of the first ``images`` photos' true boxes, widened as the pipeline widens a
+    detection (``detector.roi_margin``)."""
     from stairloc.data.yolo_dataset import check_split, load_data_yaml
+    from stairloc.inference.config import PipelineConfig
+    from stairloc.inference.pipeline import box_to_roi
+
+    margin = PipelineConfig().detector.roi_margin
 
     items, _ = check_split(load_data_yaml(data_yaml), split)
     crops = []
@@ -47,10 +51,10 @@ def true_box_crops(data_yaml: str | Path, split: str, images: int) -> list[np.nd
             continue
         h, w = bgr.shape[:2]
         for _, cx, cy, bw, bh in item.boxes:
-            half_w, half_h = bw * (0.5 + MARGIN) * w, bh * (0.5 + MARGIN) * h
-            x0, x1 = int(max(0, cx * w - half_w)), int(min(w, cx * w + half_w))
-            y0, y1 = int(max(0, cy * h - half_h)), int(min(h, cy * h + half_h))
-            if x1 - x0 >= 16 and y1 - y0 >= 16:
+            roi = box_to_roi([(cx - bw / 2) * w, (cy - bh / 2) * h, (cx + bw / 2) * w,
+                              (cy + bh / 2) * h], margin, w, h)
+            if roi is not None and roi[2] - roi[0] >= 16 and roi[3] - roi[1] >= 16:
+                x0, y0, x1, y1 = roi
                 crops.append(np.ascontiguousarray(bgr[y0:y1, x0:x1, ::-1]))
     if not crops:
         raise InputError(f"{data_yaml}: no usable boxes in the first {images} images of "

@@ -19,8 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--img", type=int, default=512,
                    help="input size (default 512); with --dynamic, the size it is checked at")
     q.add_argument("--dynamic", action="store_true",
-                   help="any multiple of 32 (the pipeline runs it at lines.mlsd.input_size, "
-                        "256 by default); bundles always export it so")
+                   help="any multiple of 32 (the pipeline then sizes it per region, "
+                        "lines.mlsd.min_input_size..input_size); bundles always export it so")
     q.set_defaults(func=cmd_export_mlsd)
 
     q = ex.add_parser("detector", help="a detector checkpoint -> one ONNX file")

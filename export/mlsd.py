@@ -52,7 +52,7 @@ def export_mlsd(weights: str | Path, out: str | Path, input_size: int = 512,
                 seed: int = 0, dynamic: bool = False) -> MLSDExportReport:
     """Load ``weights`` strictly, export, verify onnxruntime against torch, then write ``out``.
     ``dynamic``: the model takes any multiple of 32 (verified at ``input_size``); the pipeline
-    then runs it at ``lines.mlsd.input_size``.
+    then sizes its input per region (``lines.mlsd.min_input_size`` .. ``input_size``).
 
     Nothing is written when the weights do not load or the parity check fails.
     """

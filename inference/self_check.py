@@ -26,7 +26,7 @@ import io
 import json
 import logging
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -124,9 +124,9 @@ def _segments(raw: np.ndarray, size: int, cfg: MLSDDecodeConfig) -> np.ndarray:
 
 
 def _lenient(cfg: MLSDDecodeConfig) -> MLSDDecodeConfig:
-    return MLSDDecodeConfig(max(cfg.score_threshold - LINE_SCORE_MARGIN, 0.0),
-                            max(cfg.length_threshold - LINE_LENGTH_MARGIN, 0.0), cfg.top_k,
-                            cfg.input_size)
+    return replace(
+        cfg, score_threshold=max(cfg.score_threshold - LINE_SCORE_MARGIN, 0.0),
+        length_threshold=max(cfg.length_threshold - LINE_LENGTH_MARGIN, 0.0))
 
 
 def make_detector_references(run, letterboxed: list[np.ndarray], conf: float) -> dict:

@@ -161,6 +161,13 @@ class FolderSequence:
                                 self._orientation(t, pose))
 
 
+def camera_pose_from_base(world_T_base: np.ndarray, base_T_camera: np.ndarray,
+                          base_height_m: float = 0.0) -> tuple[np.ndarray, float]:
+    """The camera's pose world_T_base @ base_T_camera (4 x 4, metres, world z up) and the world
+    z of the floor the base stands on: its origin's z less ``base_height_m``."""
+    return world_T_base @ base_T_camera, float(world_T_base[2, 3]) - base_height_m
+
+
 class CameraPosesFromBase:
     """A sequence whose poses are a robot base's (world_T_base, e.g. its odometry) seen as the
     camera's: each frame's pose becomes world_T_base @ ``base_T_camera`` (4 x 4, metres: the
@@ -183,7 +190,7 @@ class CameraPosesFromBase:
             if f.world_T_camera is None:
                 yield f
                 continue
-            T = f.world_T_camera @ self.base_T_camera
+            T, floor_z = camera_pose_from_base(f.world_T_camera, self.base_T_camera,
+                                               self.base_height_m)
             yield dataclasses.replace(f, world_T_camera=T, world_R_camera=T[:3, :3].copy(),
-                                      floor_z=float(f.world_T_camera[2, 3])
-                                      - self.base_height_m)
+                                      floor_z=floor_z)

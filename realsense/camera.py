@@ -22,11 +22,7 @@ import numpy as np
 
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.camera import Intrinsics
-from stairloc.inference.geometry.gravity import (  # noqa: F401 - gravity_from_accel: this
-    ACCEL_TOLERANCE,  # module's API since it came (one implementation with the ROS bags')
-    gravity_from_accel,
-    world_R_from_gravity,
-)
+from stairloc.inference.geometry.gravity import gravity_from_accel, world_R_from_gravity
 from stairloc.inference.sequence import SequenceFrame
 
 log = logging.getLogger(__name__)

@@ -51,10 +51,10 @@ from stairloc.inference.geometry.gravity import (
 from stairloc.inference.sequence import MAX_DT_S, SequenceFrame
 from stairloc.rosio.tf import TransformTree
 
-POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
-              "geometry_msgs/msg/TransformStamped", "nav_msgs/msg/Odometry")
 log = logging.getLogger(__name__)
 
+POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped",
+              "geometry_msgs/msg/TransformStamped", "nav_msgs/msg/Odometry")
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 IMU_TYPE = "sensor_msgs/msg/Imu"
@@ -179,6 +179,14 @@ def intrinsics_from_info(msg: Any, topic: str) -> Intrinsics:
                       int(msg.height), dist)
 
 
+def add_transforms(tree: TransformTree, msg: Any, static: bool) -> None:
+    """Every transform of a ``tf2_msgs/TFMessage`` (``static``: of ``/tf_static``) into
+    ``tree``."""
+    for ts in msg.transforms:
+        tree.add(ts.header.frame_id, ts.child_frame_id, header_stamp(ts), pose_matrix(ts),
+                 static=static)
+
+
 def pose_matrix(msg: Any) -> np.ndarray:
     """(4, 4) world_T_camera of a pose message (see :data:`POSE_TYPES`), metres."""
     if hasattr(msg, "transform"):
@@ -215,8 +223,8 @@ class BagSequence:
             depth_times = self._stamps(reader, conns["depth"])
             self._pose_times, self._poses = self._read_poses(reader, conns.get("pose"))
             self._tf = self._read_tf(reader, conns["tf"]) if "tf" in conns else None
-            self._imu_times, self._imu_gravity = (self._read_imu(reader, conns)
-                                                  if "imu" in conns else (np.zeros(0), None))
+            self._imu_times, self._imu_accel = (self._read_imu(reader, conns)
+                                                if "imu" in conns else (np.zeros(0), None))
         self._pairs = {}
         for t in depth_times:
             k = nearest_index(self._rgb_times, t, max_dt_s)
@@ -346,14 +354,20 @@ class BagSequence:
                        key=lambda item: item[0])
         return np.array([t for t, _ in items]), [T for _, T in items]
 
+    @staticmethod
+    def _read_tree(reader: Any, conns: list) -> TransformTree:
+        """A tree of every transform on the TF connections ``conns`` (``/tf_static``'s
+        static)."""
+        tree = TransformTree()
+        # (no connections given, rosbags' reader would yield every message of the bag)
+        for c, _, raw in reader.messages(connections=conns) if conns else ():
+            add_transforms(tree, reader.deserialize(raw, c.msgtype), c.topic == "/tf_static")
+        return tree
+
     def _read_tf(self, reader: Any, conns: list) -> TransformTree:
         """Every transform of ``/tf`` and ``/tf_static``, checked to connect the world and
         camera frames asked for."""
-        tree = TransformTree()
-        for c, _, raw in reader.messages(connections=conns):
-            for ts in reader.deserialize(raw, c.msgtype).transforms:
-                tree.add(ts.header.frame_id, ts.child_frame_id, header_stamp(ts),
-                         pose_matrix(ts), static=c.topic == "/tf_static")
+        tree = self._read_tree(reader, conns)
         world, camera = self.topics.tf
         try:
             tree.check(world, camera)
@@ -384,13 +398,8 @@ class BagSequence:
 
     def _camera_R_imu(self, reader: Any, conns: dict[str, list], imu_frame: str) -> np.ndarray:
         camera = self._first(reader, conns["rgb"]).header.frame_id
-        static = [c for c in reader.connections if c.topic == "/tf_static"
-                  and c.msgtype in TF_TYPES]
-        tree = TransformTree()
-        # (no connections given, rosbags' reader would yield every message of the bag)
-        for c, _, raw in reader.messages(connections=static) if static else ():
-            for ts in reader.deserialize(raw, c.msgtype).transforms:
-                tree.add(ts.header.frame_id, ts.child_frame_id, 0.0, pose_matrix(ts), static=True)
+        tree = self._read_tree(reader, [c for c in reader.connections
+                                        if c.topic == "/tf_static" and c.msgtype in TF_TYPES])
         try:
             tree.check(camera, imu_frame)
             return tree.lookup(camera, imu_frame, 0.0, self.max_dt_s)[:3, :3]
@@ -403,10 +412,10 @@ class BagSequence:
         """Gravity (unit, pointing down, camera optical frame) from the IMU's samples within
         :data:`IMU_WINDOW_S` of ``t``; None without an IMU, without samples there, or while
         their mean is no rest reading."""
-        if self._imu_gravity is None:
+        if self._imu_accel is None:
             return None
         near = np.abs(self._imu_times - t) <= IMU_WINDOW_S
-        return gravity_from_accel(self._imu_gravity[near].mean(axis=0)) if near.any() else None
+        return gravity_from_accel(self._imu_accel[near].mean(axis=0)) if near.any() else None
 
     def __len__(self) -> int:
         return len(self._pairs)
@@ -443,10 +452,8 @@ class BagSequence:
                              f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
         floor_z = None
         if self._tf is not None:
-            pose = self._tf.lookup(*self.topics.tf, t, self.max_dt_s)
-            if self.topics.tf_base is not None and pose is not None:
-                base = self._tf.lookup(self.topics.tf[0], self.topics.tf_base, t, self.max_dt_s)
-                floor_z = float(base[2, 3]) if base is not None else None
+            pose, floor_z = self._tf.pose_and_floor(*self.topics.tf, self.topics.tf_base, t,
+                                                    self.max_dt_s)
         else:
             k = nearest_index(self._pose_times, t, self.max_dt_s)
             pose = self._poses[k] if k is not None else None

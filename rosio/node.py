@@ -27,9 +27,10 @@ import numpy as np
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import ground_frame_from_pose
-from stairloc.inference.sequence import MAX_DT_S
+from stairloc.inference.sequence import MAX_DT_S, camera_pose_from_base
 from stairloc.inference.stair_nodes import StairNodeTracker
 from stairloc.rosio.bag import (
+    add_transforms,
     decode_colour,
     decode_depth,
     header_stamp,
@@ -103,12 +104,9 @@ class StairNodeCore:
 
     def on_tf(self, msg: Any, static: bool = False) -> list[CoreOutput]:
         """A ``tf2_msgs/TFMessage`` of ``/tf`` (or, ``static``, of ``/tf_static``)."""
-        for ts in msg.transforms:
-            t = header_stamp(ts)
-            self._tf.add(ts.header.frame_id, ts.child_frame_id, t, pose_matrix(ts),
-                         static=static)
-            if not static:
-                self._tf_newest = max(self._tf_newest, t)
+        add_transforms(self._tf, msg, static)
+        if not static and msg.transforms:
+            self._tf_newest = max(self._tf_newest, *(header_stamp(ts) for ts in msg.transforms))
         if np.isfinite(self._tf_newest):
             self._tf.forget_before(self._tf_newest - TF_HORIZON_S)
         return self._drain()
@@ -123,15 +121,9 @@ class StairNodeCore:
                 self._tf.check(world, self.tf_base)
         except InputError:
             return None                    # frames not (yet) connected
-        pose = self._tf.lookup(world, camera, t, self.max_dt_s)
-        if pose is None:
-            return None
-        floor = None
-        if self.tf_base is not None:
-            base = self._tf.lookup(world, self.tf_base, t, self.max_dt_s)
-            if base is None:
-                return None
-            floor = float(base[2, 3])
+        pose, floor = self._tf.pose_and_floor(world, camera, self.tf_base, t, self.max_dt_s)
+        if pose is None or (self.tf_base is not None and floor is None):
+            return None                    # the tree does not reach t yet
         return pose, floor
 
     def on_colour(self, msg: Any) -> list[CoreOutput]:
@@ -171,11 +163,11 @@ class StairNodeCore:
                              f"{rgb.shape[1]}x{rgb.shape[0]}, the depth "
                              f"{depth.shape[1]}x{depth.shape[0]} and the camera info "
                              f"{size[1]}x{size[0]}: expected depth aligned to the colour image")
-        floor_z = self.floor_z if self.floor_z is not None else tf_floor_z
-        if self.base_T_camera is not None:
-            if floor_z is None:
-                floor_z = float(pose[2, 3]) - self.base_height_m   # the base's floor
-            pose = pose @ self.base_T_camera
+        floor_z = tf_floor_z
+        if self.base_T_camera is not None:   # the pose is the base's: the camera on it
+            pose, floor_z = camera_pose_from_base(pose, self.base_T_camera, self.base_height_m)
+        if self.floor_z is not None:         # one floor named for every frame
+            floor_z = self.floor_z
         frame = ground_frame_from_pose(pose[:3, :3], pose, floor_z)
         result = self.pipeline.localize(rgb, depth, self.intrinsics, frame=frame)
         out = CoreOutput(result)

@@ -167,3 +167,13 @@ class TransformTree:
         if common_T_source is None or common_T_target is None:
             return None
         return np.linalg.inv(common_T_target) @ common_T_source
+
+    def pose_and_floor(self, world: str, camera: str, base: str | None, t: float,
+                       max_dt_s: float) -> tuple[np.ndarray | None, float | None]:
+        """world_T_camera at ``t`` (None where the tree cannot give it) and, with ``base`` (a
+        robot base's frame on the floor), the floor's world z there (None without it)."""
+        pose = self.lookup(world, camera, t, max_dt_s)
+        if pose is None or base is None:
+            return pose, None
+        world_T_base = self.lookup(world, base, t, max_dt_s)
+        return pose, (float(world_T_base[2, 3]) if world_T_base is not None else None)

@@ -25,7 +25,7 @@ from stairloc.rosio.bag import BagTopics
 DEFAULT_TOPICS = BagTopics(rgb="/camera/color/image_raw",
                            depth="/camera/aligned_depth_to_color/image_raw",
                            info="/camera/color/camera_info", pose="/camera/pose")
-#: The IMU's topic and frame with ``imu``: a RealSense's.
+#: The IMU's topic and frame with ``camera_R_imu`` (:func:`write_bag`): a RealSense's.
 IMU_TOPIC, IMU_FRAME = "/camera/imu", "camera_imu_optical_frame"
 #: Bag formats: a ROS 1 .bag file, or a ROS 2 bag folder with MCAP or SQLite storage.
 FORMATS = ("ros1", "ros2-mcap", "ros2-sqlite")
@@ -66,15 +66,14 @@ def _transform(t_: Any, head: Any, parent: str, child: str, T: np.ndarray) -> An
 def _imu(t_: Any, head: Any, world_R_camera: np.ndarray, camera_R_imu: np.ndarray) -> Any:
     """An Imu message at rest: the accelerometer reads 9.81 m/s^2 along up (in the IMU's axes),
     no orientation (covariance -1, as a RealSense publishes)."""
-    up_imu = camera_R_imu.T @ (world_R_camera.T @ np.array([0.0, 0.0, 1.0]))
+    ax, ay, az = (float(v) for v in 9.81 * (camera_R_imu.T @ world_R_camera[2]))
     v3, cov = t_["geometry_msgs/msg/Vector3"], np.zeros(9)
     return t_["sensor_msgs/msg/Imu"](
         header=head(IMU_FRAME), orientation=t_["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0,
                                                                              z=0.0, w=1.0),
         orientation_covariance=np.r_[-1.0, np.zeros(8)], angular_velocity=v3(x=0.0, y=0.0, z=0.0),
         angular_velocity_covariance=cov,
-        linear_acceleration=v3(**dict(zip("xyz", (float(v) for v in 9.81 * up_imu),
-                                          strict=True))),
+        linear_acceleration=v3(x=ax, y=ay, z=az),
         linear_acceleration_covariance=cov)
 
 

@@ -29,8 +29,9 @@ from stairloc.inference.tensor import nchw_from_uint8
 #: 384: 72, 512: 120-128). Measured on 2026-12-17 (docs/method.md, "M-LSD's input size"): on the
 #: localization benchmark's 112 frames with the true box, 256 for every region found as many
 #: flights as 512 (85 vs 81; first step 5.1 vs 6.1 cm median), but on real photos (stairs-rf
-#: valid, each true box; ``stairloc bench mlsd-input``) it kept 72 % of the long lines 512 finds,
-#: this rule 84 % (384: 90 %), and on simulated stereo depth its first step was twice as far off.
+#: valid, each true box; ``stairloc bench mlsd-input``) it kept 76 % of the long lines 512 finds,
+#: this rule 79 % (384: 87 %), and on simulated stereo depth its first step was twice as far off
+#: (this rule: within 9 % of 512's).
 DEFAULT_INPUT_SIZE = 512
 DEFAULT_MIN_INPUT_SIZE = 256
 
