@@ -10,6 +10,7 @@ depth:                      # depth read along each segment
   jump_abs_m: 0.04          # a depth jump across the edge is at least this ...
   jump_rel: 0.03            # ... or this fraction of the depth (or 4 sigma of the noise)
   noise_z2: 0.0022          # depth noise sigma = noise_z2 * z^2 (D455 at 640x480: 0.08 px, 95 mm)
+  noise_from_frame: false   # true: noise_z2 raised to what each frame's flat surfaces show
   snap_px: 0                # >0: samples move up to this far across a segment onto a depth edge
 
 lines:

@@ -27,12 +27,13 @@ from stairloc.inference.frames import check_frame, check_roi
 from stairloc.inference.geometry.brink import BrinkProposal, confirms, propose_brink_roi
 from stairloc.inference.geometry.brink_edge import measure_brink_edge
 from stairloc.inference.geometry.camera import Intrinsics, project
-from stairloc.inference.geometry.depth import valid_depth_mask
+from stairloc.inference.geometry.depth import DepthSamplingConfig, valid_depth_mask
 from stairloc.inference.geometry.gravity import (
     GroundFrame,
     assumed_ground_frame,
     ground_frame_from_gravity,
 )
+from stairloc.inference.geometry.noise import DepthNoise, measure_depth_noise
 from stairloc.inference.geometry.parallel import merge_collinear, select_parallel
 from stairloc.inference.geometry.scene_gravity import estimate_scene_gravity
 from stairloc.inference.geometry.stair import (
@@ -233,6 +234,10 @@ class FrameWork:
     brink: BrinkProposal | None = None
     #: Segments the depth image added (before joining).
     depth_segments: int = 0
+    #: How depth is read in this frame: the config's, with the noise this frame's depth shows
+    #: (:meth:`Pipeline.frame_depth_config`); set by the geometry stage.
+    depth_cfg: DepthSamplingConfig | None = None
+    depth_noise: DepthNoise | None = None
 
 
 #: The stages of :attr:`LocalizationResult.timings_ms` (ms); "total" is their sum.
@@ -525,20 +530,23 @@ class Pipeline:
         # Depth's segments only inside a region (the detector's box, the brink proposal's, or
         # the one given): over a whole image, stacked boxes and shelves make steps in depth too.
         mode = self.config.lines.depth_edges.mode if work.roi is not None else "never"
+        work.depth_cfg, work.depth_noise = self.frame_depth_config(work.depth, work.roi)
         image_segments = work.segments
         work.segments = merge_segments(
             self._with_depth_edges(work, image_segments) if mode == "always" else image_segments,
             self.config.lines)
         memo: SegmentLineMemo = {}
         estimate, reason, kept, parallel, counts = self._geometry(
-            work.segments, work.depth, work.intrinsics, work.frame, work.roi, memo)
+            work.segments, work.depth, work.intrinsics, work.frame, work.roi, work.depth_cfg,
+            memo)
         if estimate is None and mode == "fallback":
             # The image's lines gave no staircase: try again with the depth image's beside them.
             more = self._with_depth_edges(work, image_segments)
             if work.depth_segments:
                 work.segments = merge_segments(more, self.config.lines)
                 estimate, reason, kept, parallel, counts = self._geometry(
-                    work.segments, work.depth, work.intrinsics, work.frame, work.roi, memo)
+                    work.segments, work.depth, work.intrinsics, work.frame, work.roi,
+                    work.depth_cfg, memo)
         if (self.config.brink.edge_from_depth and work.roi is not None
                 and (estimate is None or estimate.kind == "brink")):
             # No step model: a lone brink, measured along its whole edge in depth; one the
@@ -567,7 +575,11 @@ class Pipeline:
             line_backend=self.lines.name, estimate=estimate, segments=work.segments, kept=kept,
             parallel=parallel, timings_ms=timings, detection=work.detection,
             extra={"diagnostics": {"segments": len(work.segments),
-                                   "depth_segments": work.depth_segments, **counts}},
+                                   "depth_segments": work.depth_segments,
+                                   "noise_z2": work.depth_cfg.noise_z2,
+                                   "noise_z2_measured": (work.depth_noise.noise_z2
+                                                         if work.depth_noise else None),
+                                   **counts}},
             net_ms=work.net_ms, frame=work.frame)
 
     def _brink_edge(self, work: FrameWork, from_lines: StairEstimate | None) -> GeometryResult:
@@ -588,7 +600,7 @@ class Pipeline:
                                       cfg.depth.max_range_m, work.segments.xyxy, gray)
             if edge is not None:
                 return estimate_brink(edge, work.depth, work.intrinsics, work.frame,
-                                      cfg.geometry, cfg.depth)
+                                      cfg.geometry, work.depth_cfg or cfg.depth)
         if from_lines is not None:
             return GeometryResult(None, "only a brink in the image lines, and depth shows no "
                                         "floor edge with a drop seen beyond it there")
@@ -615,9 +627,23 @@ class Pipeline:
         return bool(valid_depth_mask(depth[::4, ::4], lo, hi).any()
                     or valid_depth_mask(depth, lo, hi).any())
 
+    def frame_depth_config(self, depth: np.ndarray, roi: tuple[int, int, int, int] | None
+                           ) -> tuple[DepthSamplingConfig, DepthNoise | None]:
+        """The depth config for this frame and the noise measured in its region (None where
+        not measured): with ``depth.noise_from_frame``, ``noise_z2`` raised to what the frame's
+        flat surfaces show (:func:`~stairloc.inference.geometry.noise.measure_depth_noise`),
+        never below the configured value."""
+        cfg = self.config.depth
+        if not cfg.noise_from_frame:
+            return cfg, None
+        noise = measure_depth_noise(depth, roi, cfg.min_range_m, cfg.max_range_m)
+        if noise is None or noise.noise_z2 <= cfg.noise_z2:
+            return cfg, noise
+        return dataclasses.replace(cfg, noise_z2=noise.noise_z2), noise
+
     def _geometry(self, segments: Segments, depth: np.ndarray, intr: Intrinsics,
                   frame: GroundFrame, roi: tuple[int, int, int, int] | None,
-                  memo: SegmentLineMemo | None = None
+                  depth_cfg: DepthSamplingConfig, memo: SegmentLineMemo | None = None
                   ) -> tuple[StairEstimate | None, str | None, np.ndarray, np.ndarray,
                              dict[str, int]]:
         n = len(segments)
@@ -639,7 +665,7 @@ class Pipeline:
                 break
             chosen = remaining[mask]
             result = estimate_stair(segments.xyxy[chosen], depth, intr, frame,
-                                    self.config.geometry, self.config.depth, memo)
+                                    self.config.geometry, depth_cfg, memo)
             if result.estimate is not None:
                 parallel[chosen] = True
                 return (result.estimate, None, chosen[result.kept_segments], parallel,

@@ -8,6 +8,7 @@ depth:
   jump_abs_m: 0.04
   jump_rel: 0.03
   noise_z2: 0.0022
+  noise_from_frame: false
   snap_px: 0
 lines:
   backend: lsd

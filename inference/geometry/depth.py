@@ -40,7 +40,14 @@ class DepthSamplingConfig:
     jump_rel: float = 0.03
     #: The sensor's depth noise: sigma(z) = noise_z2 * z^2 (1/m). Stereo cameras: the disparity
     #: error over focal length times baseline; 0.0022 is a D455 at 640x480 (0.08 px, 95 mm).
+    #: With ``noise_from_frame`` this is the least noise assumed.
     noise_z2: float = 0.0022
+    #: Measure each frame's noise on its own flat surfaces in the region
+    #: (:mod:`~stairloc.inference.geometry.noise`, about 2 ms) and use it where it exceeds
+    #: ``noise_z2``. Off by default: on the benchmark's renders with twice the noise (a D435's
+    #: baseline) the wider thresholds found one more flight of 112 and made the errors larger
+    #: (docs/method.md).
+    noise_from_frame: bool = False
     #: Samples move up to this many pixels across the segment onto the depth edge (0: off).
     #: Off by default: it helps brinks seen far and level (a pixel of line offset is centimetres
     #: of depth there) but moved samples off nosings of yawed flights in the benchmark.
@@ -89,6 +96,17 @@ def _nanmedian(a: np.ndarray, axis: int = 1) -> np.ndarray:
     rows = np.arange(a.shape[0])
     med = 0.5 * (s[rows, lo] + s[rows, hi])
     return np.where(n > 0, med, np.nan)
+
+
+def ragged_median(values: list[np.ndarray]) -> np.ndarray:
+    """The median of each 1-D array of ``values`` (non-empty, no NaN), all in one pass: what
+    ``np.median`` gives each, bit for bit, without a call per array."""
+    counts = np.array([len(v) for v in values])
+    padded = np.full((len(values), int(counts.max())), np.nan)
+    padded[np.repeat(np.arange(len(values)), counts),
+           np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)] = (
+        np.concatenate(values))
+    return _nanmedian(padded, axis=1)
 
 
 def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int, noise_z2: float

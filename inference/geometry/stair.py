@@ -28,6 +28,7 @@ from stairloc.inference.geometry.brink_edge import BrinkEdge
 from stairloc.inference.geometry.camera import Intrinsics, project, unproject
 from stairloc.inference.geometry.depth import (
     DepthSamplingConfig,
+    ragged_median,
     sample_behind,
     sample_segments_depth,
 )
@@ -249,8 +250,7 @@ def _measure_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics,
     cuts = np.cumsum(n_depth[ids])[:-1]
     point_sets = np.split(unproject(np.concatenate([samples[k][0] for k in ids]),
                                     np.concatenate([samples[k][1] for k in ids]), intr), cuts)
-    thresholds = _line_tolerance(np.array([np.median(samples[k][1]) for k in ids]), cfg,
-                                 depth_cfg)
+    thresholds = _line_tolerance(ragged_median([samples[k][1] for k in ids]), cfg, depth_cfg)
     straight = []
     for k, pts, (fit, inl) in zip(ids, point_sets, fit_lines_robust(point_sets, thresholds),
                                   strict=True):
@@ -469,9 +469,8 @@ def _measured_nosings(accepted: list[tuple[int, np.ndarray]], depth: np.ndarray,
     measurable = [a for a, (_, d) in enumerate(samples) if len(d) >= cfg.min_points_per_segment]
     if measurable:
         measured = [unproject(*samples[a], intr) for a in measurable]
-        fits = fit_lines_robust(measured, [float(_line_tolerance(np.median(samples[a][1]), cfg,
-                                                                 depth_cfg))
-                                           for a in measurable])
+        fits = fit_lines_robust(measured, _line_tolerance(
+            ragged_median([samples[a][1] for a in measurable]), cfg, depth_cfg))
         for a, pts, (_, inl) in zip(measurable, measured, fits, strict=True):
             seen_all[a] = pts[inl]
     kept = [(k, seen) for (k, _), seen in zip(accepted, seen_all, strict=True)
