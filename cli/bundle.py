@@ -40,9 +40,16 @@ def cmd_bundle_check(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from stairloc.benchmarks.machine import machine_line, machine_record
-    from stairloc.inference.bundle import load_bundle
+    from stairloc.inference.bundle import bundle_models, load_bundle
     from stairloc.inference.common.atomic import check_output_path, write_json_atomic
-    from stairloc.inference.self_check import cache_verdict, check_models, verdict_path
+    from stairloc.inference.self_check import (
+        INT8_MIN_SPEEDUP,
+        cache_verdict,
+        check_models,
+        int8_pays,
+        speed_summary,
+        verdict_path,
+    )
 
     if args.repeat < 1:
         raise InputError(f"--repeat {args.repeat}: expected at least 1")
@@ -62,15 +69,14 @@ def cmd_bundle_check(args: argparse.Namespace) -> int:
         print("no self-check references in this bundle (manifest version 1, or no int8 "
               "models): export it again with --int8 --calib to add them")
         return 0
-    rows = []
-    for precision in ("fp32", "int8"):
-        picked = load_bundle(root, precision, check_int8=False)
-        models = {"detector": picked.detector,
-                  "lines": None if picked.lines == "lsd" else Path(picked.lines)}
-        rows += check_models(root, {k: v for k, v in models.items() if v is not None},
-                             precision, args.repeat, args.threads)
+    fp32_models = bundle_models(bundle)
+    int8_models = bundle_models(load_bundle(root, "int8", check_int8=False))
+    rows = check_models(root, fp32_models, "fp32", args.repeat, args.threads)
+    rows += check_models(root, int8_models, "int8", args.repeat, args.threads)
     int8 = [r for r in rows if r.precision == "int8"]
-    cache_verdict((root / "manifest.json").read_bytes(), root, int8)
+    # The verdict a pipeline loads, as the loader measures it: one thread, int8 and fp32 in turn.
+    loader_check = check_models(root, int8_models, "int8", threads=1, fp32_twins=fp32_models)
+    cache_verdict((root / "manifest.json").read_bytes(), root, loader_check)
     print(f"{'model':<10}{'precision':<11}{'fp32 reproduced':>17}{'own confirmed':>15}"
           f"{'needs':>7}{'ms/inference':>14}  verdict")
     for r in rows:
@@ -86,12 +92,18 @@ def cmd_bundle_check(args: argparse.Namespace) -> int:
               "(and refuses --precision int8)")
     else:
         print("int8 passes on this CPU")
+    pays = int8_pays(loader_check)
+    if pays is not None and manifest.get("default_precision") == "int8":
+        print(f"speed at one thread, in turn on one input: {speed_summary(loader_check)}: "
+              + ("int8 is the default here" if pays and not failed else
+                 f"fp32 is the default here (int8 needs {INT8_MIN_SPEEDUP:g}x)" if not failed
+                 else "fp32 is the default here"))
     if args.json:
         write_json_atomic(args.json, {
             "bundle": str(root), "manifest_version": manifest.get("version", 1),
             "rows": [{**asdict(r), "recall": r.recall, "agreement": r.agreement,
                       "passed": r.passed} for r in rows],
-            "int8_passed": not failed, "verdict_cache": str(verdict_path(
+            "int8_passed": not failed, "int8_pays": pays, "verdict_cache": str(verdict_path(
                 (root / "manifest.json").read_bytes())),
             "machine": machine, "repeat": args.repeat, "threads": args.threads})
     return 1 if failed or any(not r.passed for r in rows) else 0

@@ -155,13 +155,18 @@ def load_bundle(root: str | Path, precision: str | None = None, check_int8: bool
 
     With ``check_int8``, int8 models are self-checked on this CPU first (the verdict cached):
     when they fail, the bundle's fp32 models are picked with a warning, or, when ``precision``
-    named int8, ModelFormatError is raised."""
+    named int8, ModelFormatError is raised. Where int8 is only the bundle's default (no
+    ``precision``) and runs no faster than fp32 on this CPU
+    (:func:`~stairloc.inference.self_check.int8_pays`), fp32 is picked."""
     root = Path(root)
     manifest = read_manifest(root)
     verify_files(root, manifest)
     bundle = _pick(root, manifest, precision or manifest.get("default_precision", "fp32"))
     if bundle.precision == "int8" and check_int8 and manifest.get("self_check"):
-        failed = [r for r in int8_parity(bundle) if not r.passed]
+        from stairloc.inference.self_check import int8_pays, speed_summary
+
+        parity = int8_parity(bundle)
+        failed = [r for r in parity if not r.passed]
         if failed:
             why = "; ".join(r.summary() for r in failed)
             if precision == "int8":
@@ -169,6 +174,10 @@ def load_bundle(root: str | Path, precision: str | None = None, check_int8: bool
                                   "run it at fp32, or export its int8 models anew")
             log.warning("bundle %s: int8 disagrees with fp32 on this CPU (%s): running fp32",
                         root, why)
+            return _pick(root, manifest, "fp32")
+        if precision is None and int8_pays(parity) is False:
+            log.info("bundle %s: int8 is not faster than fp32 on this CPU (%s): running fp32 "
+                     "(--precision int8 runs int8)", root, speed_summary(parity))
             return _pick(root, manifest, "fp32")
     return bundle
 
@@ -181,10 +190,16 @@ def int8_parity(bundle: Bundle) -> list:
     if SELF_CHECK_FILE not in bundle.manifest["files"]:
         raise _fail(bundle.root, f"{MANIFEST} has a self_check section but lists no "
                                  f"{SELF_CHECK_FILE}")
-    int8 = _pick(bundle.root, bundle.manifest, "int8")
-    models = {"detector": int8.detector, "lines": None if int8.lines == "lsd" else Path(int8.lines)}
     return cached_verdict(bundle.root, (bundle.root / MANIFEST).read_bytes(),
-                          {k: v for k, v in models.items() if v is not None})
+                          bundle_models(_pick(bundle.root, bundle.manifest, "int8")),
+                          bundle_models(_pick(bundle.root, bundle.manifest, "fp32")))
+
+
+def bundle_models(bundle: Bundle) -> dict[str, Path]:
+    """The ONNX models (kind -> file) of a picked bundle; LSD has none."""
+    models = {"detector": bundle.detector,
+              "lines": None if bundle.lines == "lsd" else Path(bundle.lines)}
+    return {k: v for k, v in models.items() if v is not None}
 
 
 def _pick(root: Path, manifest: dict, precision: str) -> Bundle:

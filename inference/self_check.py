@@ -55,6 +55,14 @@ MIN_MATCH = {"detector": 0.9, "lines": 0.85}
 #: detector input is ~60 kB as PNG, an M-LSD one ~250 kB).
 IMAGES_PER_KIND = {"detector": 8, "lines": 4}
 NMS_IOU = 0.45
+#: int8 is a bundle's default precision on a CPU only where it pays: fp32's time per frame
+#: (its models' summed) at least this many times int8's. Without VNNI (AVX2 alone) int8 often
+#: runs no faster than fp32 and loses a little accuracy.
+INT8_MIN_SPEEDUP = 1.1
+#: Timed runs of each precision, interleaved, after one warm-up each; a line model with a
+#: dynamic input is timed at this side (pixels), about the median region's.
+SPEED_ROUNDS = 3
+TIMING_LINES_SIDE = 320
 
 
 @dataclass(frozen=True)
@@ -70,6 +78,9 @@ class ModelParity:
     confirmed: int      # of this model's outputs, how many are in the reference
     min_match: float
     ms: float           # median time of one inference on this machine
+    #: Median time of the fp32 twin on the same input, timed in turn with this model (then
+    #: ``ms`` is this model's in those same rounds); None where not compared.
+    fp32_ms: float | None = None
 
     @property
     def recall(self) -> float:
@@ -255,25 +266,79 @@ def _longer(seg: np.ndarray, length_map_px: float, size: int) -> np.ndarray:
             > 2.0 * length_map_px * size / 512.0)
 
 
-def check_models(root: Path, models: dict[str, Path], precision: str, repeat: int = 1,
-                 threads: int | None = None) -> list[ModelParity]:
-    """Run ``models`` (kind -> ONNX file) of a bundle on its self-check images."""
-    from stairloc.inference.onnx_session import open_session
+def _runner(path: Path, what: str, threads: int | None):
+    """``run(x)``: the model's first output for input x; ``run.dynamic``: whether its input
+    size is free."""
+    from stairloc.inference.onnx_session import open_session, static_dim
 
+    session = open_session(path, what, threads)
+    name = session.get_inputs()[0].name
+
+    def run(x: np.ndarray) -> np.ndarray:
+        return session.run(None, {name: x})[0]
+
+    run.dynamic = static_dim(session.get_inputs()[0].shape[-1]) is None
+    return run
+
+
+def time_in_turn(run, twin, x: np.ndarray, rounds: int = SPEED_ROUNDS) -> tuple[float, float]:
+    """Median ms of ``run(x)`` and of ``twin(x)``, run in turn ``rounds`` times after one
+    warm-up each, so that both see the same state of the machine."""
+    times: tuple[list[float], list[float]] = ([], [])
+    run(x)
+    twin(x)
+    for _ in range(rounds):
+        for f, t in zip((run, twin), times, strict=True):
+            _timed(f, x, t)
+    return float(np.median(times[0])), float(np.median(times[1]))
+
+
+def _timing_input(kind: str, arrays: dict[str, np.ndarray], dynamic: bool) -> np.ndarray:
+    """The first reference image as the model's input; a dynamic line model's at
+    :data:`TIMING_LINES_SIDE`, the size it mostly runs at on regions."""
+    image = _unpng(arrays[f"{kind}_image_0"])
+    if kind == "detector":
+        return detector_input(image)
+    side = TIMING_LINES_SIDE if dynamic else int(arrays["lines_size"])
+    if side != image.shape[0]:
+        image = cv2.resize(image, (side, side), interpolation=cv2.INTER_AREA)
+    return mlsd_preprocess(image, side)
+
+
+def check_models(root: Path, models: dict[str, Path], precision: str, repeat: int = 1,
+                 threads: int | None = None, fp32_twins: dict[str, Path] | None = None
+                 ) -> list[ModelParity]:
+    """Run ``models`` (kind -> ONNX file) of a bundle on its self-check images; each one with
+    an fp32 twin in ``fp32_twins`` is also timed in turn with it (:func:`time_in_turn`)."""
     arrays = read_references(root / SELF_CHECK_FILE)
     out = []
     for kind in kinds_in(arrays):
         if kind not in models:
             continue
-        session = open_session(models[kind], f"the bundle's {precision} {kind}", threads)
-        name = session.get_inputs()[0].name
-
-        def run(x: np.ndarray, s=session, n=name) -> np.ndarray:
-            return s.run(None, {n: x})[0]
-
+        run = _runner(models[kind], f"the bundle's {precision} {kind}", threads)
         check = check_detector if kind == "detector" else check_lines
-        out.append(check(run, arrays, precision, repeat))
+        parity = check(run, arrays, precision, repeat)
+        if fp32_twins and kind in fp32_twins:
+            twin = _runner(fp32_twins[kind], f"the bundle's fp32 {kind}", threads)
+            ms, fp32_ms = time_in_turn(run, twin, _timing_input(kind, arrays, run.dynamic))
+            parity = replace(parity, ms=ms, fp32_ms=fp32_ms)
+        out.append(parity)
     return out
+
+
+def int8_pays(parity: list[ModelParity]) -> bool | None:
+    """Whether int8 runs a frame (one inference of each model) at least
+    :data:`INT8_MIN_SPEEDUP` times faster than fp32 on this machine; None where its models were
+    not timed against their fp32 twins."""
+    if not parity or any(p.fp32_ms is None for p in parity):
+        return None
+    return sum(p.fp32_ms for p in parity) >= INT8_MIN_SPEEDUP * sum(p.ms for p in parity)
+
+
+def speed_summary(parity: list[ModelParity]) -> str:
+    """'int8 x ms, fp32 y ms a frame' of a timed verdict."""
+    return (f"int8 {sum(p.ms for p in parity):.1f} ms, fp32 "
+            f"{sum(p.fp32_ms or 0.0 for p in parity):.1f} ms a frame")
 
 
 def verdict_path(manifest_bytes: bytes) -> Path:
@@ -285,19 +350,26 @@ def verdict_path(manifest_bytes: bytes) -> Path:
     return cache_dir() / "self_check" / f"{key}.json"
 
 
-def cached_verdict(root: Path, manifest_bytes: bytes, models: dict[str, Path]
-                   ) -> list[ModelParity]:
-    """The int8 models' parity on this machine: from the cache, else measured and cached."""
+def cached_verdict(root: Path, manifest_bytes: bytes, models: dict[str, Path],
+                   fp32_twins: dict[str, Path] | None = None) -> list[ModelParity]:
+    """The int8 models' parity on this machine (and, with ``fp32_twins``, their speed against
+    fp32): from the cache, else measured and cached."""
     path = verdict_path(manifest_bytes)
     try:
         record = json.loads(path.read_text())
-        return [ModelParity(**m) for m in record["models"]]
+        cached = [ModelParity(**m) for m in record["models"]]
+        if not fp32_twins or all(m.fp32_ms is not None for m in cached):
+            return cached
     except (OSError, ValueError, KeyError, TypeError):
         pass
     t = time.perf_counter()
-    result = check_models(root, models, "int8")
-    log.info("int8 self-check of %s on this CPU: %s (%.2f s)", root,
-             "; ".join(r.summary() for r in result), time.perf_counter() - t)
+    # One intra-op thread: idle pool threads of one session spinning beside the other's run
+    # would skew the comparison (and one thread is how a stream runs them on a small CPU).
+    result = check_models(root, models, "int8", threads=1, fp32_twins=fp32_twins)
+    log.info("int8 self-check of %s on this CPU: %s%s (%.2f s)", root,
+             "; ".join(r.summary() for r in result),
+             f"; {speed_summary(result)}" if int8_pays(result) is not None else "",
+             time.perf_counter() - t)
     cache_verdict(manifest_bytes, root, result)
     return result
 

@@ -26,6 +26,8 @@ from stairloc.inference.common.errors import ModelFormatError
 from stairloc.inference.parity import line_coverage
 from stairloc.inference.pipeline import Pipeline
 from stairloc.inference.self_check import (
+    ModelParity,
+    int8_pays,
     verdict_path,
 )
 
@@ -67,12 +69,64 @@ def default():
 
 
 def test_the_default_bundle_int8_passes_its_self_check_on_this_cpu(default):
-    bundle = load_bundle(default)
+    bundle = load_bundle(default, "int8")
     assert bundle.precision == "int8"
     (result,) = int8_parity(bundle)
     assert result.kind == "detector" and result.images == 8 and result.reference >= 5
     assert result.passed and result.recall >= 0.9 and result.agreement >= 0.9
+    assert result.ms > 0 and result.fp32_ms > 0            # timed against its fp32 twin
     assert verdict_path((default / "manifest.json").read_bytes()).is_file()
+    # Without a precision asked for, int8 runs where it is the faster one on this CPU.
+    expected = "int8" if int8_pays([result]) else "fp32"
+    assert load_bundle(default).precision == expected
+
+
+def _parity(kind: str, ms: float, fp32_ms: float | None) -> ModelParity:
+    return ModelParity(kind, "int8", 8, 10, 10, 10, 10, 0.9, ms, fp32_ms)
+
+
+def test_int8_pays_only_when_a_frame_is_a_tenth_faster():
+    assert int8_pays([_parity("detector", 10.0, 11.0)]) is True        # 1.1x: just pays
+    assert int8_pays([_parity("detector", 10.0, 10.9)]) is False
+    # A frame: both models summed; the line model dominates.
+    assert int8_pays([_parity("detector", 20.0, 10.0), _parity("lines", 50.0, 90.0)]) is True
+    assert int8_pays([_parity("detector", 5.0, 10.0), _parity("lines", 90.0, 90.0)]) is False
+    assert int8_pays([_parity("detector", 10.0, None)]) is None       # not timed
+    assert int8_pays([]) is None
+
+
+@pytest.mark.parametrize(("ms", "fp32_ms", "asked", "picked"), [
+    (30.0, 20.0, None, "fp32"),      # int8 slower: the default becomes fp32
+    (10.0, 20.0, None, "int8"),      # int8 faster: it stays the default
+    (30.0, 20.0, "int8", "int8"),    # asked for: int8 whatever its speed
+])
+def test_the_default_precision_follows_the_speed_on_this_cpu(default, monkeypatch, caplog, ms,
+                                                             fp32_ms, asked, picked):
+    monkeypatch.setattr(self_check, "check_models",
+                        lambda *a, **k: [_parity("detector", ms, fp32_ms)])
+    with caplog.at_level(logging.INFO):
+        assert load_bundle(default, asked).precision == picked
+        assert Pipeline.open(bundle=default, precision=asked).models_record()["precision"] == (
+            picked)
+    said = [r.getMessage() for r in caplog.records if "not faster than fp32" in r.getMessage()]
+    assert bool(said) == (picked == "fp32")
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+def test_time_in_turn_alternates_and_takes_medians(monkeypatch):
+    clock, calls = [0.0], []
+
+    def model(name: str, ms: list[float]):
+        def run(x):
+            calls.append(name)
+            clock[0] += ms.pop(0) / 1e3
+        return run
+
+    monkeypatch.setattr(self_check.time, "perf_counter", lambda: clock[0])
+    a = model("int8", [99.0, 3.0, 1.0, 2.0])      # the first (warm-up) run is not counted
+    b = model("fp32", [99.0, 7.0, 5.0, 30.0])
+    assert self_check.time_in_turn(a, b, np.zeros(1), rounds=3) == pytest.approx((2.0, 7.0))
+    assert calls == ["int8", "fp32"] * 4
 
 
 def _reseal(root):
@@ -129,7 +183,10 @@ def test_bundle_check_prints_parity_and_speed_and_fails_on_disagreement(disagree
                                                                        ("int8", False)]
     assert record["rows"][0]["recall"] == 1.0 and record["rows"][0]["ms"] > 0
     assert main(["bundle", "check", "--bundle", "default", "--repeat", "1"]) == 0
-    assert "int8 passes on this CPU" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "int8 passes on this CPU" in text
+    assert "speed at one thread, in turn on one input: int8 " in text
+    assert ("int8 is the default here" in text) != ("fp32 is the default here" in text)
     assert main(["bundle", "check", "--bundle", str(tmp_path / "none")]) == 2
     assert "no such folder" in one_line_error(capsys)
     assert main(["bundle", "check", "--repeat", "0"]) == 2
@@ -153,7 +210,7 @@ def test_an_unwritable_cache_only_costs_the_check(default, tmp_path, monkeypatch
     blocker = tmp_path / "file"
     blocker.write_text("x")
     monkeypatch.setenv("STAIRLOC_CACHE_DIR", str(blocker / "below-a-file"))
-    assert load_bundle(default).precision == "int8"
+    assert load_bundle(default, "int8").precision == "int8"
 
 
 def test_a_manifest_of_a_newer_version_is_refused(default, tmp_path):
