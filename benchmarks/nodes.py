@@ -31,6 +31,7 @@ from stairloc.inference.common.atomic import write_bytes_atomic, write_json_atom
 from stairloc.inference.geometry.fitting import wrap_axial_deg
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 from stairloc.inference.pipeline import Pipeline
+from stairloc.inference.region_carry import localize_carried, region_carry_for
 from stairloc.inference.sequence import FolderSequence
 from stairloc.inference.stair_nodes import StairNodeTracker
 
@@ -40,12 +41,14 @@ def _localize_all(pipeline: Pipeline, seq: FolderSequence, floors: list[float] |
     """(time, estimate or None, world_T_camera) per frame, gravity from the pose and the
     height above the frame's floor (``floors``, world z; default 0: the ground floor)."""
     out = []
+    carry = region_carry_for(pipeline.config)
     for k, f in enumerate(seq):
         R, z = f.world_T_camera[:3, :3], float(f.world_T_camera[2, 3])
         z -= floors[k] if floors else 0.0
         frame = ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), z, "pose")
-        est = pipeline.localize(f.rgb, f.depth, seq.intrinsics, frame=frame).estimate
-        out.append((f.time_s, est, f.world_T_camera))
+        result = localize_carried(pipeline, carry, f.rgb, f.depth, seq.intrinsics, frame,
+                                  f.world_T_camera)
+        out.append((f.time_s, result.estimate, f.world_T_camera))
     return out
 
 

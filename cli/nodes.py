@@ -141,20 +141,25 @@ def localize_and_fuse(seq, pipeline, tracker, floor_z: float | None
     """(frame, result, node or None) for every frame of ``seq``: gravity from its pose (else
     its IMU orientation), the camera height above ``floor_z`` (world z), else above the frame's
     own floor (``SequenceFrame.floor_z``: a base pose's); frames with a pose are fused by
-    ``tracker`` (a :class:`~stairloc.inference.stair_nodes.StairNodeTracker`) as they go."""
+    ``tracker`` (a :class:`~stairloc.inference.stair_nodes.StairNodeTracker`) as they go. A
+    frame whose detector finds nothing looks where the last localized flight was
+    (``detector.carry_frames``; :mod:`~stairloc.inference.region_carry`)."""
     import sys
 
     from tqdm import tqdm
 
     from stairloc.inference.geometry.gravity import ground_frame_from_pose
+    from stairloc.inference.region_carry import localize_carried, region_carry_for
 
+    carry = region_carry_for(pipeline.config)
     for f in tqdm(seq, total=len(seq) or None, desc="frames", unit="frame",
                   disable=not sys.stderr.isatty()):
         frame = None
         if f.world_R_camera is not None:   # gravity from the pose or the IMU: world z up
             floor = floor_z if floor_z is not None else f.floor_z
             frame = ground_frame_from_pose(f.world_R_camera, f.world_T_camera, floor)
-        result = pipeline.localize(f.rgb, f.depth, seq.intrinsics, frame=frame)
+        result = localize_carried(pipeline, carry, f.rgb, f.depth, seq.intrinsics, frame,
+                                  f.world_T_camera)
         node = (tracker.update(result.estimate, f.world_T_camera, f.time_s)
                 if f.world_T_camera is not None else None)
         yield f, result, node

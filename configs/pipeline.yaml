@@ -57,6 +57,7 @@ geometry:
   run_range_m: [0.18, 0.45]
   step_tolerance_m: 0.05    # a nosing fits the step model within this ...
   step_tolerance_rel: 0.015 # ... plus this fraction of the distance
+  ascending_floor_fraction: 0.5  # with a camera height: an ascending flight's nosing lower than this share of its rise above the floor is a floor edge, left out (0: off)
   direction_epsilon_m: 0.05 # the paper's epsilon: |height| below it is "level"
   brink_drop_min_m: 0.10    # a brink needs the surface beyond it this much lower
   brink_band_px: [4, 24]    # pixels beyond the brink looked at
@@ -79,6 +80,8 @@ detector:
   iou_threshold: 0.45
   roi_margin: 0.05          # fraction of the box added on each side
   whole_image_on_miss: false  # true: no box and no depth brink -> the whole image (8x slower there)
+  carry_frames: 5           # sequences: no box and no brink -> the last localized flight's region
+  carry_margin: 0.15        #   (moved with the camera pose) for this many frames, widened by this
 
 brink:                      # where the detector finds nothing: a floor edge with a drop beyond
   enabled: true             # it, from depth (a descending flight's brink), becomes the region

@@ -85,6 +85,13 @@ class DetectorConfig:
     #: renders, but a frame without a detection then takes ~8x as long (lines and geometry
     #: over hundreds of whole-image segments), and most frames a robot sees have no stair.
     whole_image_on_miss: bool = False
+    #: In a sequence (``stairloc nodes`` / ``run``, the ROS 2 node, ``bench nodes``): where the
+    #: detector finds no box, the last localized flight's region, moved with the camera pose
+    #: where there are poses, for at most this many frames (0: off;
+    #: :mod:`~stairloc.inference.region_carry`) ...
+    carry_frames: int = field(default=5, metadata=limits(NON_NEGATIVE))
+    #: ... widened by this share of its size.
+    carry_margin: float = field(default=0.15, metadata=limits(NON_NEGATIVE))
 
 
 @dataclass(frozen=True)

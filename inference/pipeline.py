@@ -232,6 +232,9 @@ class FrameWork:
     lines_raw: np.ndarray | None = None
     #: The depth brink proposal that gave the region, where the detector found nothing.
     brink: BrinkProposal | None = None
+    #: A region carried over from earlier frames of a sequence, for a detector miss
+    #: (:mod:`stairloc.inference.region_carry`).
+    carried_roi: tuple[int, int, int, int] | None = None
     #: Segments the depth image added (before joining).
     depth_segments: int = 0
     #: How depth is read in this frame: the config's, with the noise this frame's depth shows
@@ -370,7 +373,8 @@ class Pipeline:
 
     def localize(self, rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
                  frame: GroundFrame | None = None,
-                 roi: tuple[int, int, int, int] | None = None) -> LocalizationResult:
+                 roi: tuple[int, int, int, int] | None = None,
+                 carried_roi: tuple[int, int, int, int] | None = None) -> LocalizationResult:
         """Localize the staircase in one aligned RGB-D frame.
 
         Args:
@@ -379,8 +383,11 @@ class Pipeline:
             intrinsics: of the RGB (= depth) image.
             frame: gravity and camera height; default gravity along camera +y, height unknown.
             roi: (x0, y0, x1, y1) pixels, x1/y1 exclusive; overrides the detector.
+            carried_roi: a region from earlier frames of a sequence
+                (:class:`~stairloc.inference.region_carry.RegionCarry`), used where neither
+                the detector nor the depth brink proposal gives a region.
         """
-        work = self.detect_stage(self.prepare(rgb, depth, intrinsics, frame, roi))
+        work = self.detect_stage(self.prepare(rgb, depth, intrinsics, frame, roi, carried_roi))
         return self.geometry_stage(self.lines_stage(work))
 
     # The three stages of one frame, in order. stairloc.inference.stream runs them in separate
@@ -388,19 +395,22 @@ class Pipeline:
 
     def prepare(self, rgb: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics,
                 frame: GroundFrame | None = None,
-                roi: tuple[int, int, int, int] | None = None) -> FrameWork:
+                roi: tuple[int, int, int, int] | None = None,
+                carried_roi: tuple[int, int, int, int] | None = None) -> FrameWork:
         """Check the inputs (see :meth:`localize`), including that some depth is valid."""
         t_start = time.perf_counter()
         check_frame(rgb, depth, intrinsics)
         h, w = depth.shape
         if roi is not None:
             roi = check_roi(tuple(int(v) for v in roi), w, h)
+        if carried_roi is not None:
+            carried_roi = check_roi(tuple(int(v) for v in carried_roi), w, h)
         if not self._any_valid_depth(depth):
             raise InputError("depth: no pixel has a valid depth in "
                              f"[{self.config.depth.min_range_m}, {self.config.depth.max_range_m}]"
                              " m (check --depth-scale and that depth is aligned to colour)")
         work = FrameWork(rgb, depth, intrinsics, frame or assumed_ground_frame(), roi,
-                         roi is not None or self.detector is None)
+                         roi is not None or self.detector is None, carried_roi=carried_roi)
         work.timings["pre"] = (time.perf_counter() - t_start) * 1e3
         return work
 
@@ -457,6 +467,8 @@ class Pipeline:
                                                self.config.geometry.brink_drop_min_m)
                 if work.brink is not None:
                     work.roi, work.detection = work.brink.roi, work.brink.as_dict()
+            if work.roi is None and work.carried_roi is not None:
+                work.roi, work.detection = work.carried_roi, {"source": "carried"}
             if work.roi is None and self.config.detector.whole_image_on_miss:
                 h, w = work.depth.shape
                 work.roi, work.detection = (0, 0, w, h), {"source": "whole-image"}

@@ -27,6 +27,7 @@ import numpy as np
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.gravity import ground_frame_from_pose
+from stairloc.inference.region_carry import localize_carried, region_carry_for
 from stairloc.inference.sequence import MAX_DT_S, camera_pose_from_base
 from stairloc.inference.stair_nodes import StairNodeTracker
 from stairloc.rosio.bag import (
@@ -89,6 +90,7 @@ class StairNodeCore:
         self.depth_scale, self.max_dt_s = depth_scale, max_dt_s
         self.colour_topic, self.depth_topic = colour_topic, depth_topic
         self.tracker = tracker or StairNodeTracker()
+        self.carry = region_carry_for(pipeline.config)
         self.intrinsics: Intrinsics | None = None
         self._colour: deque[tuple[float, Any]] = deque(maxlen=keep)
         self._poses: deque[tuple[float, np.ndarray]] = deque(maxlen=4 * keep)
@@ -169,7 +171,8 @@ class StairNodeCore:
         if self.floor_z is not None:         # one floor named for every frame
             floor_z = self.floor_z
         frame = ground_frame_from_pose(pose[:3, :3], pose, floor_z)
-        result = self.pipeline.localize(rgb, depth, self.intrinsics, frame=frame)
+        result = localize_carried(self.pipeline, self.carry, rgb, depth, self.intrinsics, frame,
+                                  pose)
         out = CoreOutput(result)
         if result.estimate is not None:
             self.tracker.update(result.estimate, pose, t)

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from stairloc.data.synth.render import CameraSpec, render
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.depth import DepthSamplingConfig
 from stairloc.inference.geometry.fitting import wrap_axial_deg
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
 from stairloc.inference.geometry.stair import StairGeometryConfig, estimate_stair
@@ -280,3 +281,55 @@ def test_a_frame_memo_gives_the_same_estimate_and_is_reused():
     memo[segs[0].tobytes()] = "not_horizontal"
     marked = estimate_stair(segs, frame.depth, frame.intrinsics, gframe, memo=memo)
     assert marked.counts["not_horizontal"] == first.counts["not_horizontal"] + 1
+
+
+def _nosing_at(s: float, h: float):
+    """A nosing 1 m wide across the camera's view at run distance s and height h (up, relative
+    to the camera; level camera: camera z is the run, -y up)."""
+    from stairloc.inference.geometry.fitting import LineFit
+    from stairloc.inference.geometry.stair import Nosing
+
+    centre = np.array([0.0, -h, s])
+    points = centre + np.linspace(-0.5, 0.5, 20)[:, None] * np.array([1.0, 0.0, 0.0])
+    line = LineFit(centre, np.array([1.0, 0.0, 0.0]), (-0.5, 0.5), 0.002, 20)
+    return Nosing(points, [], line, s, h, 0.003, 0.003)
+
+
+INTR_VGA = Intrinsics(380.0, 380.0, 320.0, 240.0, 640, 480)
+
+
+@pytest.mark.parametrize("fraction", [0.5, 0.0])
+def test_a_floor_edge_is_not_an_ascending_flights_first_nosing(fraction):
+    from stairloc.inference.geometry.stair import _find_flight
+
+    frame = ground_frame_from_gravity((0.0, 1.0, 0.0), 0.7)       # camera 0.7 m above the floor
+    cfg = StairGeometryConfig(ascending_floor_fraction=fraction)
+    depth = np.zeros((480, 640), np.float32)
+    run_axis = np.array([0.0, 0.0, 1.0])
+
+    def flight(nosings):
+        counts = {}
+        return _find_flight(nosings, np.zeros((0, 4)), depth, INTR_VGA, frame, run_axis, cfg,
+                            DepthSamplingConfig(), counts), counts
+
+    # A flight of three nosings 17 cm apart in height from 17 cm above the floor, and the foot
+    # of its first riser on the floor just before it (a floor edge where riser meets floor).
+    steps = [_nosing_at(3.0 + 0.28 * k, -0.7 + 0.17 * (k + 1)) for k in range(3)]
+    found, counts = flight([_nosing_at(2.72, -0.7)] + steps)
+    heights = [round(n.h + 0.7, 2) for n in found.chain]
+    if fraction:
+        assert heights == [0.17, 0.34, 0.51] and counts["floor_nosings"] == 1
+    else:
+        assert heights == [0.0, 0.17, 0.34, 0.51]       # the floor edge taken as a nosing
+    # A crate's foot on the floor and two of its boards above: no staircase once the foot is
+    # not a nosing.
+    boards = [_nosing_at(4.63, -0.70), _nosing_at(5.09, -0.56), _nosing_at(5.51, -0.44)]
+    found, _ = flight(boards)
+    if fraction:
+        assert isinstance(found, str) and "only 2 nosing(s)" in found
+    else:
+        assert len(found.chain) == 3
+    # A descending flight's brink lies on the floor: it is no ascending chain and stays.
+    down = [_nosing_at(3.0 + 0.28 * k, -0.7 - 0.17 * k) for k in range(3)]
+    found, counts = flight(down)
+    assert len(found.chain) == 3 and "floor_nosings" not in counts

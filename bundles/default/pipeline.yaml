@@ -63,6 +63,7 @@ geometry:
   - 24
   brink_min_fraction: 0.25
   brink_max_yaw_std_deg: 2.0
+  ascending_floor_fraction: 0.5
   endpoint_sigma_px: 1.5
   max_extension_m: 1.0
   extension_max_gap_px: 8
@@ -79,6 +80,8 @@ detector:
   iou_threshold: 0.45
   roi_margin: 0.05
   whole_image_on_miss: false
+  carry_frames: 5
+  carry_margin: 0.15
 brink:
   enabled: true
   step_px: 4

@@ -72,6 +72,9 @@ class StairGeometryConfig:
     #: A brink alone (no step model) is reported only with a yaw this certain (1 sigma, deg):
     #: one short edge far away is as likely the side of an opening or the end of the depth.
     brink_max_yaw_std_deg: float = 2.0
+    #: With a camera height, a nosing of an ascending flight lower than this share of its rise
+    #: above the floor lies on the floor (0: not checked) and is left out of the flight.
+    ascending_floor_fraction: float = field(default=0.5, metadata=limits(NON_NEGATIVE))
     #: Pixel uncertainty of a segment end, for the errors of widths and midpoints.
     endpoint_sigma_px: float = 1.5
     #: How far (metres) a nosing may be grown past its detected ends where depth still shows it.
@@ -598,22 +601,30 @@ def _overlapping(chain: list[Nosing], frame: GroundFrame, nosing_dir_g: np.ndarr
     return True
 
 
-def _centred_on(nosing: Nosing, widest: Nosing, frame: GroundFrame,
+#: The nosings at least this share of the widest one's length span the flight's full width.
+_FULL_WIDTH_SHARE = 0.9
+
+
+def _centred_on(nosing: Nosing, chain: list[Nosing], frame: GroundFrame,
                 nosing_dir_g: np.ndarray) -> np.ndarray:
     """The point of ``nosing``'s line (camera frame, metres) level with the middle of the
-    flight's widest nosing along the nosing direction.
+    flight along the nosing direction: the median of the midpoints of the flight's nosings that
+    span its full width (at least :data:`_FULL_WIDTH_SHARE` of the widest one's length).
 
     A flight's nosings share their ends; the lowest is the one most often cut short (by
     something standing in front of it, or where the line detector lost it against the floor),
-    and its own midpoint then lies off the flight's centre line.
+    and its own midpoint then lies off the flight's centre line. One nosing can also reach past
+    the flight (the top landing's edge, depth read on a side wall at one end): the median of the
+    full-width ones is neither.
     """
     line = nosing.line
-    if nosing is widest:
-        return line.midpoint
     along = float(frame.to_ground(line.direction[None])[0] @ nosing_dir_g)
     if abs(along) < 0.5:          # not along the flight's nosing direction: keep its own
         return line.midpoint
-    target = float(frame.to_ground(widest.line.midpoint[None])[0] @ nosing_dir_g)
+    widest = max(n.line.length for n in chain)
+    full = [n for n in chain if n.line.length >= _FULL_WIDTH_SHARE * widest]
+    mids = frame.to_ground(np.array([n.line.midpoint for n in full])) @ nosing_dir_g
+    target = float(np.median(mids))
     here = float(frame.to_ground(line.centroid[None])[0] @ nosing_dir_g)
     return line.centroid + ((target - here) / along) * line.direction
 
@@ -669,23 +680,42 @@ def _yaw_se(lines: list[_SegmentLine], angles: np.ndarray, weights: np.ndarray,
     return max(within, between)
 
 
+def _step_chain(nosings: list[Nosing], cfg: StairGeometryConfig
+                ) -> tuple[StepModel | None, list[Nosing]]:
+    """The step model of ``nosings`` (:func:`~stairloc.inference.geometry.steps.fit_step_model`)
+    and its members in step order."""
+    s = np.array([n.s for n in nosings])
+    h = np.array([n.h for n in nosings])
+    tol = cfg.step_tolerance_m + cfg.step_tolerance_rel * float(np.median(s)) if len(s) else 0.0
+    model = fit_step_model(
+        s, h, np.array([n.s_se for n in nosings]), np.array([n.h_se for n in nosings]),
+        cfg.run_range_m, cfg.rise_range_m, tol)
+    return model, ([nosings[i] for i in model.members] if model is not None else [])
+
+
 def _find_flight(nosings: list[Nosing], segments: np.ndarray, depth: np.ndarray,
                  intr: Intrinsics, frame: GroundFrame, run_axis_g: np.ndarray,
                  cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig,
                  counts: dict[str, int]) -> _Flight | str:
     """The nosings with a consistent rise and run (at least ``min_nosings``), or else a
     descending flight's brink with a measured drop behind it; the reason when neither."""
-    s = np.array([n.s for n in nosings])
-    h = np.array([n.h for n in nosings])
-    tol = cfg.step_tolerance_m + cfg.step_tolerance_rel * float(np.median(s)) if len(s) else 0.0
-    model: StepModel | None = fit_step_model(
-        s, h, np.array([n.s_se for n in nosings]), np.array([n.h_se for n in nosings]),
-        cfg.run_range_m, cfg.rise_range_m, tol)
-    chain = [nosings[i] for i in model.members] if model is not None else []
+    model, chain = _step_chain(nosings, cfg)
+    if (model is not None and model.rise_m > 0 and frame.camera_height_m is not None
+            and cfg.ascending_floor_fraction > 0):
+        # An ascending flight has no nosing on the floor: its first is a rise above it. A floor
+        # edge (a crease, the foot of a crate or a bench) taken for the first nosing is left
+        # out and the rest fitted again.
+        floor_level = cfg.ascending_floor_fraction * model.rise_m
+        on_floor = [n for n in chain if frame.camera_height_m + n.h < floor_level]
+        if on_floor:
+            model, chain = _step_chain([n for n in nosings
+                                        if all(n is not f for f in on_floor)], cfg)
+            counts["floor_nosings"] = len(on_floor)
     if len(chain) >= cfg.min_nosings:
         return _Flight(chain, model, "steps", None, model.n_steps)
     # A descending flight seen from a level camera: little more than its brink. Accept the
-    # nearest nosing when the surface just beyond it lies well below it.
+    # nearest nosing when the surface just beyond it lies well below it (any nosing: a brink
+    # lies on the floor).
     brink = chain[0] if chain else min(nosings, key=lambda n: n.s)
     drop = _drop_behind(brink, segments, depth, intr, frame, run_axis_g, cfg, depth_cfg)
     at_floor = True
@@ -839,7 +869,7 @@ def _estimate(flight: _Flight, frame: GroundFrame, intr: Intrinsics, nosing_dir_
     w_idx = int(np.argmax(widths))
     return StairEstimate(
         position_m=position.tolist(),
-        first_step_m=_centred_on(chain[0], chain[w_idx], frame, nosing_dir_g).tolist(),
+        first_step_m=_centred_on(chain[0], chain, frame, nosing_dir_g).tolist(),
         yaw_deg=math.degrees(yaw),
         quaternion_xyzw=matrix_to_quaternion(R).tolist(),
         direction=direction,
