@@ -130,21 +130,28 @@ def corridor(tmp_path_factory):
 
 @pytest.mark.parametrize("frame_index", [5, 11])
 def test_the_corridor_shelf_is_no_staircase_because_its_back_is_seen(corridor, frame_index):
-    """With the check off the shelf is still a flight, so the check is what refuses it."""
+    """With the check off the shelf is still a flight, so the check is what refuses it. (The
+    shelf's lowest board lies on the floor, so the floor-edge rule refuses it too: that rule is
+    off here, to see this check alone, and on in the default pipeline's last assertion.)"""
     from stairloc.inference.pipeline import Pipeline
 
     f = list(corridor)[frame_index]
     R, z = f.world_T_camera[:3, :3], float(f.world_T_camera[2, 3])
     gframe = ground_frame_from_gravity(R.T @ np.array([0.0, 0.0, -1.0]), z, "pose")
-    pipe = Pipeline.open()
+    pipe = Pipeline.open(precision="int8")
+    default = pipe.config
+    cfg = dataclasses.replace(default, geometry=dataclasses.replace(
+        default.geometry, ascending_floor_fraction=0.0))
+    pipe.config = cfg
     res = pipe.localize(f.rgb, f.depth, corridor.intrinsics, frame=gframe)
     assert res.estimate is None
     if frame_index == 5:   # (frame 11 goes on to try depth edges; its last reason is theirs)
         assert "lies beyond them" in res.reason
-    cfg = pipe.config
     pipe.config = dataclasses.replace(cfg, geometry=dataclasses.replace(cfg.geometry,
                                                                         max_see_through=1.0))
     off = pipe.localize(f.rgb, f.depth, corridor.intrinsics, frame=gframe)
     assert off.estimate is not None and off.estimate.kind == "steps"
     assert not math.isnan(off.estimate.yaw_deg)
     assert off.extra["diagnostics"]["see_through_pct"] > 10
+    pipe.config = default
+    assert pipe.localize(f.rgb, f.depth, corridor.intrinsics, frame=gframe).estimate is None

@@ -13,6 +13,7 @@ import yaml
 
 from stairloc.cli import main
 from stairloc.inference.common.errors import InputError
+from stairloc.inference.config import PipelineConfig
 from stairloc.inference.sequence import FolderSequence, read_tum_poses
 
 from conftest import one_line_error
@@ -205,12 +206,14 @@ def test_the_camera_height_is_above_the_floor_the_base_stands_on():
     np.testing.assert_allclose([f.world_T_camera[2, 3] for f in seq], [0.65, 0.65, 3.2])
 
     class Heights:
+        config = PipelineConfig()
+
         def __init__(self):
             self.seen = []
 
-        def localize(self, rgb, depth, intr, frame=None):
+        def localize(self, rgb, depth, intr, frame=None, carried_roi=None):
             self.seen.append(frame.camera_height_m)
-            return SimpleNamespace(estimate=None)
+            return SimpleNamespace(estimate=None, roi=None)
 
     class Tracker:
         def update(self, *a):
