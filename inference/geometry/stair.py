@@ -601,30 +601,22 @@ def _overlapping(chain: list[Nosing], frame: GroundFrame, nosing_dir_g: np.ndarr
     return True
 
 
-#: The nosings at least this share of the widest one's length span the flight's full width.
-_FULL_WIDTH_SHARE = 0.9
-
-
-def _centred_on(nosing: Nosing, chain: list[Nosing], frame: GroundFrame,
+def _centred_on(nosing: Nosing, widest: Nosing, frame: GroundFrame,
                 nosing_dir_g: np.ndarray) -> np.ndarray:
     """The point of ``nosing``'s line (camera frame, metres) level with the middle of the
-    flight along the nosing direction: the median of the midpoints of the flight's nosings that
-    span its full width (at least :data:`_FULL_WIDTH_SHARE` of the widest one's length).
+    flight's widest nosing along the nosing direction.
 
     A flight's nosings share their ends; the lowest is the one most often cut short (by
     something standing in front of it, or where the line detector lost it against the floor),
-    and its own midpoint then lies off the flight's centre line. One nosing can also reach past
-    the flight (the top landing's edge, depth read on a side wall at one end): the median of the
-    full-width ones is neither.
+    and its own midpoint then lies off the flight's centre line.
     """
     line = nosing.line
+    if nosing is widest:
+        return line.midpoint
     along = float(frame.to_ground(line.direction[None])[0] @ nosing_dir_g)
     if abs(along) < 0.5:          # not along the flight's nosing direction: keep its own
         return line.midpoint
-    widest = max(n.line.length for n in chain)
-    full = [n for n in chain if n.line.length >= _FULL_WIDTH_SHARE * widest]
-    mids = frame.to_ground(np.array([n.line.midpoint for n in full])) @ nosing_dir_g
-    target = float(np.median(mids))
+    target = float(frame.to_ground(widest.line.midpoint[None])[0] @ nosing_dir_g)
     here = float(frame.to_ground(line.centroid[None])[0] @ nosing_dir_g)
     return line.centroid + ((target - here) / along) * line.direction
 
@@ -869,7 +861,7 @@ def _estimate(flight: _Flight, frame: GroundFrame, intr: Intrinsics, nosing_dir_
     w_idx = int(np.argmax(widths))
     return StairEstimate(
         position_m=position.tolist(),
-        first_step_m=_centred_on(chain[0], chain, frame, nosing_dir_g).tolist(),
+        first_step_m=_centred_on(chain[0], chain[w_idx], frame, nosing_dir_g).tolist(),
         yaw_deg=math.degrees(yaw),
         quaternion_xyzw=matrix_to_quaternion(R).tolist(),
         direction=direction,
