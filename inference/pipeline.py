@@ -612,7 +612,7 @@ class Pipeline:
                                       cfg.depth.max_range_m, work.segments.xyxy, gray)
             if edge is not None:
                 return estimate_brink(edge, work.depth, work.intrinsics, work.frame,
-                                      cfg.geometry, work.depth_cfg or cfg.depth)
+                                      cfg.geometry, work.depth_cfg)
         if from_lines is not None:
             return GeometryResult(None, "only a brink in the image lines, and depth shows no "
                                         "floor edge with a drop seen beyond it there")

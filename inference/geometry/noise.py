@@ -7,7 +7,8 @@ sensor's; a D435's baseline is half a D455's (twice the noise), filters and reso
 again, and a time-of-flight camera is another kind altogether. So the frame's own value is
 measured where it matters, inside the region of interest: on a plane, inverse depth is exactly
 affine in the pixel coordinates, so the residual of an affine fit of 1/z over a small window is
-the noise alone. The windows are square, side by side (not overlapping), every pixel valid; the
+the noise alone (the fit :mod:`~stairloc.inference.geometry.scene_gravity` makes of its
+patches). The windows are square, side by side (not overlapping), every pixel valid; the
 median of their residual variances (most windows lie on treads, risers, floor or walls; those
 across an edge are outliers) gives sigma of 1/z, which is ``noise_z2`` (1/m), since
 sigma(z) = z^2 sigma(1/z).
@@ -22,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stairloc.inference.geometry.depth import valid_depth_mask
+from stairloc.inference.geometry.scene_gravity import inverse_depth_planes, patch_sums
 
 
 @dataclass(frozen=True)
@@ -51,31 +52,14 @@ def measure_depth_noise(depth: np.ndarray, roi: tuple[int, int, int, int] | None
         raise ValueError(f"window_px: expected an odd number >= 3, got {window_px}")
     h, w = depth.shape
     x0, y0, x1, y1 = roi if roi is not None else (0, 0, w, h)
-    crop = np.asarray(depth[y0:y1, x0:x1], dtype=np.float64)
-    rows, cols = crop.shape[0] // k, crop.shape[1] // k
-    if rows * cols < min_windows:
-        return None
-    crop = crop[:rows * k, :cols * k]
-    valid = valid_depth_mask(crop, min_range_m, max_range_m)
-    inv = np.where(valid, 1.0 / np.where(valid, crop, 1.0), 0.0)
-    # (rows, cols, k, k): one block per window, side by side.
-    blocks = inv.reshape(rows, k, cols, k).transpose(0, 2, 1, 3)
-    full = valid.reshape(rows, k, cols, k).all(axis=(1, 3))
+    sums = patch_sums(depth[y0:y1, x0:x1], k, min_range_m, max_range_m)
+    # Windows of valid pixels only: a hole's neighbours are often the sensor's worst.
+    full = sums[:, 0] > k * k - 0.5          # (the counts are sums of means: not exact)
     if int(full.sum()) < min_windows:
         return None
-    b = blocks[full]                                                     # (n, k, k)
-    r = np.arange(k, dtype=np.float64) - (k - 1) / 2
-    # The affine fit's residual: the windows' coordinates are centred and orthogonal, so the
-    # fitted mean and the two slopes are independent projections.
-    ss_ramp = k * float(np.sum(r**2))
-    mean = b.mean(axis=(1, 2))
-    dev = b - mean[:, None, None]
-    su = np.einsum("nij,j->n", dev, r)
-    sv = np.einsum("nij,i->n", dev, r)
-    rss = np.einsum("nij,nij->n", dev, dev) - (su**2 + sv**2) / ss_ramp
+    _, _, _, rss = inverse_depth_planes(sums[full], np.inf)
     dof = k * k - 3
-    var = np.maximum(rss, 0.0) / dof
-    sigma_inv = float(np.sqrt(np.median(var) / _median_chi2_over_dof(dof)))
+    sigma_inv = float(np.sqrt(np.median(rss / dof) / _median_chi2_over_dof(dof)))
     if not np.isfinite(sigma_inv):
         return None
     return DepthNoise(sigma_inv, int(full.sum()))

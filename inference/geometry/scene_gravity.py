@@ -127,32 +127,19 @@ def patch_planes(depth: np.ndarray, intr: Intrinsics, patch_px: int, min_fill: f
     depth). Lens distortion bends a plane by far less than the patch-to-patch noise and is not
     removed.
     """
-    sampled = depth[::step, ::step]
-    h, w = sampled.shape[0] // patch_px, sampled.shape[1] // patch_px
-    if h == 0 or w == 0:
+    sums = patch_sums(depth, patch_px, min_range_m, max_range_m, step)
+    if len(sums) == 0:
         return np.zeros((0, 3)), np.zeros(0)
-    z = np.asarray(sampled[:h * patch_px, :w * patch_px], dtype=np.float64)
-    valid = valid_depth_mask(z, min_range_m, max_range_m)
-    inv = np.divide(1.0, z, out=np.zeros_like(z), where=valid)
-    # Pixel coordinates within each patch (a well-conditioned fit); the patches' origins apart.
-    local = np.arange(patch_px, dtype=np.float64) * step
-    one = valid.astype(np.float64)
-    u = one * np.tile(local, w)[None, :]
-    v = one * np.tile(local, h)[:, None]
+    w = depth[::step, ::step].shape[1] // patch_px
+    h = len(sums) // w
     side = patch_px * step
     u0 = np.tile(np.arange(w) * side, h).astype(np.float64)
     v0 = np.repeat(np.arange(h) * side, w).astype(np.float64)
-    # Per-patch sums by OpenCV's area resize (at an integer ratio, each block's mean): several
-    # times faster than numpy's reshape-and-sum.
-    sums = np.column_stack([
-        cv2.resize(np.multiply(a, b), (w, h), interpolation=cv2.INTER_AREA).reshape(-1)
-        for a, b in ((one, one), (u, one), (v, one), (u, u), (u, v), (v, v), (u, inv),
-                     (v, inv), (inv, one), (inv, inv))]) * float(patch_px * patch_px)
     count = sums[:, 0]
     full = count >= min_fill * patch_px * patch_px
     if not full.any():
         return np.zeros((0, 3)), np.zeros(0)
-    coef, flat, n_pts = _inverse_depth_planes(sums[full], max_residual)
+    coef, flat, n_pts, _ = inverse_depth_planes(sums[full], max_residual)
     A, B = coef[:, 0], coef[:, 1]
     C = coef[:, 2] - A * u0[full] - B * v0[full]
     normals = np.column_stack((A * intr.fx, B * intr.fy, C + A * intr.cx + B * intr.cy))
@@ -164,12 +151,37 @@ def patch_planes(depth: np.ndarray, intr: Intrinsics, patch_px: int, min_fill: f
     return -normals, n_pts[flat]
 
 
-def _inverse_depth_planes(sums: np.ndarray, max_residual: float
-                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per patch, from its sums (n, u, v, uu, uv, vv, uw, vw, w, ww) with w = 1/z: the
-    least-squares (A, B, C) of 1/z = A u + B v + C (normal equations in closed form), whether
-    the patch is flat (RMS residual within ``max_residual`` of its mean inverse depth), and its
-    count of points."""
+def patch_sums(depth: np.ndarray, patch_px: int, min_range_m: float, max_range_m: float,
+               step: int = 1) -> np.ndarray:
+    """Per patch of ``patch_px`` samples a side (the depth, metres, sampled every ``step``-th
+    pixel; row-major, whole patches only), the sums (n, u, v, uu, uv, vv, uw, vw, w, ww) over
+    its valid pixels, w = 1/z and (u, v) pixels from the patch's corner: (patches, 10)."""
+    sampled = depth[::step, ::step]
+    h, w = sampled.shape[0] // patch_px, sampled.shape[1] // patch_px
+    if h == 0 or w == 0:
+        return np.zeros((0, 10))
+    z = np.asarray(sampled[:h * patch_px, :w * patch_px], dtype=np.float64)
+    valid = valid_depth_mask(z, min_range_m, max_range_m)
+    inv = np.divide(1.0, z, out=np.zeros_like(z), where=valid)
+    # Pixel coordinates within each patch (a well-conditioned fit); the patches' origins apart.
+    local = np.arange(patch_px, dtype=np.float64) * step
+    one = valid.astype(np.float64)
+    u = one * np.tile(local, w)[None, :]
+    v = one * np.tile(local, h)[:, None]
+    # Per-patch sums by OpenCV's area resize (at an integer ratio, each block's mean): several
+    # times faster than numpy's reshape-and-sum.
+    return np.column_stack([
+        cv2.resize(np.multiply(a, b), (w, h), interpolation=cv2.INTER_AREA).reshape(-1)
+        for a, b in ((one, one), (u, one), (v, one), (u, u), (u, v), (v, v), (u, inv),
+                     (v, inv), (inv, one), (inv, inv))]) * float(patch_px * patch_px)
+
+
+def inverse_depth_planes(sums: np.ndarray, max_residual: float
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per patch, from its sums (:func:`patch_sums`) with w = 1/z: the least-squares (A, B, C)
+    of 1/z = A u + B v + C (normal equations in closed form), whether the patch is flat (RMS
+    residual within ``max_residual`` of its mean inverse depth), its count of points and its
+    residual sum of squares (1/m^2)."""
     n1, su, sv, suu, suv, svv, suw, svw, sw, sww = sums.T
     rhs = np.column_stack((suw, svw, sw))
     adj = np.stack((svv * n1 - sv * sv, sv * su - suv * n1, suv * sv - svv * su,
@@ -183,7 +195,7 @@ def _inverse_depth_planes(sums: np.ndarray, max_residual: float
     # RMS residual from the sums: sum r^2 = sum w^2 - coef . rhs (least squares identity).
     sq = sww - np.sum(coef * rhs, axis=1)
     flat = solvable & (np.sqrt(np.maximum(sq, 0.0) / n1) <= max_residual * (sw / n1))
-    return coef, flat, n1
+    return coef, flat, n1, np.where(solvable, np.maximum(sq, 0.0), np.inf)
 
 
 def _support(hypotheses: np.ndarray, normals: np.ndarray, weights: np.ndarray,
