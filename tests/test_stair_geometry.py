@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from stairloc.data.synth.render import CameraSpec, render
@@ -162,6 +162,10 @@ def test_flat_floor_edges_are_not_a_staircase():
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.floats(0.13, 0.20), st.floats(0.23, 0.35), st.floats(1.0, 2.5),
        st.floats(-30, 30), st.floats(1.8, 3.5), st.floats(-0.4, 0.4), st.integers(4, 9))
+# Found by hypothesis: far nosings of wide, yawed flights whose fitted extents (the extremes of
+# noisy points along the line) ran 2-3 px past their segments, the first step 5-6 cm off.
+@example(0.15625, 0.25, 2.5, 15.0, 3.0, 0.0, 9)
+@example(0.15625, 0.302734375, 2.03125, 30.0, 3.21875, 0.0, 9)
 def test_property_upstairs_pose_and_steps(rise, run, width, yaw_deg, dist, lateral, n):
     stair = StairSpec("up", rise=rise, run=run, width=width, n_steps=n,
                       origin_xy=(lateral, dist), yaw_rad=math.radians(yaw_deg))

@@ -273,9 +273,11 @@ def _measure_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics,
     return outcome
 
 
-def _nosings(lines: list[_SegmentLine], frame: GroundFrame, run_axis_g: np.ndarray,
-             cfg: StairGeometryConfig) -> list[Nosing]:
-    """Group lines by distance along the run; the highest line(s) of a group are its nosing."""
+def _nosings(lines: list[_SegmentLine], segments: np.ndarray, intr: Intrinsics,
+             frame: GroundFrame, run_axis_g: np.ndarray, cfg: StairGeometryConfig
+             ) -> list[Nosing]:
+    """Group lines by distance along the run; the highest line(s) of a group are its nosing,
+    its extent no longer than its segments show (:func:`_clipped_to_segments`)."""
     counts = np.array([len(ln.points) for ln in lines])
     starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
     g_all = frame.to_ground(np.concatenate([ln.points for ln in lines]))
@@ -293,11 +295,43 @@ def _nosings(lines: list[_SegmentLine], frame: GroundFrame, run_axis_g: np.ndarr
         top = max(h[i] for i in grp)
         members_of.append([i for i in grp if h[i] >= top - cfg.same_nosing_height_m])
     point_sets = [np.concatenate([lines[i].points for i in members]) for members in members_of]
-    nosings = [Nosing.from_points(pts, [lines[i].seg_id for i in members], fit, frame,
-                                  run_axis_g)
+    nosings = [Nosing.from_points(pts, [lines[i].seg_id for i in members],
+                                  _clipped_to_segments(fit, segments[[lines[i].seg_id
+                                                                      for i in members]], intr),
+                                  frame, run_axis_g)
                for members, pts, fit in zip(members_of, point_sets, fit_lines(point_sets),
                                             strict=True)]
     return nosings
+
+
+def _clipped_to_segments(line: LineFit, segments: np.ndarray, intr: Intrinsics) -> LineFit:
+    """``line`` (camera frame) with its extent cut to where its image segments (K, 4) end.
+
+    A fitted line's extent is the extreme of its points' positions along it; where the line
+    runs away from the camera, each point's depth noise moves it along the line, and the
+    extremes of noisy positions lie beyond the true ends (a far nosing at 30 deg of yaw read
+    3 px longer than its segment). The segments' end pixels, seen on the line, do not move.
+    """
+    ends_px = segments.reshape(-1, 2).astype(np.float64)
+    t = _along_line_at_rays(line.centroid, line.direction,
+                            unproject(ends_px, np.ones(len(ends_px)), intr))
+    lo, hi = max(line.extent[0], float(t.min())), min(line.extent[1], float(t.max()))
+    if not lo < hi or (lo, hi) == tuple(line.extent):
+        return line
+    return LineFit(line.centroid, line.direction, (lo, hi), line.rms, line.n)
+
+
+def _along_line_at_rays(centroid: np.ndarray, direction: np.ndarray,
+                        rays: np.ndarray) -> np.ndarray:
+    """For viewing rays (N, 3) from the camera centre (camera frame), the position (metres
+    from ``centroid``) of the point of the 3D line ``centroid + t direction`` nearest each
+    ray: where the line is seen at those pixels. A ray along the line gives its foot."""
+    rays = rays / np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-12)
+    b = rays @ direction
+    w_d = float(centroid @ direction)
+    denom = 1.0 - b * b
+    on_ray = b * (rays @ centroid) - w_d          # minimises |c + t d - s r| over t and s
+    return np.where(denom > 1e-6, on_ray / np.maximum(denom, 1e-6), -w_d)
 
 
 def _line_tolerance(z: np.ndarray, cfg: StairGeometryConfig,
@@ -819,7 +853,7 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     lines, angles, weights, yaw = _ground_yaw(lines, cfg)
     nosing_dir_g = np.array([math.cos(yaw), 0.0, math.sin(yaw)])
     run_axis_g = np.array([-math.sin(yaw), 0.0, math.cos(yaw)])   # level, away from the camera
-    nosings = _nosings(lines, frame, run_axis_g, cfg)
+    nosings = _nosings(lines, segments, intr, frame, run_axis_g, cfg)
     counts["ground_inliers"] = len(lines)
     counts["nosings"] = len(nosings)
     flight = _find_flight(nosings, segments, depth, intr, frame, run_axis_g, cfg, depth_cfg,
