@@ -74,8 +74,9 @@ def cmd_bundle_check(args: argparse.Namespace) -> int:
     rows = check_models(root, fp32_models, "fp32", args.repeat, args.threads)
     rows += check_models(root, int8_models, "int8", args.repeat, args.threads)
     int8 = [r for r in rows if r.precision == "int8"]
-    # The verdict a pipeline loads, as the loader measures it: one thread, int8 and fp32 in turn.
-    loader_check = check_models(root, int8_models, "int8", threads=1, fp32_twins=fp32_models)
+    # The verdict a pipeline loads, as the loader measures it: timed at one thread, int8 and
+    # fp32 in turn.
+    loader_check = check_models(root, int8_models, "int8", fp32_twins=fp32_models)
     cache_verdict((root / "manifest.json").read_bytes(), root, loader_check)
     print(f"{'model':<10}{'precision':<11}{'fp32 reproduced':>17}{'own confirmed':>15}"
           f"{'needs':>7}{'ms/inference':>14}  verdict")

@@ -76,11 +76,18 @@ def line_coverage(a: np.ndarray, b: np.ndarray, tol_px: float = 2.0, max_angle_d
         return len(pts), 0
     d_b = b[:, 2:] - b[:, :2]
     len2 = np.maximum((d_b ** 2).sum(axis=1), 1e-12)
-    rel = pts[:, None, :] - b[None, :, :2]
-    s = np.clip((rel * d_b[None]).sum(axis=2) / len2[None], 0.0, 1.0)
-    dist = np.hypot(*(rel - s[..., None] * d_b[None]).transpose(2, 0, 1))
     ang_a, ang_b = np.arctan2(d_a[:, 1], d_a[:, 0]), np.arctan2(d_b[:, 1], d_b[:, 0])
     diff = np.abs((ang_a[:, None] - ang_b[None, :] + np.pi / 2) % np.pi - np.pi / 2)
-    parallel = diff[owner] <= np.radians(max_angle_deg)
-    covered = ((dist <= tol_px) & parallel).any(axis=1)
+    # Distances only to the segments of b parallel to each point's own segment and whose boxes,
+    # widened by the tolerance, meet its box: a self-check compares thousands of points with
+    # hundreds of segments, few of them near each other.
+    lo_a, hi_a = np.minimum(a[:, :2], a[:, 2:]), np.maximum(a[:, :2], a[:, 2:])
+    lo_b, hi_b = np.minimum(b[:, :2], b[:, 2:]) - tol_px, np.maximum(b[:, :2], b[:, 2:]) + tol_px
+    meet = ((lo_a[:, None] <= hi_b[None]) & (lo_b[None] <= hi_a[:, None])).all(axis=2)
+    p_idx, j = np.nonzero(((diff <= np.radians(max_angle_deg)) & meet)[owner])
+    rel = pts[p_idx] - b[j, :2]
+    s = np.clip((rel * d_b[j]).sum(axis=1) / len2[j], 0.0, 1.0)
+    near = np.hypot(*(rel - s[:, None] * d_b[j]).T) <= tol_px
+    covered = np.zeros(len(pts), dtype=bool)
+    covered[p_idx[near]] = True
     return len(pts), int(covered.sum())

@@ -306,20 +306,27 @@ def _timing_input(kind: str, arrays: dict[str, np.ndarray], dynamic: bool) -> np
 
 
 def check_models(root: Path, models: dict[str, Path], precision: str, repeat: int = 1,
-                 threads: int | None = None, fp32_twins: dict[str, Path] | None = None
-                 ) -> list[ModelParity]:
-    """Run ``models`` (kind -> ONNX file) of a bundle on its self-check images; each one with
-    an fp32 twin in ``fp32_twins`` is also timed in turn with it (:func:`time_in_turn`)."""
+                 threads: int | None = None, fp32_twins: dict[str, Path] | None = None,
+                 timing_threads: int = 1) -> list[ModelParity]:
+    """Run ``models`` (kind -> ONNX file) of a bundle on its self-check images with ``threads``
+    intra-op threads (None: onnxruntime's default); each one with an fp32 twin in
+    ``fp32_twins`` is also timed in turn with it (:func:`time_in_turn`), both in sessions of
+    their own with ``timing_threads``: the idle pool of one session spinning beside the other's
+    run would skew the comparison, and one thread is how a stream runs them on a small CPU,
+    while the parity pass, most of a first load's time, is as fast as the CPU allows."""
     arrays = read_references(root / SELF_CHECK_FILE)
     out = []
     for kind in kinds_in(arrays):
         if kind not in models:
             continue
-        run = _runner(models[kind], f"the bundle's {precision} {kind}", threads)
+        what = f"the bundle's {precision} {kind}"
+        run = _runner(models[kind], what, threads)
         check = check_detector if kind == "detector" else check_lines
         parity = check(run, arrays, precision, repeat)
         if fp32_twins and kind in fp32_twins:
-            twin = _runner(fp32_twins[kind], f"the bundle's fp32 {kind}", threads)
+            if threads != timing_threads:
+                run = _runner(models[kind], what, timing_threads)
+            twin = _runner(fp32_twins[kind], f"the bundle's fp32 {kind}", timing_threads)
             ms, fp32_ms = time_in_turn(run, twin, _timing_input(kind, arrays, run.dynamic))
             parity = replace(parity, ms=ms, fp32_ms=fp32_ms)
         out.append(parity)
@@ -363,9 +370,7 @@ def cached_verdict(root: Path, manifest_bytes: bytes, models: dict[str, Path],
     except (OSError, ValueError, KeyError, TypeError):
         pass
     t = time.perf_counter()
-    # One intra-op thread: idle pool threads of one session spinning beside the other's run
-    # would skew the comparison (and one thread is how a stream runs them on a small CPU).
-    result = check_models(root, models, "int8", threads=1, fp32_twins=fp32_twins)
+    result = check_models(root, models, "int8", fp32_twins=fp32_twins)
     log.info("int8 self-check of %s on this CPU: %s%s (%.2f s)", root,
              "; ".join(r.summary() for r in result),
              f"; {speed_summary(result)}" if int8_pays(result) is not None else "",

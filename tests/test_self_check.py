@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import logging
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -111,6 +112,30 @@ def test_the_default_precision_follows_the_speed_on_this_cpu(default, monkeypatc
     said = [r.getMessage() for r in caplog.records if "not faster than fp32" in r.getMessage()]
     assert bool(said) == (picked == "fp32")
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+def test_parity_runs_on_the_default_pool_and_the_timing_on_one_thread_each(default,
+                                                                           monkeypatch):
+    # The parity pass is most of a first load's time: onnxruntime's default thread pool; the
+    # speed comparison runs each model alone on one thread, in sessions of its own.
+    opened = []
+    real = self_check._runner
+
+    def runner(path, what, threads):
+        opened.append((Path(path).name, threads))
+        return real(path, what, threads)
+
+    monkeypatch.setattr(self_check, "_runner", runner)
+    models = {"detector": default / "detector.int8.onnx"}
+    (result,) = self_check.check_models(default, models, "int8",
+                                        fp32_twins={"detector": default / "detector.onnx"})
+    assert opened == [("detector.int8.onnx", None), ("detector.int8.onnx", 1),
+                      ("detector.onnx", 1)]
+    assert result.passed and result.ms > 0 and result.fp32_ms > 0
+    opened.clear()
+    self_check.check_models(default, models, "int8", threads=1,
+                            fp32_twins={"detector": default / "detector.onnx"})
+    assert opened == [("detector.int8.onnx", 1), ("detector.onnx", 1)]   # no second session
 
 
 def test_time_in_turn_alternates_and_takes_medians(monkeypatch):
