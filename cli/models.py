@@ -121,8 +121,8 @@ def model_card(info: dict) -> str:
 
 - **Detector**: YOLOv5n (v6 P5, 1.77 M parameters), {info['img']}x{info['img']} input, classes
   {', '.join(NAMES)}; trained **from scratch** by stairloc's own trainer (no pretrained weights)
-  for {info['epochs']} epochs, seed {info['seed']}, in {info['train_minutes']:.0f} min of training
-  on {info['machine']}.
+  for {info['epochs']} epochs, seed {info['seed']}, training config {info.get('hyp',
+  'configs/train.yaml')}, in {info['train_minutes']:.0f} min of training on {info['machine']}.
 - **Lines**: OpenCV's LSD (no weights). The official M-LSD-tiny (Apache-2.0) is not shipped; add
   it with `stairloc export bundle --detector default --mlsd mlsd_tiny_512_fp32.pth --out DIR
   --int8 --calib FRAMES/`.
@@ -155,7 +155,7 @@ depth geometry) does not depend on this detector beyond the region it gives.
 def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path,
                         epochs: int = 60, synth_per_config: int = 300, img: int = 320,
                         batch: int = 16, seed: int = 0, workers: int = 1,
-                        synth_val_per_config: int = 60) -> dict:
+                        synth_val_per_config: int = 60, hyp: str | Path | None = None) -> dict:
     import platform
 
     from stairloc.export.bundle import export_bundle
@@ -168,7 +168,8 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
     data = write_data_yaml(work, synth, stairs_rf)
     run = work / "detector"
     args = TrainArgs(data=str(data), cfg="yolov5n", weights="", img=img, epochs=epochs,
-                     batch=batch, out=str(run), seed=seed, workers=workers)
+                     batch=batch, out=str(run), seed=seed, workers=workers,
+                     hyp=str(hyp) if hyp else None)
     t0 = time.perf_counter()
     history = train_resumable(args)
     log.info("training took %.0f s in this call", time.perf_counter() - t0)
@@ -185,6 +186,7 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
         if not target.exists():
             target.write_bytes(p.read_bytes())
     info = {"img": img, "epochs": len(history), "seed": seed, "metrics": metrics,
+            "hyp": Path(hyp).name if hyp else "configs/train.yaml",
             "synthetic_val_metrics": synth_metrics,
             "train_minutes": sum(h["train_seconds"] for h in history) / 60,
             "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
@@ -212,6 +214,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--hyp", default=None, metavar="TRAIN.yaml",
+                   help="training config (default configs/train.yaml; fields left out keep "
+                        "its values)")
     p.set_defaults(func=cmd_models)
 
 
@@ -221,6 +226,7 @@ def cmd_models(args: argparse.Namespace) -> int:
 
     logging.getLogger("stairloc").setLevel(logging.INFO)  # a long run: say what it is doing
     manifest = make_default_bundle(args.stairs_rf, args.work, args.out, args.epochs, args.synth,
-                                   args.img, args.batch, args.seed, args.workers, args.synth_val)
+                                   args.img, args.batch, args.seed, args.workers, args.synth_val,
+                                   args.hyp)
     print(f"default bundle -> {args.out}: {bundle_summary(manifest)}")
     return 0
