@@ -61,6 +61,9 @@ class FrameScore:
     width_err: float | None
     ms: float
     miss: str | None = None        # why a frame with a staircase was not detected (a stage)
+    #: False where the frame's staircase lies wholly out of view (no nosing in the image): it
+    #: counts neither as found nor as missed (a report there is tallied on its own).
+    in_view: bool = True
 
 
 #: A pipeline reason's start -> the stage it names, for the tally of misses.
@@ -111,6 +114,9 @@ def score_frame(pipeline: Pipeline, frame: Frame, gt_roi: bool) -> FrameScore:
     ms = res.timings_ms["total"]
     truth = frame.truth["stair"]
     e = res.estimate
+    if truth is not None and not truth["n_visible_nosings"]:
+        return FrameScore(False, e is not None, None, None, None, None, None, None, None, ms,
+                          None, in_view=False)
     if truth is None or e is None:
         return FrameScore(False, e is not None, None, None, None, None, None, None, None, ms,
                           miss_stage(res.reason) if truth is not None else None)
@@ -145,12 +151,22 @@ def _std(values: list[float | None]) -> float | None:
     return float(np.std(v)) if v else None
 
 
+def _in_view(scores: list[FrameScore]) -> tuple[list[FrameScore], dict[str, int]]:
+    """The frames whose staircase shows in the image, and a tally of the others (how many, and
+    in how many of them something was reported anyway)."""
+    out = [s for s in scores if not s.in_view]
+    return ([s for s in scores if s.in_view],
+            {"out_of_view": len(out), "reported_out_of_view": sum(s.reported for s in out)})
+
+
 def summarize(name: str, scene: str, direction: str, camera: str,
               scores: list[FrameScore]) -> dict[str, Any]:
+    timed = scores
+    scores, hidden = _in_view(scores)
     det = [s for s in scores if s.detected]
     return {
         "name": name, "scene": scene, "direction": direction, "camera": camera,
-        "frames": len(scores), "detected": len(det),
+        "frames": len(scores), **hidden, "detected": len(det),
         "detection_rate": len(det) / len(scores) if scores else 0.0,
         "direction_accuracy": (sum(bool(s.direction_ok) for s in det) / len(det)
                                if det else None),
@@ -162,7 +178,7 @@ def summarize(name: str, scene: str, direction: str, camera: str,
         "run_err_mean_m": _mean([s.run_err for s in det]),
         "width_err_mean_m": _mean([s.width_err for s in det]),
         "n_rise_run": sum(s.rise_err is not None for s in det),
-        "ms_per_frame": float(np.mean([s.ms for s in scores])) if scores else None,
+        "ms_per_frame": float(np.mean([s.ms for s in timed])) if timed else None,
         "misses": misses(scores),
     }
 
@@ -239,7 +255,10 @@ def build_variants(lines: list[str | None], precisions: list[str | None], *,
 
 def overall(scores: list[FrameScore]) -> dict[str, Any]:
     """One line for all frames with a staircase: rates, and median / 90th-percentile errors
-    (first step: Euclidean, cm; yaw: absolute, degrees) over the detected ones."""
+    (first step: Euclidean, cm; yaw: absolute, degrees) over the detected ones. Frames whose
+    staircase is wholly out of view are counted apart (``out_of_view``)."""
+    timed = scores
+    scores, hidden = _in_view(scores)
     det = [s for s in scores if s.detected]
     first = [float(np.linalg.norm(s.first_err)) * 100 for s in det]
     yaw = [abs(s.yaw_err) for s in det if s.yaw_err is not None]
@@ -247,13 +266,13 @@ def overall(scores: list[FrameScore]) -> dict[str, Any]:
     def pct(v: list[float], q: float) -> float | None:
         return float(np.percentile(v, q)) if v else None
 
-    return {"frames": len(scores), "detected": len(det),
+    return {"frames": len(scores), **hidden, "detected": len(det),
             "detection_rate": len(det) / len(scores) if scores else 0.0,
             "direction_accuracy": (sum(bool(s.direction_ok) for s in det) / len(det)
                                    if det else None),
             "first_step_err_median_cm": pct(first, 50), "first_step_err_p90_cm": pct(first, 90),
             "yaw_abs_err_median_deg": pct(yaw, 50), "yaw_abs_err_p90_deg": pct(yaw, 90),
-            "ms_per_frame": float(np.mean([s.ms for s in scores])) if scores else None,
+            "ms_per_frame": float(np.mean([s.ms for s in timed])) if timed else None,
             "misses": misses(scores)}
 
 
@@ -360,6 +379,11 @@ def markdown_table(record: dict[str, Any]) -> str:
     fpr = record["false_positive_rate"]
     lines.append("")
     lines.append("Overall: " + _overall_text(record["overall"]) + ".")
+    hidden = record["overall"].get("out_of_view")
+    if hidden:
+        lines.append(f"Left out: {hidden} frame(s) whose staircase lies wholly out of view (no "
+                     f"nosing in the image); something was reported in "
+                     f"{record['overall']['reported_out_of_view']} of them.")
     lost = record["overall"].get("misses") or {}
     if lost:
         lines.append("Misses by the stage that lost them: "

@@ -29,3 +29,24 @@ def test_misses_are_tallied_most_frequent_first():
     tally = misses([score(True, None), score(False, "detector: no box"),
                     score(False, OFF_TARGET), score(False, OFF_TARGET)])
     assert list(tally.items()) == [(OFF_TARGET, 2), ("detector: no box", 1)]
+
+
+def test_a_staircase_wholly_out_of_view_is_neither_found_nor_missed():
+    # A camera a metre from a descending flight's brink, level: no nosing in the image. Such a
+    # frame shows no staircase; it is counted apart (and a report there on its own).
+    from stairloc.benchmarks.localization import overall, summarize
+
+    def score(detected, miss, in_view=True, reported=None):
+        return FrameScore(detected, detected if reported is None else reported, True, None,
+                          np.zeros(3) if detected else None, 0.0, None, None, None, 1.0, miss,
+                          in_view=in_view)
+
+    scores = [score(True, None), score(False, "detector: no box"),
+              score(False, None, in_view=False), score(False, None, in_view=False, reported=True)]
+    o = overall(scores)
+    assert (o["frames"], o["detected"], o["detection_rate"]) == (2, 1, 0.5)
+    assert (o["out_of_view"], o["reported_out_of_view"]) == (2, 1)
+    assert o["misses"] == {"detector: no box": 1}
+    c = summarize("1m-front", "indoor", "down", "level", scores)
+    assert (c["frames"], c["detected"], c["out_of_view"]) == (2, 1, 2)
+    assert c["ms_per_frame"] == 1.0                         # every frame was run and timed
