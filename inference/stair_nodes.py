@@ -54,6 +54,9 @@ class NodeConfig:
     #: ... when the line from the lowest nosing to the brink rises at the flight's slope within
     #: this angle (degrees).
     join_slope_deg: float = 10.0
+    #: A node's first step lies, along the nosings, in the middle of the union of what its
+    #: observations saw of the flight (else the weighted mean of their first steps' middles).
+    centre_on_extent: bool = True
 
 
 @dataclass(frozen=True)
@@ -246,23 +249,45 @@ def _joins(bottom: np.ndarray, top: np.ndarray, up_run: np.ndarray, node: StairN
     return 20.0 <= slope <= 50.0
 
 
+def _centred_on_extent(point: np.ndarray, firsts: np.ndarray, widths: np.ndarray,
+                       along: np.ndarray) -> np.ndarray:
+    """``point`` (world frame) moved along the nosings (unit ``along``) to the middle of what
+    all the observations saw of the flight: the span from the leftmost to the rightmost end of
+    their first steps' nosings (``firsts`` (N, 3) each the middle of a nosing ``widths`` long).
+
+    A frame that sees part of a flight (turning towards it, passing it) centres its first step
+    on that part; the mean of such centres lies off the flight's middle, the union of the parts
+    does not.
+    """
+    a = firsts @ along
+    lo, hi = float(np.min(a - 0.5 * widths)), float(np.max(a + 0.5 * widths))
+    return point + (0.5 * (lo + hi) - float(point @ along)) * along
+
+
 def _refresh(node: StairNode, cfg: NodeConfig) -> None:
     """Recompute a node's estimate from its observations."""
     obs = node._obs
     w = np.array([1.0 / o.sigma_m**2 for o in obs])
     sides = np.array(node._sides)
+    doubled = np.sum(w * np.exp(2j * np.array([o.yaw_rad for o in obs])))
+    node.yaw_deg = float(wrap_axial_deg(math.degrees(0.5 * np.angle(doubled))))
+    along = np.array([math.cos(math.radians(node.yaw_deg)), math.sin(math.radians(node.yaw_deg)),
+                      0.0])
     for side in ("bottom", "top"):
         mine = sides == side
-        point = ((w[mine, None] * np.stack([o.first_step_w for o, m in zip(obs, mine,
-                                                                           strict=True) if m])
-                  ).sum(axis=0) / w[mine].sum()) if mine.any() else None
+        point = None
+        if mine.any():
+            seen = [o for o, m in zip(obs, mine, strict=True) if m]
+            pts = np.stack([o.first_step_w for o in seen])
+            point = (w[mine, None] * pts).sum(axis=0) / w[mine].sum()
+            if cfg.centre_on_extent:
+                point = _centred_on_extent(point, pts, np.array([o.width_m for o in seen]),
+                                           along)
         setattr(node, f"{side}_step_w", point)
     # The robot's latest view: the end its last observation saw.
     latest = sides[-1]
     view = sides == latest
     node.first_step_w = getattr(node, f"{latest}_step_w")
-    doubled = np.sum(w * np.exp(2j * np.array([o.yaw_rad for o in obs])))
-    node.yaw_deg = float(wrap_axial_deg(math.degrees(0.5 * np.angle(doubled))))
     if len(obs) > 1:
         dev = wrap_axial_deg(np.degrees([o.yaw_rad for o in obs]) - node.yaw_deg)
         node.yaw_std_deg = float(np.sqrt(np.average(dev**2, weights=w) / (len(obs) - 1)))
