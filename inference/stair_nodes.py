@@ -6,9 +6,10 @@ metres; world z up, as TUM trajectories and ROS odometry give it) and associated
 nearest node of the same flight: first steps within ``gate_m`` on the ground, nosing
 directions within ``gate_deg``, and directions that do not contradict. A node's first step and
 yaw are the inverse-variance weighted means of its observations (each first step's own 1-sigma
-error, floored at ``min_sigma_m``), its direction the majority of its non-ambiguous
-observations; it is *confirmed* once ``min_observations`` frames saw it, so that one wrong frame
-never becomes a staircase on the map.
+error, floored at ``min_sigma_m``; each yaw's, floored at ``min_yaw_sigma_deg``; along the
+nosings the first step is the middle of what they saw, ``centre_on_extent``), its direction
+the majority of its non-ambiguous observations; it is *confirmed* once ``min_observations``
+frames saw it, so that one wrong frame never becomes a staircase on the map.
 
 A flight seen from its bottom (ascending: the first step is its lowest nosing) and from its top
 (descending: the first step is the brink) is one node when the geometry says so
@@ -47,6 +48,8 @@ class NodeConfig:
     min_observations: int = 3
     #: The least 1-sigma error an observation's first step is weighted by (metres).
     min_sigma_m: float = 0.03
+    #: The least 1-sigma error an observation's yaw is weighted by (degrees).
+    min_yaw_sigma_deg: float = 0.2
     #: A node not seen for this long (seconds) is kept but no longer matched (0: never).
     forget_after_s: float = field(default=0.0, metadata=limits(NON_NEGATIVE))
     #: Join a flight's bottom (ascending) and top (descending) views into one node.
@@ -75,6 +78,8 @@ class StairObservation:
     #: up the run of an ascending flight, over the brink of a descending one.
     away_w: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     n_steps: int = 1
+    #: 1-sigma error of the yaw (radians), floored; None where the estimate gave none.
+    yaw_sigma_rad: float | None = None
 
 
 @dataclass
@@ -127,7 +132,7 @@ def _listed(point: np.ndarray | None) -> list[float] | None:
 
 
 def observe(estimate, world_T_camera: np.ndarray, time_s: float,
-            min_sigma_m: float = 0.03) -> StairObservation:
+            min_sigma_m: float = 0.03, min_yaw_sigma_deg: float = 0.2) -> StairObservation:
     """A :class:`StairEstimate` (camera frame) as a world-frame observation, given the frame's
     pose ``world_T_camera`` (4 x 4: camera-frame points to world points, metres)."""
     T = np.asarray(world_T_camera, dtype=np.float64).reshape(4, 4)
@@ -140,9 +145,12 @@ def observe(estimate, world_T_camera: np.ndarray, time_s: float,
     away = R @ np.asarray(estimate.rotation, dtype=np.float64)[:, 2]
     away = np.array([away[0], away[1], 0.0])
     away /= max(float(np.linalg.norm(away)), 1e-12)
+    yaw_se = (estimate.std or {}).get("yaw_deg")
+    yaw_sigma = (math.radians(max(float(yaw_se), min_yaw_sigma_deg))
+                 if yaw_se is not None and math.isfinite(yaw_se) else None)
     return StairObservation(float(time_s), first, yaw, estimate.direction, sigma,
                             estimate.rise_m, estimate.run_m, float(estimate.width_m), away,
-                            int(getattr(estimate, "n_steps", 1) or 1))
+                            int(getattr(estimate, "n_steps", 1) or 1), yaw_sigma)
 
 
 class StairNodeTracker:
@@ -158,7 +166,8 @@ class StairNodeTracker:
         joined or started."""
         if estimate is None:
             return None
-        obs = observe(estimate, world_T_camera, time_s, self.cfg.min_sigma_m)
+        obs = observe(estimate, world_T_camera, time_s, self.cfg.min_sigma_m,
+                      self.cfg.min_yaw_sigma_deg)
         node, side = self._match(obs)
         if node is None:
             node = StairNode(len(self.nodes), obs.first_step_w.copy(),
@@ -269,7 +278,13 @@ def _refresh(node: StairNode, cfg: NodeConfig) -> None:
     obs = node._obs
     w = np.array([1.0 / o.sigma_m**2 for o in obs])
     sides = np.array(node._sides)
-    doubled = np.sum(w * np.exp(2j * np.array([o.yaw_rad for o in obs])))
+    # The yaw: each observation weighted by its own yaw error where it has one (a frame that
+    # reads a flight's yaw 12 deg off says so with a std of 2 deg), else like its first step.
+    w_yaw = np.array([w_k if o.yaw_sigma_rad is None else 1.0 / o.yaw_sigma_rad**2
+                      for o, w_k in zip(obs, w, strict=True)])
+    if any(o.yaw_sigma_rad is None for o in obs):
+        w_yaw = w                        # one kind of weight for all, or none
+    doubled = np.sum(w_yaw * np.exp(2j * np.array([o.yaw_rad for o in obs])))
     node.yaw_deg = float(wrap_axial_deg(math.degrees(0.5 * np.angle(doubled))))
     along = np.array([math.cos(math.radians(node.yaw_deg)), math.sin(math.radians(node.yaw_deg)),
                       0.0])
@@ -290,7 +305,7 @@ def _refresh(node: StairNode, cfg: NodeConfig) -> None:
     node.first_step_w = getattr(node, f"{latest}_step_w")
     if len(obs) > 1:
         dev = wrap_axial_deg(np.degrees([o.yaw_rad for o in obs]) - node.yaw_deg)
-        node.yaw_std_deg = float(np.sqrt(np.average(dev**2, weights=w) / (len(obs) - 1)))
+        node.yaw_std_deg = float(np.sqrt(np.average(dev**2, weights=w_yaw) / (len(obs) - 1)))
     else:
         node.yaw_std_deg = 0.0
     away = (w[view, None] * np.stack([o.away_w for o in obs])[view]).sum(axis=0)

@@ -94,6 +94,26 @@ def test_a_node_is_centred_on_all_its_frames_saw_of_the_flight():
             assert node.first_step_w[0] == pytest.approx(expected, abs=1e-9)
 
 
+def test_a_yaw_its_frame_doubts_barely_moves_the_node():
+    # A climb's first frames on the landing read the flight 12 deg off, and say so (std 2 deg);
+    # the frames that read it well (std 0.3 deg) decide the node's yaw.
+    first, yaw = np.array([0.0, 3.0, 0.0]), 10.0
+    T = pose(np.array([0.0, 0.0, 0.7]), math.pi / 2)
+    tracker = StairNodeTracker()
+    for k, (err, std) in enumerate([(0.0, 0.3), (0.2, 0.3), (-12.0, 2.0), (-0.2, 0.3)]):
+        est = seen_from(T, first, yaw + err)
+        est.std["yaw_deg"] = std
+        tracker.update(est, T, 0.1 * k)
+    (node,) = tracker.confirmed
+    # Weighted by the yaws' own errors: 12 deg at 1/44 of the weight of each good frame.
+    assert abs(node.yaw_deg - yaw) < 0.3
+    # Weighted like the first steps (all alike here), the doubtful frame moved it 3 deg.
+    flat = StairNodeTracker()
+    for k, err in enumerate([0.0, 0.2, -12.0, -0.2]):
+        flat.update(seen_from(T, first, yaw + err), T, 0.1 * k)
+    assert flat.confirmed[0].yaw_deg == pytest.approx(yaw - 3.0, abs=0.05)
+
+
 def test_two_flights_stay_two_nodes_and_one_stray_frame_is_never_confirmed():
     tracker = StairNodeTracker(NodeConfig(min_observations=3))
     up, down = np.array([3.0, 0.0, 0.0]), np.array([3.0, 2.5, 0.0])
