@@ -14,9 +14,10 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnx")
 
 from stairloc.cli import main  # noqa: E402
-from stairloc.inference.bundle import load_bundle, sha256_file  # noqa: E402
+from stairloc.inference.bundle import int8_parity, load_bundle, sha256_file  # noqa: E402
 from stairloc.inference.common.errors import ModelFormatError  # noqa: E402
 from stairloc.inference.pipeline import Pipeline  # noqa: E402
+from stairloc.inference.self_check import int8_pays  # noqa: E402
 
 from conftest import shared_path  # noqa: E402
 from yolo_helpers import STAIR_NAMES as NAMES  # noqa: E402
@@ -60,7 +61,11 @@ def test_manifest_lists_every_file_with_its_checksum(bundle):
 @pytest.mark.parametrize("precision", ["fp32", "int8", None])
 def test_pipeline_from_bundle(bundle, precision):
     pipe = Pipeline.from_bundle(bundle, precision)
-    assert pipe.bundle.precision == (precision or "int8")
+    # Asked for none, the bundle's default (int8) runs where the self-check found it faster on
+    # this CPU than fp32, else fp32 (a timing, so read from the verdict, never assumed).
+    expected = precision or (
+        "int8" if int8_pays(int8_parity(load_bundle(bundle, "int8"))) else "fp32")
+    assert pipe.bundle.precision == expected
     assert pipe.lines.name == "lsd" and pipe.detector.names == NAMES
     rgb = np.full((120, 160, 3), 128, np.uint8)
     from stairloc.inference.geometry.camera import Intrinsics
@@ -357,7 +362,8 @@ def test_model_card_reports_both_validation_sets():
             "synthetic_val_metrics": metrics(0.007, 0.769), "train_minutes": 109.0,
             "machine": "x86_64, 2 cores", "synthetic_frames": 600, "synthetic_val_frames": 120}
     card = model_card(info)
-    assert "for 60 epochs, seed 0, in 109 min of training" in card
+    assert ("for 60 epochs, seed 0, training config configs/train.yaml, in 109 min of training"
+            in " ".join(card.split()))
     stairs_rf, held_out = card.split("## Held-out synthetic frames (120 frames")
     assert "| stair_down | 28 | 0.500 | 0.400 | 0.555 | 0.100 |" in stairs_rf
     assert "| stair_down | 28 | 0.500 | 0.400 | 0.007 | 0.100 |" in held_out

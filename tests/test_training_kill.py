@@ -133,3 +133,6 @@ def test_sigkill_then_resume_finishes_the_run(tmp_path, fraction, whole_run):
     assert int(last["epoch"]) == 3 and len(last["history"]) == 4
     assert (run / "best.pt").is_file()
     assert not list(run.glob("*.tmp"))
+    # The logs are the checkpoint's: every epoch's row, written before its last.pt.
+    rows = (run / "results.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + len(last["history"])

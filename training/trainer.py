@@ -552,12 +552,14 @@ class Trainer:
         # last.pt, redoes this epoch and writes best.pt again. The other order would leave a
         # last.pt that records this best fitness without the best.pt that has it, and the
         # resumed run would never write best.pt.
+        # The epoch's logs and plots before last.pt too: once last.pt has an epoch, everything
+        # of that epoch is written (a run killed among them redoes the epoch on resume).
         if improved:
             save_checkpoint(self.out / "best.pt", self._payload(epoch, metrics, full=False))
-        save_checkpoint(self.out / "last.pt", self._payload(epoch, metrics, full=True))
         if improved and metrics:
             plot_results(m, self.spec.names, self.out)
         self._write_logs(tb, row)
+        save_checkpoint(self.out / "last.pt", self._payload(epoch, metrics, full=True))
         log.info("epoch %d/%d: loss box %.4f obj %.4f cls %.4f%s, %.1f images/s", epoch + 1,
                  self.args.epochs, *losses,
                  f", mAP@0.5 {row['map50']:.3f} mAP@0.5:0.95 {row['map50_95']:.3f}"
@@ -635,14 +637,14 @@ def _plain(obj):
 
 
 def remove_stale_temporaries(out: Path) -> int:
-    """Delete the partial checkpoint files (``.last.pt.*.tmp``, ``.best.pt.*.tmp``) that an
-    atomic write leaves when the process is killed mid-write; returns how many."""
-    stale = [p for name in ("last.pt", "best.pt") for p in out.glob(f".{name}.*.tmp")]
+    """Delete the partial files (``.last.pt.*.tmp``, ``.results.png.*.tmp``, ...) that an
+    atomic write into the run folder leaves when the process is killed mid-write; returns how
+    many."""
+    stale = [p for p in out.glob(".*.tmp") if p.is_file()]
     for p in stale:
         p.unlink(missing_ok=True)
     if stale:
-        log.info("%s: removed %d partial checkpoint file(s) of an interrupted run", out,
-                 len(stale))
+        log.info("%s: removed %d partial file(s) of an interrupted run", out, len(stale))
     return len(stale)
 
 
