@@ -60,6 +60,9 @@ class NodeConfig:
     #: A node's first step lies, along the nosings, in the middle of the union of what its
     #: observations saw of the flight (else the weighted mean of their first steps' middles).
     centre_on_extent: bool = True
+    #: ... counting an end of the flight only where another observation's end lies within this
+    #: (metres) of it.
+    extent_agreement_m: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -259,18 +262,31 @@ def _joins(bottom: np.ndarray, top: np.ndarray, up_run: np.ndarray, node: StairN
 
 
 def _centred_on_extent(point: np.ndarray, firsts: np.ndarray, widths: np.ndarray,
-                       along: np.ndarray) -> np.ndarray:
+                       along: np.ndarray, agree_m: float) -> np.ndarray:
     """``point`` (world frame) moved along the nosings (unit ``along``) to the middle of what
-    all the observations saw of the flight: the span from the leftmost to the rightmost end of
-    their first steps' nosings (``firsts`` (N, 3) each the middle of a nosing ``widths`` long).
+    the observations saw of the flight: from the leftmost to the rightmost end of their first
+    steps' nosings (``firsts`` (N, 3) each the middle of a nosing ``widths`` long) that another
+    observation's end confirms within ``agree_m`` (a lone frame that grew a nosing past the
+    flight does not move the node; where no end is confirmed, the median end).
 
     A frame that sees part of a flight (turning towards it, passing it) centres its first step
     on that part; the mean of such centres lies off the flight's middle, the union of the parts
     does not.
     """
     a = firsts @ along
-    lo, hi = float(np.min(a - 0.5 * widths)), float(np.max(a + 0.5 * widths))
+    lo = _confirmed_extreme(a - 0.5 * widths, agree_m)
+    hi = -_confirmed_extreme(-(a + 0.5 * widths), agree_m)
     return point + (0.5 * (lo + hi) - float(point @ along)) * along
+
+
+def _confirmed_extreme(ends: np.ndarray, agree_m: float) -> float:
+    """The smallest of ``ends`` with another within ``agree_m`` above it (itself excluded);
+    the median where none has."""
+    e = np.sort(ends)
+    for k in range(len(e) - 1):
+        if e[k + 1] - e[k] <= agree_m:
+            return float(e[k])
+    return float(np.median(e))
 
 
 def _refresh(node: StairNode, cfg: NodeConfig) -> None:
@@ -297,7 +313,7 @@ def _refresh(node: StairNode, cfg: NodeConfig) -> None:
             point = (w[mine, None] * pts).sum(axis=0) / w[mine].sum()
             if cfg.centre_on_extent:
                 point = _centred_on_extent(point, pts, np.array([o.width_m for o in seen]),
-                                           along)
+                                           along, cfg.extent_agreement_m)
         setattr(node, f"{side}_step_w", point)
     # The robot's latest view: the end its last observation saw.
     latest = sides[-1]

@@ -73,24 +73,25 @@ def test_a_flight_seen_from_a_moving_camera_is_one_confirmed_node():
 
 def test_a_node_is_centred_on_all_its_frames_saw_of_the_flight():
     # A 1.2 m flight whose nosings run along world x from x = -0.6 to 0.6; frames that turn
-    # towards it see its left 0.6 m, then 0.8 m, then all of it, each centring its first step on
-    # what it sees. The node's first step is the middle of the union, not of the centres.
-    left, first = -0.6, np.array([0.0, 3.0, 0.0])
+    # towards it see its left 0.6 m, then 0.8 m, then all of it (twice), each centring its first
+    # step on what it sees; one frame grew its nosing 0.5 m past the flight's left end. The
+    # node's first step is the middle of the union its frames agree on, not of the centres.
+    first = np.array([0.0, 3.0, 0.0])
     cam = np.array([0.0, 0.0, 0.7])
     T = pose(cam, math.pi / 2)                      # looking along world +y, at the flight
-    seen = [(0.6, 0.01), (0.8, 0.01), (1.2, 0.04), (0.6, 0.01)]   # width seen, its 1-sigma
-    for cfg, expected in ((NodeConfig(), 0.0), (NodeConfig(centre_on_extent=False), None)):
+    seen = [((-0.6, 0.0), 0.01), ((-0.6, 0.2), 0.01), ((-1.1, 0.6), 0.04),   # (ends), 1-sigma
+            ((-0.6, 0.6), 0.04), ((-0.62, 0.58), 0.04)]
+    for cfg, expected in ((NodeConfig(), -0.01), (NodeConfig(centre_on_extent=False), None)):
         tracker = StairNodeTracker(cfg)
-        for k, (width, sigma) in enumerate(seen):
-            mid = first + [left + 0.5 * width, 0.0, 0.0]
-            est = seen_from(T, mid, 0.0, sigma=sigma)
-            est.width_m = width
+        for k, ((lo, hi), sigma) in enumerate(seen):
+            est = seen_from(T, first + [0.5 * (lo + hi), 0.0, 0.0], 0.0, sigma=sigma)
+            est.width_m = hi - lo
             tracker.update(est, T, 0.1 * k)
         (node,) = tracker.confirmed
         assert abs(node.first_step_w[1] - 3.0) < 1e-9 and abs(node.first_step_w[2]) < 1e-9
         if expected is None:                    # the weighted mean of the centres
-            assert node.first_step_w[0] == pytest.approx(-0.26, abs=0.01)
-        else:
+            assert node.first_step_w[0] == pytest.approx(-0.21, abs=0.01)
+        else:                                   # ends -0.62 .. 0.6; the lone -1.1 not counted
             assert node.first_step_w[0] == pytest.approx(expected, abs=1e-9)
 
 
