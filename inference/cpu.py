@@ -19,19 +19,32 @@ VECTOR_FLAGS = {"avx2": "AVX2", "fma": "FMA", "avx512f": "AVX-512", "avx512_vnni
 
 
 def read_cpuinfo(path: Path = Path("/proc/cpuinfo")) -> tuple[str | None, set[str]]:
-    """(model name, flags) of the first CPU listed, or (None, empty) where unreadable."""
+    """(model name, flags) of the first CPU listed, or (None, empty) where unreadable.
+
+    On x86 the model name gets the CPU's family and model numbers: a virtual machine often
+    shows only "AMD EPYC" or "Intel Xeon Processor", and the numbers tell a Zen 2 from a
+    Zen 3 or a Skylake from a Sapphire Rapids (e.g. ``AMD EPYC (family 23, model 49)``).
+    """
     try:
         text = path.read_text()
     except OSError:
         return None, set()
-    model, flags = None, set()
+    model, flags, family, number = None, set(), None, None
     for line in text.splitlines():
         key, _, value = line.partition(":")
         key = key.strip().lower()
+        if key == "processor" and model is not None:
+            break                                   # the first CPU's fields only
         if key in ("model name", "hardware", "cpu model") and model is None:
             model = value.strip()
         elif key in ("flags", "features") and not flags:
             flags = set(value.split())
+        elif key == "cpu family" and family is None:
+            family = value.strip()
+        elif key == "model" and number is None:
+            number = value.strip()
+    if model is not None and family and number:
+        model = f"{model} (family {family}, model {number})"
     return model, flags
 
 

@@ -13,8 +13,14 @@ model name\t: Intel(R) Xeon(R) Processor
 flags\t\t: fpu
 """
 EPYC = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 25
+model\t\t: 1
 model name\t: AMD EPYC 7B13
 flags\t\t: fpu sse sse2 avx fma avx2 bmi2
+processor\t: 1
+cpu family\t: 99
+model\t\t: 99
 """
 GRAVITON = """processor\t: 0
 BogoMIPS\t: 243.75
@@ -27,7 +33,7 @@ def test_cpuinfo_gives_model_and_extensions(tmp_path):
     for text, model, ext in (
             (XEON, "Intel(R) Xeon(R) Processor",
              ["AVX2", "FMA", "AVX-512", "AVX-512 VNNI", "AVX-512 BF16", "AMX", "AMX-INT8"]),
-            (EPYC, "AMD EPYC 7B13", ["AVX2", "FMA"]),
+            (EPYC, "AMD EPYC 7B13 (family 25, model 1)", ["AVX2", "FMA"]),
             (GRAVITON, None, ["NEON", "NEON dot product", "SVE"])):
         path = tmp_path / "cpuinfo"
         path.write_text(text)
