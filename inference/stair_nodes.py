@@ -294,12 +294,11 @@ def _refresh(node: StairNode, cfg: NodeConfig) -> None:
     obs = node._obs
     w = np.array([1.0 / o.sigma_m**2 for o in obs])
     sides = np.array(node._sides)
-    # The yaw: each observation weighted by its own yaw error where it has one (a frame that
-    # reads a flight's yaw 12 deg off says so with a std of 2 deg), else like its first step.
-    w_yaw = np.array([w_k if o.yaw_sigma_rad is None else 1.0 / o.yaw_sigma_rad**2
-                      for o, w_k in zip(obs, w, strict=True)])
-    if any(o.yaw_sigma_rad is None for o in obs):
-        w_yaw = w                        # one kind of weight for all, or none
+    # The yaw: each observation weighted by its own yaw error (a frame that reads a flight's
+    # yaw 12 deg off says so with a std of 2 deg); where one has none, all like their first
+    # steps (one kind of weight for all).
+    w_yaw = (np.array([1.0 / o.yaw_sigma_rad**2 for o in obs])
+             if all(o.yaw_sigma_rad is not None for o in obs) else w)
     doubled = np.sum(w_yaw * np.exp(2j * np.array([o.yaw_rad for o in obs])))
     node.yaw_deg = float(wrap_axial_deg(math.degrees(0.5 * np.angle(doubled))))
     along = np.array([math.cos(math.radians(node.yaw_deg)), math.sin(math.radians(node.yaw_deg)),
