@@ -180,7 +180,21 @@ def summarize(name: str, scene: str, direction: str, camera: str,
         "n_rise_run": sum(s.rise_err is not None for s in det),
         "ms_per_frame": float(np.mean([s.ms for s in timed])) if timed else None,
         "misses": misses(scores),
+        # Every frame in render order, so that two records of the same seed can be compared
+        # frame by frame (on the frames both found, say).
+        "per_frame": [_frame_record(s) for s in timed],
     }
+
+
+def _frame_record(s: FrameScore) -> dict[str, Any]:
+    """One frame's outcome for the record: errors in metres (camera frame) and degrees."""
+    def rounded(v: np.ndarray | None) -> list[float] | None:
+        return None if v is None else [round(float(x), 4) for x in v]
+
+    return {"in_view": s.in_view, "reported": s.reported, "detected": s.detected,
+            "miss": s.miss, "first_step_err_m": rounded(s.first_err),
+            "mean_point_err_m": rounded(s.mean_err),
+            "yaw_err_deg": None if s.yaw_err is None else round(float(s.yaw_err), 3)}
 
 
 def misses(scores: list[FrameScore]) -> dict[str, int]:

@@ -50,3 +50,9 @@ def test_a_staircase_wholly_out_of_view_is_neither_found_nor_missed():
     c = summarize("1m-front", "indoor", "down", "level", scores)
     assert (c["frames"], c["detected"], c["out_of_view"]) == (2, 1, 2)
     assert c["ms_per_frame"] == 1.0                         # every frame was run and timed
+    # Every frame is in the record in render order, out-of-view ones too, errors as measured.
+    assert [f["detected"] for f in c["per_frame"]] == [True, False, False, False]
+    assert [f["in_view"] for f in c["per_frame"]] == [True, True, False, False]
+    assert c["per_frame"][0]["first_step_err_m"] == [0.0, 0.0, 0.0]
+    assert c["per_frame"][1]["miss"] == "detector: no box"
+    assert c["per_frame"][1]["first_step_err_m"] is None
