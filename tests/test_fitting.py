@@ -46,6 +46,20 @@ def test_ransac_axial_rejects_outliers_across_the_wrap():
     assert keep.tolist() == [True, True, True, True, False, False]
 
 
+
+def test_ransac_axial_picks_the_best_supported_set_not_the_most_precise():
+    # Three short, precise clutter lines at 10.7 deg against five long nosings at -5.4 deg (the
+    # benchmark frame that lost its flight this way): by precision the clutter wins; by support
+    # (depth samples per line) the nosings do, and the precision only averages them.
+    angles = np.radians([10.5, 10.7, 10.9, -5.4, -5.6, -5.2, -6.8, -4.4])
+    se = np.radians([0.2, 0.3, 0.2, 0.5, 0.4, 0.4, 0.8, 1.4])
+    samples = np.array([30, 28, 31, 180, 190, 120, 84, 58])
+    tol = math.radians(6.0)
+    by_precision = ransac_axial(angles, 1 / se**2, tol)
+    assert by_precision.tolist() == [True] * 3 + [False] * 5
+    by_support = ransac_axial(angles, 1 / se**2, tol, support=samples)
+    assert by_support.tolist() == [False] * 3 + [True] * 5
+
 def test_tls_line_is_orthogonal_regression():
     rng = np.random.default_rng(0)
     t = np.linspace(-1, 1, 200)

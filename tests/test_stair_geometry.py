@@ -199,6 +199,31 @@ def test_lowest_nosings_missed_by_the_lines_are_found_in_depth_down_to_the_floor
     np.testing.assert_allclose(without.first_step_m, third, atol=0.02)
 
 
+def test_a_completed_nosing_read_on_something_in_front_stays_where_the_steps_put_it():
+    # Depth showed the predicted nosing's edge, but along its image segment something nearer
+    # (a bush, a crate) fills the pixels: the nosing measured there lies metres off the step
+    # model and the predicted points stand; on the flight's own depth it is measured.
+    from stairloc.inference.geometry.stair import _measured_nosings
+    from stairloc.inference.geometry.steps import StepModel
+
+    gframe = ground_frame_from_gravity((0.0, 1.0, 0.0), 0.7)
+    model = StepModel(s0=3.0, h0=-0.5, run_m=0.3, rise_m=0.17, index=np.arange(3),
+                      members=np.arange(3), run_se=0.002, rise_se=0.002)
+    k = 2
+    x = np.linspace(-0.5, 0.5, 64)
+    predicted = np.column_stack((x, np.full_like(x, 0.5 - k * 0.17), np.full_like(x, 3.6)))
+    run_axis = np.array([0.0, 0.0, 1.0])
+    cfg = StairGeometryConfig()
+    in_front = np.full((SMALL.height, SMALL.width), 1.5, dtype=np.float32)
+    got = _measured_nosings([(k, predicted)], model, in_front, SMALL, gframe, run_axis, cfg,
+                            DepthSamplingConfig())[k]
+    assert abs(got.s - 3.6) < 0.01 and abs(got.h - (-0.16)) < 0.01
+    on_flight = np.full((SMALL.height, SMALL.width), 3.62, dtype=np.float32)
+    got = _measured_nosings([(k, predicted)], model, on_flight, SMALL, gframe, run_axis, cfg,
+                            DepthSamplingConfig())[k]
+    assert abs(got.s - 3.62) < 0.005       # measured, not the prediction
+
+
 def test_first_step_is_the_middle_of_the_flight_when_its_nosing_is_cut_short():
     # Something in front hides the left 60 % of the lowest nosing's segment (and the depth
     # there); the first step is still the middle of the flight, from the other nosings.
@@ -233,6 +258,37 @@ def test_a_lone_brink_with_an_uncertain_yaw_is_not_reported():
     assert res.reason.startswith("only a brink, and its yaw is uncertain")
     full = estimate_stair(seg[None], noisy, frame.intrinsics, gframe).estimate
     assert full is not None and full.kind == "brink" and full.std["yaw_deg"] <= 2.0
+
+
+def _nosing_spanning(x0: float, x1: float, run_m: float, rise_m: float):
+    """A level nosing (camera frame, level camera) from x0 to x1 at ``run_m`` ahead and
+    ``rise_m`` up, for the overlap rule."""
+    from stairloc.inference.geometry.fitting import LineFit
+    from stairloc.inference.geometry.stair import Nosing
+
+    centre = np.array([0.5 * (x0 + x1), -rise_m, run_m])
+    line = LineFit(centre, np.array([1.0, 0.0, 0.0]), (-0.5 * (x1 - x0), 0.5 * (x1 - x0)),
+                   0.001, 50)
+    return Nosing(np.array([centre]), [0], line, run_m, rise_m, 0.001, 0.001)
+
+
+def test_a_flight_half_hidden_by_something_in_front_still_overlaps():
+    # A bush hides the middle step's right part and its neighbours' left parts (the benchmark
+    # frame that was refused so): neighbours need not overlap one another, but each nosing
+    # lies within the flight's widest one. Three edges side by side across the view do not.
+    from stairloc.inference.geometry.stair import _overlapping
+
+    gframe = ground_frame_from_gravity((0.0, 1.0, 0.0))
+    along = np.array([1.0, 0.0, 0.0])
+    hidden = [_nosing_spanning(0.3, 0.9, 2.0, 0.2), _nosing_spanning(-1.5, -1.0, 2.28, 0.4),
+              _nosing_spanning(-1.4, 0.1, 2.56, 0.6), _nosing_spanning(-1.5, 0.95, 2.84, 0.8)]
+    assert _overlapping(hidden, gframe, along, 0.3)
+    apart = [_nosing_spanning(-1.4, -0.9, 2.0, 0.17), _nosing_spanning(-0.25, 0.25, 2.28, 0.34),
+             _nosing_spanning(0.9, 1.4, 2.56, 0.51)]
+    assert not _overlapping(apart, gframe, along, 0.3)
+    # One nosing off to the side of an otherwise overlapping flight: not one staircase.
+    stray = hidden[:1] + [_nosing_spanning(1.2, 2.0, 2.28, 0.4)] + hidden[2:]
+    assert not _overlapping(stray, gframe, along, 0.3)
 
 
 def test_step_spaced_edges_that_do_not_overlap_are_not_a_staircase():

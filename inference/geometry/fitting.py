@@ -206,22 +206,26 @@ def wrap_axial_deg(angle_deg: float | np.ndarray) -> float | np.ndarray:
     return _wrap_half(angle_deg, 90.0)
 
 
-def ransac_axial(angles: np.ndarray, weights: np.ndarray, tolerance_rad: float | np.ndarray
-                 ) -> np.ndarray:
-    """Inlier mask of the largest-weight set of axial angles within a tolerance of one another.
+def ransac_axial(angles: np.ndarray, weights: np.ndarray, tolerance_rad: float | np.ndarray,
+                 support: np.ndarray | None = None) -> np.ndarray:
+    """Inlier mask of the best-supported set of axial angles within a tolerance of one another.
 
     ``tolerance_rad`` may be one value or one per angle (a short line's angle is less certain).
-    Every angle is tried as the hypothesis (there are few lines per frame), then the consensus is
-    refitted with its weighted axial mean.
+    ``support`` is how much evidence each angle carries (a line's pixel count, say; default:
+    ``weights``): the set with the most wins. ``weights`` (inverse variances) only average the
+    set. Scoring sets by precision instead would let a few short, precise lines that agree
+    by chance outvote a longer consensus. Every angle is tried as the hypothesis (there are
+    few lines per frame), then the consensus is refitted with its weighted axial mean.
     """
     a = np.asarray(angles, dtype=np.float64)
     w = np.asarray(weights, dtype=np.float64)
     if len(a) == 0:
         return np.zeros(0, dtype=bool)
+    score = w if support is None else np.asarray(support, dtype=np.float64)
     tol = np.broadcast_to(np.asarray(tolerance_rad, dtype=np.float64), a.shape)
     diff = np.abs(wrap_axial(a[:, None] - a[None, :]))
-    support = (diff <= tol[None, :]) @ w
-    best = diff[int(np.argmax(support))] <= tol
+    total = (diff <= tol[None, :]) @ score
+    best = diff[int(np.argmax(total))] <= tol
     mean, _ = axial_mean(a[best], w[best])
     refit = np.abs(wrap_axial(a - mean)) <= tol
-    return refit if w[refit].sum() >= w[best].sum() else best
+    return refit if score[refit].sum() >= score[best].sum() else best

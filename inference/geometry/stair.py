@@ -17,7 +17,6 @@ inside, degrees in :class:`StairEstimate`.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -433,7 +432,8 @@ def _complete_flight(chain: list[Nosing], model: StepModel, depth: np.ndarray,
     accepted = _supported_predictions(predicted, _completion_ways(model, out, frame, cfg),
                                       frame.to_camera(nosing_dir_g[None])[0], depth, intr, cfg,
                                       depth_cfg)
-    out.update(_measured_nosings(accepted, depth, intr, frame, run_axis_g, cfg, depth_cfg))
+    out.update(_measured_nosings(accepted, model, depth, intr, frame, run_axis_g, cfg,
+                                 depth_cfg))
     keys = sorted(out)
     return [out[k] for k in keys], keys
 
@@ -491,13 +491,15 @@ def _supported_predictions(predicted, ways: dict[str, list[int]], line_dir: np.n
     return accepted
 
 
-def _measured_nosings(accepted: list[tuple[int, np.ndarray]], depth: np.ndarray,
-                      intr: Intrinsics, frame: GroundFrame, run_axis_g: np.ndarray,
-                      cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig
-                      ) -> dict[int, Nosing]:
+def _measured_nosings(accepted: list[tuple[int, np.ndarray]], model: StepModel,
+                      depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
+                      run_axis_g: np.ndarray, cfg: StairGeometryConfig,
+                      depth_cfg: DepthSamplingConfig) -> dict[int, Nosing]:
     """The accepted predictions as nosings: each measured along its image segment (one depth
-    sampling and one robust fit for all); where too few samples have depth, the predicted
-    points that showed an edge stand."""
+    sampling and one robust fit for all); where too few samples have depth, or the measured
+    points lie off the step model's nosing by more than its tolerance (something in front of
+    the flight is nearer along those pixels: a bush's top read 1.3 m short of its step), the
+    predicted points that showed an edge stand."""
     if not accepted:
         return {}
     seen_all = [seen for _, seen in accepted]
@@ -509,7 +511,13 @@ def _measured_nosings(accepted: list[tuple[int, np.ndarray]], depth: np.ndarray,
         fits = fit_lines_robust(measured, _line_tolerance(
             ragged_median([samples[a][1] for a in measurable]), cfg, depth_cfg))
         for a, pts, (_, inl) in zip(measurable, measured, fits, strict=True):
-            seen_all[a] = pts[inl]
+            k = accepted[a][0]
+            g = frame.to_ground(pts[inl])
+            s_off = float(np.mean(g @ run_axis_g)) - (model.s0 + k * model.run_m)
+            h_off = -float(np.mean(g[:, 1])) - (model.h0 + k * model.rise_m)
+            tol = cfg.step_tolerance_m + cfg.step_tolerance_rel * float(np.mean(pts[inl, 2]))
+            if max(abs(s_off), abs(h_off)) <= tol:
+                seen_all[a] = pts[inl]
     kept = [(k, seen) for (k, _), seen in zip(accepted, seen_all, strict=True)
             if len(seen) >= 2]
     return {k: Nosing.from_points(seen, [], fit, frame, run_axis_g)
@@ -621,16 +629,17 @@ def _direction(height_first: float | None, height_next: float | None, trend_rise
 
 def _overlapping(chain: list[Nosing], frame: GroundFrame, nosing_dir_g: np.ndarray,
                  min_share: float) -> bool:
-    """Whether consecutive nosings share at least ``min_share`` of the shorter one's extent
-    along the nosing direction (ground frame). A flight's nosings run side by side over its
-    width; edges that only happen to be spaced like steps (the tops of scattered boxes, texture
-    lines far apart across the ground) do not."""
+    """Whether every nosing shares at least ``min_share`` of its extent along the nosing
+    direction (ground frame) with the flight's widest nosing. A flight's nosings run side by
+    side over its width (something standing in front of it may hide any part of any of them,
+    so neighbours need not overlap one another); edges that only happen to be spaced like
+    steps (the tops of scattered boxes, texture lines far apart across the ground) do not."""
     if min_share <= 0 or len(chain) < 2:
         return True
     spans = [nosing_span(n, frame, nosing_dir_g) for n in chain]
-    for (a0, a1), (b0, b1) in itertools.pairwise(spans):
-        shorter = max(min(a1 - a0, b1 - b0), 1e-6)
-        if min(a1, b1) - max(a0, b0) < min_share * shorter:
+    w0, w1 = max(spans, key=lambda ab: ab[1] - ab[0])
+    for a0, a1 in spans:
+        if min(a1, w1) - max(a0, w0) < min_share * max(a1 - a0, 1e-6):
             return False
     return True
 
@@ -685,8 +694,11 @@ def _ground_yaw(lines: list[_SegmentLine], cfg: StairGeometryConfig
     # little; tolerances: the configured one, or 2.5 sigma of an uncertain line.
     angle_se = np.array([max(ln.line.angle_standard_error(), 1e-4) for ln in lines])
     weights = 1.0 / angle_se**2
+    # The consensus with the most depth samples along its lines wins (the weights only average
+    # it): a few short, precise lines of clutter must not outvote the long nosings.
     keep = ransac_axial(angles, weights,
-                        np.maximum(math.radians(cfg.ground_angle_tolerance_deg), 2.5 * angle_se))
+                        np.maximum(math.radians(cfg.ground_angle_tolerance_deg), 2.5 * angle_se),
+                        support=np.array([ln.line.n for ln in lines], dtype=np.float64))
     lines = [ln for ln, k in zip(lines, keep, strict=True) if k]
     angles, weights = angles[keep], weights[keep]
     yaw, _ = axial_mean(angles, weights)
