@@ -173,6 +173,7 @@ class LocalizationResult:
             "run_m": e.run_m if e else None,
             "width_m": e.width_m if e else None,
             "n_steps": e.n_steps if e else None,
+            "hidden_steps": e.hidden_steps if e else None,
             "evidence": e.kind if e else None,
             "std": ({**e.std, "gravity_deg": self.frame.std_deg if self.frame else None}
                     if e else None),

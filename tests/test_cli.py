@@ -19,6 +19,7 @@ from conftest import write_frame_files
 
 FIELDS = {"detected", "reason", "roi", "line_backend", "position_m", "first_step_m", "yaw_deg",
           "quaternion_xyzw", "direction", "height_m", "rise_m", "run_m", "width_m", "n_steps",
+          "hidden_steps",
           "std", "gravity_camera", "gravity_source", "n_segments", "timings_ms"}
 
 

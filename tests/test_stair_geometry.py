@@ -199,6 +199,35 @@ def test_lowest_nosings_missed_by_the_lines_are_found_in_depth_down_to_the_floor
     np.testing.assert_allclose(without.first_step_m, third, atol=0.02)
 
 
+def test_lowest_steps_hidden_in_depth_too_are_counted_from_the_height_of_the_first_seen():
+    # A crate hides the two lowest nosings from the lines and from depth: with a camera height
+    # the third nosing stands three rises above the floor, so the first step is put two runs
+    # nearer and two rises lower; without a height, or with one that is no whole number of
+    # rises, the first step is the lowest nosing seen.
+    stair = StairSpec("up", origin_xy=(0.0, 2.0), n_steps=7)
+    camera = CameraSpec(pitch_down_deg=10.0)
+    frame = render(stair, camera)
+    segs = np.array(frame.visible_segments[2:], dtype=np.float64)
+    v_second = int(round(max(frame.visible_segments[1][1], frame.visible_segments[1][3])))
+    depth = frame.depth.copy()
+    depth[v_second - 6:, :] = 0.0                     # the crate leaves a hole
+    first = frame.nosings_camera[0].mean(axis=0)
+    third = frame.nosings_camera[2].mean(axis=0)
+    e = estimate_stair(segs, depth, frame.intrinsics,
+                       ground_frame_from_gravity(frame.gravity_camera, 0.7)).estimate
+    assert e is not None
+    assert e.hidden_steps == 2
+    np.testing.assert_allclose(e.first_step_m, first, atol=0.03)
+    assert abs(e.height_m - stair.rise) < 0.01
+    assert e.n_steps == len(frame.visible_segments)
+    assert max(e.std["first_step_m"]) < 0.05
+    for height in (None, 0.7 + 0.5 * stair.rise):
+        e = estimate_stair(segs, depth, frame.intrinsics,
+                           ground_frame_from_gravity(frame.gravity_camera, height)).estimate
+        assert e is not None and e.hidden_steps == 0
+        np.testing.assert_allclose(e.first_step_m, third, atol=0.03)
+
+
 def test_a_completed_nosing_read_on_something_in_front_stays_where_the_steps_put_it():
     # Depth showed the predicted nosing's edge, but along its image segment something nearer
     # (a bush, a crate) fills the pixels: the nosing measured there lies metres off the step

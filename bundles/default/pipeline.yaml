@@ -64,6 +64,8 @@ geometry:
   brink_min_fraction: 0.25
   brink_max_yaw_std_deg: 2.0
   ascending_floor_fraction: 0.5
+  hidden_step_tolerance: 0.25
+  max_hidden_steps: 3
   endpoint_sigma_px: 1.5
   max_extension_m: 1.0
   extension_max_gap_px: 8

@@ -74,6 +74,12 @@ class StairGeometryConfig:
     #: With a camera height, a nosing of an ascending flight lower than this share of its rise
     #: above the floor lies on the floor (0: not checked) and is left out of the flight.
     ascending_floor_fraction: float = field(default=0.5, metadata=limits(NON_NEGATIVE))
+    #: With a camera height, an ascending flight whose first nosing seen stands a whole number
+    #: of rises above the floor, within this share of a rise, has that many steps minus one
+    #: hidden below it (behind a crate or a bush in front of the flight): the first step is
+    #: reported where the step model puts the lowest, up to ``max_hidden_steps`` (0: never).
+    hidden_step_tolerance: float = field(default=0.25, metadata=limits(FRACTION))
+    max_hidden_steps: int = field(default=3, metadata=limits(NON_NEGATIVE))
     #: Pixel uncertainty of a segment end, for the errors of widths and midpoints.
     endpoint_sigma_px: float = 1.5
     #: How far (metres) a nosing may be grown past its detected ends where depth still shows it.
@@ -161,6 +167,10 @@ class StairEstimate:
     direction_from_trend: str | None = None
     #: "steps" (a consistent step model) or "brink" (a descending flight's edge with a drop).
     kind: str = "steps"
+    #: Steps of an ascending flight hidden below the first nosing seen (a whole number of rises
+    #: above the floor, see :func:`_hidden_steps`); ``first_step_m`` and ``height_m`` are then
+    #: the step model's lowest step, ``n_steps`` counts them.
+    hidden_steps: int = 0
     #: camera_R_stair, the rows of a 3 x 3 rotation whose columns are the stair frame's axes in
     #: the camera frame: x along the nosings (towards larger camera x), y along gravity (down),
     #: z = x cross y (up the run, away from the camera, level).
@@ -895,6 +905,30 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     return GeometryResult(estimate, None, kept, counts)
 
 
+def _hidden_steps(flight: _Flight, height_first: float | None, cfg: StairGeometryConfig) -> int:
+    """How many steps of an ascending flight lie hidden below its first nosing seen: its height
+    above the floor is k rises for k >= 2, so k - 1 nosings below it were not seen (something
+    stands in front of them, or the lines lost them against the floor).
+
+    k counts only where the measurements fix it: the height lies within
+    ``hidden_step_tolerance`` of a rise from k rises, and so would twice its 1-sigma error
+    (the first nosing's height error and k times the rise's). A far flight's few nosings
+    leave k open (four at 5 m: 2 sigma 5.6 cm against a tolerance of 3.5 cm), and a wrong k
+    puts the first step a run or more off. 0 without a camera height, for a brink or a descending
+    flight, and beyond ``max_hidden_steps``."""
+    model = flight.model
+    if (flight.kind != "steps" or model is None or height_first is None or model.rise_m <= 0
+            or cfg.max_hidden_steps == 0):
+        return 0
+    k = round(height_first / model.rise_m)
+    tolerance = cfg.hidden_step_tolerance * model.rise_m
+    sigma = math.hypot(flight.chain[0].h_se, k * model.rise_se)
+    if (k < 2 or k - 1 > cfg.max_hidden_steps or 2.0 * sigma > tolerance
+            or abs(height_first - k * model.rise_m) > tolerance):
+        return 0
+    return k - 1
+
+
 def _estimate(flight: _Flight, frame: GroundFrame, intr: Intrinsics, nosing_dir_g: np.ndarray,
               yaw: float, yaw_se: float, cfg: StairGeometryConfig) -> StairEstimate:
     """The reported estimate of a flight (camera frame, metres, degrees)."""
@@ -905,9 +939,21 @@ def _estimate(flight: _Flight, frame: GroundFrame, intr: Intrinsics, nosing_dir_
         flight, frame, cfg)
     widths = [n.line.length for n in chain]
     w_idx = int(np.argmax(widths))
+    first = _centred_on(chain[0], chain[w_idx], frame, nosing_dir_g)
+    first_se = _first_step_se(chain[0], intr, cfg)
+    hidden = _hidden_steps(flight, height_first, cfg)
+    if hidden:
+        # The step model's lowest step: ``hidden`` runs nearer and rises lower, level.
+        run_axis_g = np.array([-nosing_dir_g[2], 0.0, nosing_dir_g[0]])
+        run_cam = frame.to_camera(run_axis_g[None])[0]
+        first = first + hidden * (model.rise_m * frame.gravity - model.run_m * run_cam)
+        first_se = np.sqrt(first_se**2 + (hidden * model.run_se * run_cam) ** 2
+                           + (hidden * model.rise_se * frame.gravity) ** 2)
+        height_first -= hidden * model.rise_m
+        height_se = math.hypot(height_se, hidden * model.rise_se)
     return StairEstimate(
         position_m=position.tolist(),
-        first_step_m=_centred_on(chain[0], chain[w_idx], frame, nosing_dir_g).tolist(),
+        first_step_m=first.tolist(),
         yaw_deg=math.degrees(yaw),
         quaternion_xyzw=matrix_to_quaternion(R).tolist(),
         direction=direction,
@@ -915,10 +961,11 @@ def _estimate(flight: _Flight, frame: GroundFrame, intr: Intrinsics, nosing_dir_
         rise_m=abs(model.rise_m) if model is not None else None,
         run_m=model.run_m if model is not None else None,
         width_m=float(widths[w_idx]),
-        n_steps=flight.n_steps,
+        n_steps=flight.n_steps + hidden,
+        hidden_steps=hidden,
         std={
             "position_m": position_se.tolist(),
-            "first_step_m": _first_step_se(chain[0], intr, cfg).tolist(),
+            "first_step_m": first_se.tolist(),
             "yaw_deg": math.degrees(yaw_se),
             "height_m": height_se,
             "rise_m": model.rise_se if model is not None else None,
