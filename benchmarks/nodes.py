@@ -52,6 +52,19 @@ def _localize_all(pipeline: Pipeline, seq: FolderSequence, floors: list[float] |
     return out
 
 
+def _other_end_axes(node_w, truth_w, along_dir: np.ndarray, across_dir: np.ndarray
+                    ) -> dict[str, float | None]:
+    """The other end's error (world frame, cm) along the nosings, across them and in height;
+    None where the node or the truth has no other end."""
+    if node_w is None or truth_w is None:
+        return {"other_end_along_cm": None, "other_end_across_cm": None,
+                "other_end_height_cm": None}
+    err = np.asarray(node_w, dtype=np.float64) - np.asarray(truth_w, dtype=np.float64)
+    return {"other_end_along_cm": 100 * float(err @ along_dir),
+            "other_end_across_cm": 100 * float(err @ across_dir),
+            "other_end_height_cm": 100 * float(err[2])}
+
+
 def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any] | None
                 ) -> dict[str, Any]:
     """Fuse the frames ``observed`` (time, estimate or None, world_T_camera) and score the
@@ -92,6 +105,9 @@ def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any] | 
         "other_end_cm": (100 * float(np.linalg.norm(np.asarray(other_w)
                                                     - np.asarray(truth[f"{other}_step_w_m"])))
                          if other_w is not None and f"{other}_step_w_m" in truth else None),
+        # ... and by how much along the nosing, across it and in height (cm), to hold it to
+        # the first step's bounds.
+        **_other_end_axes(other_w, truth.get(f"{other}_step_w_m"), along_dir, across_dir),
         "across_cm": 100 * float(err @ across_dir), "height_cm": 100 * float(err[2]),
         "along_cm": 100 * float(err @ along_dir),
         "yaw_err_deg": float(wrap_axial_deg(node.yaw_deg - truth["yaw_deg"])),
