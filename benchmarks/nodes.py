@@ -52,17 +52,17 @@ def _localize_all(pipeline: Pipeline, seq: FolderSequence, floors: list[float] |
     return out
 
 
-def _other_end_axes(node_w, truth_w, along_dir: np.ndarray, across_dir: np.ndarray
-                    ) -> dict[str, float | None]:
-    """The other end's error (world frame, cm) along the nosings, across them and in height;
-    None where the node or the truth has no other end."""
+def _end_error_cm(node_w, truth_w, along_dir: np.ndarray, across_dir: np.ndarray,
+                  prefix: str = "") -> dict[str, float | None]:
+    """A node's end against the truth's (world frame), cm: ``{prefix}along_cm`` along the
+    nosings, ``{prefix}across_cm`` across them, ``{prefix}height_cm``; None each where either
+    end is missing."""
+    keys = (f"{prefix}along_cm", f"{prefix}across_cm", f"{prefix}height_cm")
     if node_w is None or truth_w is None:
-        return {"other_end_along_cm": None, "other_end_across_cm": None,
-                "other_end_height_cm": None}
+        return dict.fromkeys(keys)
     err = np.asarray(node_w, dtype=np.float64) - np.asarray(truth_w, dtype=np.float64)
-    return {"other_end_along_cm": 100 * float(err @ along_dir),
-            "other_end_across_cm": 100 * float(err @ across_dir),
-            "other_end_height_cm": 100 * float(err[2])}
+    return dict(zip(keys, (100 * float(err @ along_dir), 100 * float(err @ across_dir),
+                           100 * float(err[2])), strict=True))
 
 
 def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any] | None
@@ -93,9 +93,9 @@ def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any] | 
     # The truth's first step is the end the sequence's first frames see.
     seen_first = node.bottom_step_w if truth["direction"] == "up" else node.top_step_w
     seen_first = node.first_step_w if seen_first is None else seen_first
-    err = np.asarray(seen_first) - np.asarray(truth["first_step_w_m"])
     other = "top" if truth["direction"] == "up" else "bottom"
     other_w = getattr(node, f"{other}_step_w")
+    other_truth = truth.get(f"{other}_step_w_m")
     last_seen = truth.get("direction_last_seen", truth["direction"])
     row.update({
         "direction_ok": node.direction == last_seen,
@@ -103,13 +103,12 @@ def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any] | 
         # by how much (3D, cm).
         "both_ends": (other_w is not None) if last_seen != truth["direction"] else None,
         "other_end_cm": (100 * float(np.linalg.norm(np.asarray(other_w)
-                                                    - np.asarray(truth[f"{other}_step_w_m"])))
-                         if other_w is not None and f"{other}_step_w_m" in truth else None),
+                                                    - np.asarray(other_truth)))
+                         if other_w is not None and other_truth is not None else None),
         # ... and by how much along the nosing, across it and in height (cm), to hold it to
         # the first step's bounds.
-        **_other_end_axes(other_w, truth.get(f"{other}_step_w_m"), along_dir, across_dir),
-        "across_cm": 100 * float(err @ across_dir), "height_cm": 100 * float(err[2]),
-        "along_cm": 100 * float(err @ along_dir),
+        **_end_error_cm(other_w, other_truth, along_dir, across_dir, "other_end_"),
+        **_end_error_cm(seen_first, truth["first_step_w_m"], along_dir, across_dir),
         "yaw_err_deg": float(wrap_axial_deg(node.yaw_deg - truth["yaw_deg"])),
         "rise_err_mm": (1000 * (node.rise_m - truth["rise_m"])
                         if node.rise_m is not None else None),

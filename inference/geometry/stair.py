@@ -525,7 +525,7 @@ def _measured_nosings(accepted: list[tuple[int, np.ndarray]], model: StepModel,
             g = frame.to_ground(pts[inl])
             s_off = float(np.mean(g @ run_axis_g)) - (model.s0 + k * model.run_m)
             h_off = -float(np.mean(g[:, 1])) - (model.h0 + k * model.rise_m)
-            tol = cfg.step_tolerance_m + cfg.step_tolerance_rel * float(np.mean(pts[inl, 2]))
+            tol = _step_tolerance(cfg, float(np.mean(pts[inl, 2])))
             if max(abs(s_off), abs(h_off)) <= tol:
                 seen_all[a] = pts[inl]
     kept = [(k, seen) for (k, _), seen in zip(accepted, seen_all, strict=True)
@@ -728,13 +728,18 @@ def _yaw_se(lines: list[_SegmentLine], angles: np.ndarray, weights: np.ndarray,
     return max(within, between)
 
 
+def _step_tolerance(cfg: StairGeometryConfig, distance_m: float) -> float:
+    """How far (metres) a nosing may lie off the step model at ``distance_m`` from the camera."""
+    return cfg.step_tolerance_m + cfg.step_tolerance_rel * distance_m
+
+
 def _step_chain(nosings: list[Nosing], cfg: StairGeometryConfig
                 ) -> tuple[StepModel | None, list[Nosing]]:
     """The step model of ``nosings`` (:func:`~stairloc.inference.geometry.steps.fit_step_model`)
     and its members in step order."""
     s = np.array([n.s for n in nosings])
     h = np.array([n.h for n in nosings])
-    tol = cfg.step_tolerance_m + cfg.step_tolerance_rel * float(np.median(s)) if len(s) else 0.0
+    tol = _step_tolerance(cfg, float(np.median(s))) if len(s) else 0.0
     model = fit_step_model(
         s, h, np.array([n.s_se for n in nosings]), np.array([n.h_se for n in nosings]),
         cfg.run_range_m, cfg.rise_range_m, tol)
