@@ -37,6 +37,7 @@ import numpy as np
 from stairloc.data.synth.raycast import cast
 from stairloc.data.synth.scene import Scene
 from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.registration import register_depth
 
 #: Dot pattern canvas, relative to the image (the emitter's field is wider than the imagers').
 _PATTERN_SCALE = 1.6
@@ -124,27 +125,11 @@ def ir_intrinsics(colour: Intrinsics, hfov_deg: float) -> Intrinsics:
 def align_to_colour(depth_left: np.ndarray, ir: Intrinsics, colour: Intrinsics,
                     offset_m: float) -> np.ndarray:
     """Depth (z, metres) of the left IR camera -> the colour camera ``offset_m`` to its right
-    (same orientation): each depth pixel moves to where its point projects (the nearest wins a
-    colour pixel); colour pixels that no depth pixel reaches are 0 (holes)."""
-    v, u = np.nonzero(depth_left > 0)
-    z = depth_left[v, u].astype(np.float64)
-    x = (u - ir.cx) / ir.fx * z - offset_m
-    y = (v - ir.cy) / ir.fy * z
-    w, h = colour.width, colour.height
-    zbuf = np.full(h * w, np.inf)
-    # Each IR pixel covers a rectangle of the colour image (the colour camera's pixels are
-    # smaller): fill it, as the SDK's alignment does, so that no cracks open between them.
-    scale_u, scale_v = colour.fx / ir.fx, colour.fy / ir.fy
-    uc0 = np.ceil(colour.fx * x / z + colour.cx - 0.5 * scale_u - 0.5).astype(np.int64)
-    vc0 = np.ceil(colour.fy * y / z + colour.cy - 0.5 * scale_v - 0.5).astype(np.int64)
-    uc1 = np.floor(colour.fx * x / z + colour.cx + 0.5 * scale_u - 0.5).astype(np.int64)
-    vc1 = np.floor(colour.fy * y / z + colour.cy + 0.5 * scale_v - 0.5).astype(np.int64)
-    for du in range(int(math.ceil(scale_u)) + 1):
-        for dv in range(int(math.ceil(scale_v)) + 1):
-            uc, vc = uc0 + du, vc0 + dv
-            ok = (uc <= uc1) & (vc <= vc1) & (uc >= 0) & (uc < w) & (vc >= 0) & (vc < h)
-            np.minimum.at(zbuf, vc[ok] * w + uc[ok], z[ok])
-    return np.where(np.isfinite(zbuf), zbuf, 0.0).reshape(h, w).astype(np.float32)
+    (same orientation), as the SDK aligns it (:func:`register_depth`: the nearest point wins a
+    colour pixel; colour pixels that no depth pixel reaches are 0, holes)."""
+    colour_T_ir = np.eye(4)
+    colour_T_ir[0, 3] = -offset_m
+    return register_depth(depth_left, ir, colour, colour_T_ir)
 
 
 def stereo_depth(scene: Scene) -> np.ndarray:
