@@ -35,7 +35,8 @@ def _add_source_args(p: argparse.ArgumentParser, source_flags: tuple[str, ...]) 
     if source_flags == ("--source",):
         p.add_argument("--source", required=True, metavar="SEQ/|BAG|realsense[:SERIAL]",
                        help="a sequence folder (rgb/, depth/, intrinsics.yaml, poses.txt, "
-                            "imu.txt), a ROS bag (a .bag file, or a ROS 2 bag folder), or a "
+                            "imu.txt), a ROS bag (a .bag file, or a ROS 2 bag folder; a "
+                            "RealSense viewer recording is read in its own layout), or a "
                             "live RealSense camera (the [realsense] extra; no poses: frames "
                             "only, not fused)")
         p.add_argument("--frames", type=int, default=None,
@@ -46,8 +47,9 @@ def _add_source_args(p: argparse.ArgumentParser, source_flags: tuple[str, ...]) 
                          help="intrinsics.yaml, rgb/<stem>, depth/<stem>.png, poses.txt (TUM), "
                               "imu.txt (timestamp qx qy qz qw)")
         src.add_argument("--bag", metavar="BAG",
-                         help="a ROS 1 .bag or a ROS 2 bag folder (SQLite or MCAP); needs the "
-                              "[ros] extra; the topics below")
+                         help="a ROS 1 .bag or a ROS 2 bag folder (SQLite or MCAP), or a "
+                              "RealSense viewer recording (.bag); needs the [ros] extra; the "
+                              "topics below")
     for flag, what in _TOPIC_FLAGS:
         p.add_argument(flag, default=None, help=f"bags: {what}")
     p.add_argument("--tf", default=None, metavar="WORLD:CAMERA",
@@ -103,6 +105,18 @@ def open_source(path: str | Path, bag: bool, args: argparse.Namespace):
 
     if not bag:
         seq = FolderSequence(path, args.depth_scale)
+    elif is_realsense_recording(path, args):
+        from stairloc.rosio.realsense_bag import RealSenseBagSequence
+
+        given = [flag for flag, value in (("--intrinsics", args.intrinsics),
+                                          ("--info-topic", args.info_topic),
+                                          ("--pose-topic", args.pose_topic), ("--tf", args.tf),
+                                          ("--imu-topic", args.imu_topic)) if value]
+        if given:
+            raise InputError(f"{path}: a RealSense recording brings its own intrinsics, "
+                             f"extrinsics and IMU and has no pose: {', '.join(given)} not "
+                             "used with it")
+        seq = RealSenseBagSequence(path, args.depth_scale)
     else:
         from stairloc.rosio.bag import BagSequence, BagTopics
 
@@ -127,6 +141,18 @@ def tf_frames(spec: str | None) -> tuple[str, str] | None:
         raise InputError(f"--tf: expected WORLD:CAMERA (two TF frame names, e.g. "
                          f"map:camera_color_optical_frame), got {spec!r}")
     return world.strip(), camera.strip()
+
+
+def is_realsense_recording(path: str | Path, args: argparse.Namespace) -> bool:
+    """A ROS 1 bag in the RealSense viewer's own layout (:mod:`stairloc.rosio.realsense_bag`),
+    read as such unless colour or depth topics are named."""
+    if Path(path).suffix != ".bag" or not Path(path).is_file() or args.rgb_topic \
+            or args.depth_topic:
+        return False
+    from stairloc.rosio.bag import bag_topics
+    from stairloc.rosio.realsense_bag import is_realsense_layout
+
+    return is_realsense_layout(bag_topics(path))
 
 
 def is_bag(path: str | Path) -> bool:

@@ -222,7 +222,9 @@ def draw_map_view(nodes: list[TopViewStair], path_xy: np.ndarray,
         far = first + (n.run_m or 0.0) * max(n.n_steps - 1, 0) * np.asarray(
             n.run_dir_xz if n.run_dir_xz is not None else (0.0, 0.0))
         pts += [first[None], far[None]]
-    allp = np.concatenate(pts) if pts else np.zeros((1, 2))
+    allp = np.concatenate(pts)
+    if not len(allp):                  # frames without poses (a camera alone): an empty plan
+        allp = np.zeros((1, 2))
     lo, hi = allp.min(axis=0) - 1.0, allp.max(axis=0) + 1.0
     extent = float(max(2.0, math.ceil(float((hi - lo).max()))))
     centre = 0.5 * (lo + hi)

@@ -3,7 +3,7 @@
 One reader for ROS 1 bags (``.bag``) and ROS 2 bags (a folder with ``metadata.yaml``, SQLite or
 MCAP storage): ``rosbags``' AnyReader (the ``[ros]`` extra), imported when a bag is opened.
 
-- Colour: ``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8) or
+- Colour: ``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8, YUYV, yuv422 = UYVY) or
   ``sensor_msgs/CompressedImage`` (JPEG, PNG).
 - Depth, aligned to the colour image (a RealSense's ``aligned_depth_to_color``): ``Image``
   16UC1 / mono16 (depth units, ``depth_scale`` metres each) or 32FC1 (metres), or
@@ -66,7 +66,8 @@ TF_TYPES = ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage")
 TF_TOPICS = ("/tf", "/tf_static")
 
 
-COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8")
+COLOUR_ENCODINGS = ("rgb8", "bgr8", "rgba8", "bgra8", "mono8", "yuyv", "yuv422_yuy2", "yuv422",
+                    "uyvy")
 DEPTH_ENCODINGS = ("16uc1", "mono16", "32fc1")
 
 
@@ -130,14 +131,21 @@ def decode_colour(msg: Any, topic: str) -> np.ndarray:
                              "decode")
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
     enc = msg.encoding.lower()
-    channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1}.get(enc)
+    channels = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "yuyv": 2,
+                "yuv422_yuy2": 2, "yuv422": 2, "uyvy": 2}.get(enc)
     if channels is None:
         raise InputError(f"{topic}: colour encoding {msg.encoding!r} (expected rgb8, bgr8, "
-                         "rgba8, bgra8 or mono8)")
+                         "rgba8, bgra8, mono8, yuyv or yuv422)")
+    if channels == 2 and msg.width % 2:
+        raise InputError(f"{topic}: {msg.encoding} colour of an odd width ({msg.width}): each "
+                         "pair of pixels shares its chroma")
     rows = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)
     img = rows[:, :msg.width * channels].reshape(msg.height, msg.width, channels)
+    # ROS's yuv422 is UYVY; YUYV is a RealSense recording's (and ROS's yuv422_yuy2).
     convert = {"bgr8": cv2.COLOR_BGR2RGB, "rgba8": cv2.COLOR_RGBA2RGB,
-               "bgra8": cv2.COLOR_BGRA2RGB, "mono8": cv2.COLOR_GRAY2RGB}.get(enc)
+               "bgra8": cv2.COLOR_BGRA2RGB, "mono8": cv2.COLOR_GRAY2RGB,
+               "yuyv": cv2.COLOR_YUV2RGB_YUY2, "yuv422_yuy2": cv2.COLOR_YUV2RGB_YUY2,
+               "yuv422": cv2.COLOR_YUV2RGB_UYVY, "uyvy": cv2.COLOR_YUV2RGB_UYVY}.get(enc)
     return np.ascontiguousarray(cv2.cvtColor(img, convert) if convert is not None else img)
 
 
@@ -200,21 +208,40 @@ def pose_matrix(msg: Any) -> np.ndarray:
     return T
 
 
+def open_bag(path: Path) -> Any:
+    """``rosbags``' reader of the bag at ``path``, opened (the caller closes it); without the
+    [ros] extra, or for an unreadable bag, an InputError naming it."""
+    try:
+        from rosbags.highlevel import AnyReader
+    except ImportError:
+        raise InputError("reading ROS bags needs the [ros] extra: pip install "
+                         "'stairloc[ros]' (rosbags)") from None
+    try:
+        reader = AnyReader([path])
+        reader.open()
+    except Exception as exc:  # rosbags raises its own error types for unreadable bags
+        raise InputError(f"{path}: not a readable ROS bag ({exc})") from None
+    return reader
+
+
+def bag_topics(path: str | Path) -> list[str]:
+    """The topic names of the bag at ``path``."""
+    reader = open_bag(Path(path))
+    try:
+        return sorted({c.topic for c in reader.connections})
+    finally:
+        reader.close()
+
+
 class BagSequence:
     """The frames of a bag (see the module docstring), in time order."""
 
     def __init__(self, path: str | Path, topics: BagTopics, intrinsics: Intrinsics | None = None,
                  depth_scale: float = 0.001, max_dt_s: float = MAX_DT_S) -> None:
-        try:
-            from rosbags.highlevel import AnyReader
-        except ImportError:
-            raise InputError("reading ROS bags needs the [ros] extra: pip install "
-                             "'stairloc[ros]' (rosbags)") from None
         self.path, self.topics = Path(path), topics
         self.depth_scale, self.max_dt_s = depth_scale, max_dt_s
         if not self.path.exists():
             raise InputError(f"{self.path}: no such bag (a ROS 1 .bag file or a ROS 2 bag folder)")
-        self._reader_cls = AnyReader
         self._needs_info = intrinsics is None
         with self._open() as reader:
             conns = self._connections(reader)
@@ -234,11 +261,7 @@ class BagSequence:
     @contextmanager
     def _open(self) -> Iterator[Any]:
         """The bag, open; an unreadable one is an InputError naming it."""
-        try:
-            reader = self._reader_cls([self.path])
-            reader.open()
-        except Exception as exc:  # rosbags raises its own error types for unreadable bags
-            raise InputError(f"{self.path}: not a readable ROS bag ({exc})") from None
+        reader = open_bag(self.path)
         try:
             yield reader
         finally:
@@ -434,14 +457,18 @@ class BagSequence:
                 if conn.topic == self.topics.rgb and uses.get(t, 0) > 0 and t not in colour:
                     colour[t] = decode_colour(reader.deserialize(raw, conn.msgtype), conn.topic)
                 elif conn.topic == self.topics.depth and t in self._pairs:
-                    waiting[t] = decode_depth(reader.deserialize(raw, conn.msgtype), conn.topic,
-                                              self.depth_scale)
+                    waiting[t] = self._to_colour(decode_depth(
+                        reader.deserialize(raw, conn.msgtype), conn.topic, self.depth_scale))
                 for td in sorted(k for k in waiting if self._pairs[k] in colour):
                     tc = self._pairs[td]
                     yield self._frame(td, colour[tc], waiting.pop(td))
                     uses[tc] -= 1
                     if uses[tc] == 0:
                         del colour[tc]
+
+    def _to_colour(self, depth: np.ndarray) -> np.ndarray:
+        """The depth image as the colour camera sees it: here already aligned to it."""
+        return depth
 
     def _frame(self, t: float, rgb: np.ndarray, depth: np.ndarray) -> SequenceFrame:
         size = (self.intrinsics.height, self.intrinsics.width)

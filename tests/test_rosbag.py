@@ -214,8 +214,20 @@ def test_colour_encodings_and_compressed_images_decode_to_rgb():
     png = cv2.imencode(".png", rgb[:, :, ::-1])[1].reshape(-1)
     assert np.array_equal(decode_colour(Compressed(header=_stamp(), format="png", data=png), "/c"),
                           rgb)
-    with pytest.raises(InputError, match="/c: colour encoding 'yuv422'"):
-        decode_colour(image("yuv422", rgb), "/c")
+    with pytest.raises(InputError, match="/c: colour encoding 'bayer_rggb8'"):
+        decode_colour(image("bayer_rggb8", rgb), "/c")
+    # 4:2:2 YUV: a pair of pixels shares its chroma. Grey (U = V = 128) in studio range: Y 16
+    # is black, 235 white; UYVY (ROS's yuv422) and YUYV hold the same bytes in another order.
+    y = np.array([[16, 235, 126, 126]], np.uint8)
+    yuyv = np.stack([y, np.full_like(y, 128)], axis=-1)              # Y0 U Y1 V ...
+    uyvy = yuyv[..., ::-1].copy()                                    # U Y0 V Y1 ...
+    for enc, arr in (("YUYV", yuyv), ("yuv422", uyvy)):
+        got = decode_colour(image(enc, arr), "/c")
+        assert got.shape == (1, 4, 3)
+        assert np.abs(got[0, :, 0].astype(int) - [0, 255, 128, 128]).max() <= 2
+        assert np.ptp(got.astype(int), axis=2).max() <= 1                 # grey
+    with pytest.raises(InputError, match="/c: YUYV colour of an odd width"):
+        decode_colour(image("YUYV", yuyv[:, :3].copy()), "/c")
     with pytest.raises(InputError, match="cannot decode"):
         decode_colour(Compressed(header=_stamp(), format="jpeg",
                                  data=np.zeros(10, np.uint8)), "/c")
