@@ -14,6 +14,9 @@ import numpy as np
 
 from stairloc.inference.geometry.camera import Intrinsics, normalized_rays, project
 
+#: The most colour pixels (across and down) one depth pixel fills.
+MAX_SPAN_PX = 16
+
 
 def register_depth(depth: np.ndarray, depth_intr: Intrinsics, colour_intr: Intrinsics,
                    colour_T_depth: np.ndarray) -> np.ndarray:
@@ -64,7 +67,10 @@ def register_depth(depth: np.ndarray, depth_intr: Intrinsics, colour_intr: Intri
     lo_u, hi_u, lo_v, hi_v, z_c = lo_u[keep], hi_u[keep], lo_v[keep], hi_v[keep], z_c[keep]
     out = np.full(h * w, np.inf)
     base = lo_v * w + lo_u
-    span_u, span_v = hi_u - lo_u, hi_v - lo_v
+    # A rectangle wider than a few colour pixels is a point almost on the colour camera (far
+    # nearer it than the depth camera): bounded, so that one such point costs no more.
+    span_u = np.minimum(hi_u - lo_u, MAX_SPAN_PX)
+    span_v = np.minimum(hi_v - lo_v, MAX_SPAN_PX)
     for du in range(int(span_u.max(initial=-1)) + 1):
         sel_u = np.flatnonzero(span_u >= du)
         for dv in range(int(span_v[sel_u].max(initial=-1)) + 1):
