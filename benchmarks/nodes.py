@@ -90,15 +90,21 @@ def score_nodes(observed: list[tuple[float, Any, Any]], truth: dict[str, Any] | 
     yaw = math.radians(truth["yaw_deg"])
     along_dir = np.array([math.cos(yaw), math.sin(yaw), 0.0])
     across_dir = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
-    # The truth's first step is the end the sequence's first frames see.
+    # The truth's first step is the end the sequence's first frames see. A node that never
+    # saw that end (a climb whose kept frames are all on the landing) is not scored against
+    # it: its other end is not that end.
     seen_first = node.bottom_step_w if truth["direction"] == "up" else node.top_step_w
-    seen_first = node.first_step_w if seen_first is None else seen_first
+    first_end_seen = seen_first is not None or (node.bottom_step_w is None
+                                                and node.top_step_w is None)
+    if seen_first is None and first_end_seen:
+        seen_first = node.first_step_w
     other = "top" if truth["direction"] == "up" else "bottom"
     other_w = getattr(node, f"{other}_step_w")
     other_truth = truth.get(f"{other}_step_w_m")
     last_seen = truth.get("direction_last_seen", truth["direction"])
     row.update({
         "direction_ok": node.direction == last_seen,
+        "first_end_seen": first_end_seen,
         # The other end, where the sequence sees both (a climb): joined into the node, and off
         # by how much (3D, cm).
         "both_ends": (other_w is not None) if last_seen != truth["direction"] else None,
@@ -174,6 +180,7 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                                                                for r in one)}
             if any(r.get("both_ends") is not None for r in one):
                 entry["both_ends"] = sum(bool(r["both_ends"]) for r in one)
+            entry["first_end_seen"] = sum(r.get("first_end_seen", True) for r in one)
             for key in ("across_cm", "height_cm", "along_cm", "yaw_err_deg", "rise_err_mm",
                         "run_err_mm", "frames_to_node", "other_end_cm"):
                 vals = [r.get(key) for r in one]
@@ -208,6 +215,11 @@ def format_table(record: dict[str, Any]) -> str:
         lines.append(f"| {e['kind']}: the other end | {e['dropped']:.0%} | in the node in "
                      f"{e['both_ends']}/{e['one_node']} | 3D error cm: "
                      f"{_fmt(e['other_end_cm'])} | | | | | | | |")
+    for e in record["summary"]:
+        if "no_node" not in e and e["first_end_seen"] < e["one_node"]:
+            lines.append(f"| {e['kind']}: the first end | {e['dropped']:.0%} | never seen in "
+                         f"{e['one_node'] - e['first_end_seen']}/{e['one_node']} (not scored: "
+                         "no frame kept localized it) | | | | | | | | |")
     lines.append("")
     lines.append(f"Median / max over the sequences with one node; {record['seeds']} seed(s) per "
                  f"kind, {record['frames_per_sequence']} frames each, {record['sensor']} depth; "

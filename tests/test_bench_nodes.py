@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_stair_nodes import pose, seen_from
 
-from stairloc.benchmarks.nodes import score_nodes, summarize
+from stairloc.benchmarks.nodes import format_table, score_nodes, summarize
 from stairloc.cli import main
 
 TRUTH = {"direction": "up", "first_step_w_m": [0.3, 3.0, 0.17], "yaw_deg": 12.0,
@@ -133,3 +133,24 @@ def test_a_climb_is_one_node_with_both_ends_going_down_at_the_end(tmp_path):
     assert abs(row["other_end_across_cm"]) < 2.0 and abs(row["other_end_height_cm"]) < 2.0
     assert abs(row["other_end_along_cm"]) < 10.0
     assert abs(row["across_cm"]) < 2.0 and abs(row["height_cm"]) < 2.0
+
+
+def test_a_node_that_never_saw_the_first_end_is_not_scored_against_it():
+    """A climb whose kept frames all look down from the landing: the node knows the top end
+    only, and the truth's first step is the bottom one. Scoring the top against it would read
+    the flight's length as an error (a stereo climb at 60 % dropped: 124 cm 'across')."""
+    top = np.add(TRUTH["first_step_w_m"], [0.0, 1.4, 0.85])
+    frames = [(0.1 * k, seen_from(T, top, TRUTH["yaw_deg"], direction="down"), T)
+              for k, (_, _, T) in enumerate(_frames(5))]
+    row = score_nodes(frames, TRUTH)
+    assert row["one_node"] and row["first_end_seen"] is False
+    assert row["along_cm"] is None and row["across_cm"] is None and row["height_cm"] is None
+    seen = score_nodes(_frames(5), TRUTH)
+    assert seen["first_end_seen"] is True and seen["across_cm"] == pytest.approx(0.0, abs=1e-6)
+    rows = [{"kind": "climb", "dropped": 0.6, **r} for r in (row, seen)]
+    (entry,) = [e for e in summarize(rows) if e["kind"] == "climb"]
+    assert entry["one_node"] == 2 and entry["first_end_seen"] == 1
+    assert entry["across_cm"]["max"] == pytest.approx(0.0, abs=1e-6)
+    table = format_table({"summary": summarize(rows), "seeds": 2, "frames_per_sequence": 5,
+                          "sensor": "exact"})
+    assert "| climb: the first end | 60% | never seen in 1/2" in table
