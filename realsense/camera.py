@@ -14,33 +14,15 @@ pose (a camera alone does not know where it is), so its estimates are not fused 
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
 from stairloc.inference.common.errors import InputError
-from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.camera import realsense_intrinsics as intrinsics_from_stream
 from stairloc.inference.geometry.gravity import gravity_from_accel, world_R_from_gravity
 from stairloc.inference.sequence import SequenceFrame
-
-log = logging.getLogger(__name__)
-
-def intrinsics_from_stream(fx: float, fy: float, ppx: float, ppy: float, width: int,
-                           height: int, model: str, coeffs: list[float]) -> Intrinsics:
-    """The :class:`Intrinsics` of a RealSense video stream (``rs.intrinsics`` fields; ``model``
-    the name of its ``rs.distortion``). Brown-Conrady coefficients are OpenCV's (k1, k2, p1, p2,
-    k3); the inverse and modified Brown-Conrady models of the colour streams are not, and their
-    coefficients (zero on D4xx colour streams) are dropped with a warning when not zero."""
-    dist: tuple[float, ...] = ()
-    if any(abs(c) > 0 for c in coeffs):
-        if model == "brown_conrady":
-            dist = tuple(float(c) for c in coeffs[:5])
-        else:
-            log.warning("RealSense distortion model %s (%s) is not OpenCV's: ignored", model,
-                        ", ".join(f"{c:.4g}" for c in coeffs))
-    return Intrinsics(float(fx), float(fy), float(ppx), float(ppy), int(width), int(height), dist)
 
 
 def frame_from_arrays(index: int, time_ms: float, colour: np.ndarray, depth_units: np.ndarray,

@@ -37,11 +37,10 @@ from typing import Any
 import numpy as np
 
 from stairloc.inference.common.errors import InputError
-from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.camera import Intrinsics, realsense_intrinsics
 from stairloc.inference.geometry.gravity import quaternion_to_matrix
 from stairloc.inference.geometry.registration import register_depth
 from stairloc.inference.sequence import MAX_DT_S
-from stairloc.realsense.camera import intrinsics_from_stream
 from stairloc.rosio.bag import BagSequence, BagTopics, open_bag
 
 log = logging.getLogger(__name__)
@@ -73,7 +72,7 @@ def intrinsics_from_recording(msg: Any) -> Intrinsics:
     k = np.asarray(msg.K if hasattr(msg, "K") else msg.k, dtype=np.float64)
     d = [float(c) for c in (msg.D if hasattr(msg, "D") else msg.d)]
     model = str(msg.distortion_model).strip().lower().replace(" ", "_")
-    return intrinsics_from_stream(k[0], k[4], k[2], k[5], msg.width, msg.height, model, d)
+    return realsense_intrinsics(k[0], k[4], k[2], k[5], msg.width, msg.height, model, d)
 
 
 @dataclass(frozen=True)

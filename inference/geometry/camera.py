@@ -7,10 +7,13 @@ RealSense/ROS depth image holds), not the range along the ray.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -79,3 +82,20 @@ def project(points: np.ndarray, intr: Intrinsics) -> np.ndarray:
         z = np.where(in_front, pts[:, 2], np.nan)
         x, y = pts[:, 0] / z, pts[:, 1] / z
     return np.column_stack((intr.fx * x + intr.cx, intr.fy * y + intr.cy))
+
+
+def realsense_intrinsics(fx: float, fy: float, ppx: float, ppy: float, width: int,
+                         height: int, model: str, coeffs: list[float]) -> Intrinsics:
+    """The :class:`Intrinsics` of a RealSense video stream (``rs.intrinsics`` fields, or a
+    recording's camera info; ``model`` the name of its ``rs.distortion``, lower case with
+    underscores). Brown-Conrady coefficients are OpenCV's (k1, k2, p1, p2,
+    k3); the inverse and modified Brown-Conrady models of the colour streams are not, and their
+    coefficients (zero on D4xx colour streams) are dropped with a warning when not zero."""
+    dist: tuple[float, ...] = ()
+    if any(abs(c) > 0 for c in coeffs):
+        if model == "brown_conrady":
+            dist = tuple(float(c) for c in coeffs[:5])
+        else:
+            log.warning("RealSense distortion model %s (%s) is not OpenCV's: ignored", model,
+                        ", ".join(f"{c:.4g}" for c in coeffs))
+    return Intrinsics(float(fx), float(fy), float(ppx), float(ppy), int(width), int(height), dist)
