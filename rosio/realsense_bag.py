@@ -151,6 +151,11 @@ def read_layout(reader: Any, path: Path) -> RecordingLayout:
             raise InputError(f"{path}: no {s.prefix}/info/camera_info (the {kind} stream's "
                              "intrinsics)")
         intr[kind] = intrinsics_from_recording(info)
+        if not (intr[kind].fx > 0 and intr[kind].fy > 0 and intr[kind].width > 0
+                and intr[kind].height > 0):
+            raise InputError(f"{path}: {s.prefix}/info/camera_info has no calibration (fx "
+                             f"{intr[kind].fx:g}, fy {intr[kind].fy:g}, {intr[kind].width}x"
+                             f"{intr[kind].height}): the recorder could not read the intrinsics")
     ext = {}
     for kind, s in picked.items():
         tfs = sorted(t for t in by_topic if t.startswith(f"{s.prefix}/tf/"))

@@ -16,6 +16,7 @@ from stairloc.cli import main
 from stairloc.data.synth.render import CameraSpec, render
 from stairloc.data.synth.staircase import StairSpec
 from stairloc.inference.common.errors import InputError
+from stairloc.inference.geometry.camera import Intrinsics
 from stairloc.inference.geometry.registration import register_depth
 
 from conftest import one_line_error
@@ -127,6 +128,10 @@ def test_a_recording_without_colour_or_of_an_old_format_is_one_clear_line(tmp_pa
     with pytest.raises(InputError, match=r"without a Color stream \(it has: "
                                          r"/device_0/sensor_0/Depth_0\)"):
         RealSenseBagSequence(no_colour)
+    uncalibrated = write_recording(tmp_path / "k0.bag", Recording(
+        Intrinsics(0.0, 0.0, 0.0, 0.0, 640, 480), DEPTH, COLOUR_T_REF, DEPTH_T_REF), frames)
+    with pytest.raises(InputError, match="Color_0/info/camera_info has no calibration"):
+        RealSenseBagSequence(uncalibrated)
     old = write_recording(tmp_path / "v2.bag", Recording(COLOUR, DEPTH, COLOUR_T_REF,
                                                          DEPTH_T_REF, version=2), frames)
     with pytest.raises(InputError, match="format version 2"):
