@@ -196,9 +196,12 @@ def add_transforms(tree: TransformTree, msg: Any, static: bool) -> None:
 
 
 def pose_matrix(msg: Any) -> np.ndarray:
-    """(4, 4) world_T_camera of a pose message (see :data:`POSE_TYPES`), metres."""
+    """(4, 4) parent_T_child of a pose message (see :data:`POSE_TYPES`; world_T_camera) or of a
+    bare ``geometry_msgs/Transform`` (a RealSense recording's extrinsics), metres."""
     if hasattr(msg, "transform"):
         p, q = msg.transform.translation, msg.transform.rotation
+    elif hasattr(msg, "rotation"):                         # a bare geometry_msgs/Transform
+        p, q = msg.translation, msg.rotation
     else:
         pose = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
         p, q = pose.position, pose.orientation
@@ -247,7 +250,7 @@ class BagSequence:
             conns = self._connections(reader)
             self.intrinsics = intrinsics or self._read_info(reader, conns)
             self._rgb_times = self._stamps(reader, conns["rgb"])
-            depth_times = self._stamps(reader, conns["depth"])
+            self._depth_times = depth_times = self._stamps(reader, conns["depth"])
             self._pose_times, self._poses = self._read_poses(reader, conns.get("pose"))
             self._tf = self._read_tf(reader, conns["tf"]) if "tf" in conns else None
             self._imu_times, self._imu_accel = (self._read_imu(reader, conns)

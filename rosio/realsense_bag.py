@@ -38,10 +38,9 @@ import numpy as np
 
 from stairloc.inference.common.errors import InputError
 from stairloc.inference.geometry.camera import Intrinsics, realsense_intrinsics
-from stairloc.inference.geometry.gravity import quaternion_to_matrix
 from stairloc.inference.geometry.registration import register_depth
 from stairloc.inference.sequence import MAX_DT_S
-from stairloc.rosio.bag import BagSequence, BagTopics, open_bag
+from stairloc.rosio.bag import BagSequence, BagTopics, open_bag, pose_matrix
 
 log = logging.getLogger(__name__)
 
@@ -56,15 +55,6 @@ def is_realsense_layout(topics: list[str] | set[str]) -> bool:
     frames under ``/device_D/sensor_S/Depth_I/image/data``)."""
     return any((m := STREAM_TOPIC.match(t)) and m.group(3) == "Depth"
                and m.group(5) == "image/data" for t in topics)
-
-
-def extrinsics_matrix(msg: Any) -> np.ndarray:
-    """(4, 4) stream_T_reference of a recording's ``geometry_msgs/Transform`` extrinsics."""
-    q, p = msg.rotation, msg.translation
-    T = np.eye(4)
-    T[:3, :3] = quaternion_to_matrix(np.array([q.x, q.y, q.z, q.w], dtype=np.float64))
-    T[:3, 3] = [p.x, p.y, p.z]
-    return T
 
 
 def intrinsics_from_recording(msg: Any) -> Intrinsics:
@@ -162,7 +152,7 @@ def read_layout(reader: Any, path: Path) -> RecordingLayout:
         if not tfs:
             raise InputError(f"{path}: no {s.prefix}/tf/<group> (the {kind} stream's "
                              "extrinsics)")
-        ext[kind] = (tfs[0].rsplit("/", 1)[1], extrinsics_matrix(first(tfs[0])))
+        ext[kind] = (tfs[0].rsplit("/", 1)[1], pose_matrix(first(tfs[0])))
     if ext["Depth"][0] != ext["Color"][0]:
         raise InputError(f"{path}: the Depth and Color extrinsics are of two groups "
                          f"({ext['Depth'][0]}, {ext['Color'][0]}): no transform between them")
@@ -176,7 +166,7 @@ def read_layout(reader: Any, path: Path) -> RecordingLayout:
     for s in streams.get("Accel", []):
         tfs = sorted(t for t in by_topic if t.startswith(f"{s.prefix}/tf/"))
         if s.device == colour.device and tfs and tfs[0].rsplit("/", 1)[1] == ext["Color"][0]:
-            accel_T_ref = extrinsics_matrix(first(tfs[0]))
+            accel_T_ref = pose_matrix(first(tfs[0]))
             accel_topic = f"{s.prefix}/imu/data"
             colour_R_accel = colour_T_ref[:3, :3] @ accel_T_ref[:3, :3].T
             break
@@ -216,9 +206,7 @@ class RealSenseBagSequence(BagSequence):
                              "domains of their own")
 
     def _span(self, which: str) -> str:
-        with self._open() as reader:
-            conns = self._connections(reader)["depth" if which == "depth" else "rgb"]
-            times = self._stamps(reader, conns)
+        times = self._depth_times if which == "depth" else self._rgb_times
         if not len(times):
             return f"no {which} frame"
         return f"{len(times)} {which} frames at {times[0]:.3f}-{times[-1]:.3f} s"
