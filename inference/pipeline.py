@@ -250,16 +250,16 @@ STAGES = ("pre", "detector", "lines", "geometry")
 
 def _band_around(brink: StairEstimate, intr: Intrinsics, margin: int,
                  roi: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
-    """The part of ``roi`` (pixels) within ``margin`` of a brink's image segment (its nosing
-    from end to end, camera frame, projected)."""
+    """The rows of ``roi`` (pixels) within ``margin`` of a brink's image segment (its nosing
+    from end to end, camera frame, projected), over all of the region's columns: the lines
+    pick which edge is measured, and depth may show it reaching past their ends."""
     c, d = np.asarray(brink.first_step_m), np.asarray(brink.nosing_direction)
     ends = project(np.stack([c - 0.5 * brink.width_m * d, c + 0.5 * brink.width_m * d]), intr)
     if not np.all(np.isfinite(ends)):
         return roi
-    x0, y0 = np.floor(ends.min(axis=0)) - margin
-    x1, y1 = np.ceil(ends.max(axis=0)) + margin
-    return (int(max(roi[0], x0)), int(max(roi[1], y0)), int(min(roi[2], x1)),
-            int(min(roi[3], y1)))
+    y0 = np.floor(ends[:, 1].min()) - margin
+    y1 = np.ceil(ends[:, 1].max()) + margin
+    return (roi[0], int(max(roi[1], y0)), roi[2], int(min(roi[3], y1)))
 
 
 def _stage_sum(timings: dict[str, float]) -> float:

@@ -34,12 +34,16 @@ def _ground_rays(frame, intr: Intrinsics = INTR) -> np.ndarray:
 
 def floor_depth(frame, edge_m: float, beyond: str, drop_m: float = 0.5, yaw_deg: float = 0.0,
                 max_range_m: float = 10.0, width_m: float | None = None,
-                centre_m: float = 0.0, intr: Intrinsics = INTR) -> np.ndarray:
+                centre_m: float = 0.0, intr: Intrinsics = INTR, side_walls: bool = False
+                ) -> np.ndarray:
     """z-depth of a floor (the camera ``frame.camera_height_m`` above it) whose edge is the
     ground line at ``edge_m`` ahead, turned by ``yaw_deg``. Beyond the edge: a floor
     ``drop_m`` lower ("drop"), nothing ("void"), or a wall ("wall"). With ``width_m``, the
     edge is an opening that wide centred at ``centre_m`` along it (a stairwell): beside it the
-    floor goes on. ``intr``: the camera (640x480 by default)."""
+    floor goes on; ``side_walls``: the opening is a pit with vertical walls at its sides (a
+    ray that enters it sees the side wall where it meets it before the lower floor), else rays
+    into it see the lower floor however far beside the opening that is. ``intr``: the camera
+    (640x480 by default)."""
     h = frame.camera_height_m
     g = _ground_rays(frame, intr)
     c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
@@ -53,6 +57,11 @@ def floor_depth(frame, edge_m: float, beyond: str, drop_m: float = 0.5, yaw_deg:
         z = np.where(past, np.nan, t_floor)
         if beyond == "drop":
             t_low = np.where(g[..., 1] > 0, (h + drop_m) / g[..., 1], np.inf)
+            if width_m is not None and side_walls:
+                rate = g[..., 0] * c + g[..., 2] * s          # along per unit of ray
+                side = centre_m + np.sign(rate) * width_m / 2
+                t_side = np.where(rate != 0, side / rate, np.inf)
+                t_low = np.where((t_side > t_floor) & (t_side < t_low), t_side, t_low)
             z = np.where(np.isnan(z), t_low, z)
         elif beyond == "wall":
             t_wall = edge_m / (g[..., 2] * c - g[..., 0] * s)

@@ -212,3 +212,32 @@ def test_other_sensor_sizes_need_no_tuning(size):
     middle = edge_points(frame, 3.0, 10.0, np.array([0.0]))[0]
     assert np.linalg.norm(found.line.midpoint - middle) < 0.1
     assert 0.8 * 1.6 < found.line.length <= 1.62
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(edge=st.floats(2.0, 4.5), yaw=st.floats(-15.0, 15.0), centre=st.sampled_from([-1.0, 1.0]))
+def test_a_stairwells_side_wall_beyond_the_edge_does_not_shorten_it(edge, yaw, centre):
+    # Seen from one side, the rays past the brink near the opening's far end meet its side
+    # wall a little below the floor, not a drop: those columns extend the edge all the same,
+    # to the whole width within what the open opening's ends lose (the first test's bound).
+    frame = camera_frame(8.0, 0.7)
+    width = 1.6
+    assume(_in_view(frame, edge, yaw, width, centre))
+    walled = floor_depth(frame, edge, "drop", 0.6, yaw, width_m=width, centre_m=centre,
+                         side_walls=True)
+    pit = floor_depth(frame, edge, "drop", 0.6, yaw, width_m=width, centre_m=centre)
+    assert (walled != pit).sum() > 200                         # the wall is in view
+    found = measure_brink_edge(walled, INTR, frame, _roi_around(frame, edge, yaw, width, centre),
+                               CFG, 0.10)
+    assert found is not None
+    row = _metres_per_row(frame, edge, yaw)
+    lost = (CFG.edge_beyond_px + 1) * row * width / edge + 0.03
+    # Besides: a ray that crosses the edge d from the side wall meets the wall d * height /
+    # |along| below its top (|along|: how far beside the camera that end is), and within
+    # floor_tolerance_m of the top the wall looks like floor.
+    lost_wall = CFG.floor_tolerance_m * (abs(centre) + width / 2) / 0.7
+    assert width - lost - lost_wall <= found.line.length <= width + 0.02
+    assert abs(wrap_axial_deg(math.degrees(found.yaw) - yaw)) < (
+        math.degrees(math.atan(2 * row / width)) + 0.2)       # whole pixel rows, as above
+    middle = edge_points(frame, edge, yaw, np.array([centre]))[0]
+    assert np.linalg.norm(found.line.midpoint - middle) < (lost + lost_wall) / 2 + 2 * row

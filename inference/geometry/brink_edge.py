@@ -132,15 +132,17 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     h_img, w_img = depth.shape
     x0, y0, x1, y1 = (int(v) for v in roi)
     y1 = min(h_img, y1 + max(cfg.margin_px, (y1 - y0) // 2))
-    rows = np.arange(max(0, y0), y1)
+    beyond = max(1, int(cfg.edge_beyond_px))
+    # The rows beyond an edge at the region's top are looked at too: a column is judged on
+    # all of its rows beyond the edge, never on the one or two the region's border leaves.
+    rows = np.arange(max(0, y0 - beyond), y1)
     cols = np.arange(max(0, x0), min(w_img, x1), max(1, int(cfg.edge_step_px)))
     if len(rows) < 4 or len(cols) < 3:
         return None
     g = _grid_heights(depth, rows, cols, intr, frame, min_range_m, max_range_m)
-    floor = _floor_of(g, rows, frame, (rows[0] + rows[-1]) / 2, cfg.floor_tolerance_m)
+    floor = _floor_of(g, rows, frame, (max(0, y0) + rows[-1]) / 2, cfg.floor_tolerance_m)
     if floor is None:
         return None
-    beyond = max(1, int(cfg.edge_beyond_px))
     ends = _edge_rows(g, floor, cfg, drop_min_m, beyond, (beyond + 1) // 2)
     found = np.flatnonzero(ends >= 0)
     need = max(5, cfg.edge_min_columns * len(cols))
@@ -161,6 +163,13 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     # pixel or two off it would tilt it by degrees at 5 m.
     seg_u, seg_v = _pixels_on_line(segments, line[0], line[1], cfg.edge_line_tolerance_px,
                                    max(1, int(cfg.edge_step_px)))
+    # So do the columns next to the edge's ends with floor up to its line and something lower
+    # than the floor beyond, if less than a drop: past a flight's outer end, seen at an
+    # angle, the rays beyond the brink meet the stairwell's far side wall just below its top.
+    ext_u = cols[_ends_extended(g, floor, cfg, beyond, keep, line[0], line[1], rows,
+                                cols)].astype(np.float64)
+    seg_u, seg_v = np.concatenate((seg_u, ext_u)), np.concatenate((seg_v,
+                                                                   line[0] * ext_u + line[1]))
     points = _floor_plane_points(np.concatenate((u[line[2]], seg_u)),
                                  np.concatenate((v[line[2]], seg_v)), intr, frame, floor)
     column = np.concatenate((keep, np.full(len(seg_u), -1)))
@@ -185,6 +194,44 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
                         fit.n)
     yaw = wrap_axial(math.atan2(flat.direction[1], flat.direction[0]))
     return BrinkEdge(points, edge_line, yaw, flat.angle_standard_error(), drop, seen, len(keep))
+
+
+def _ends_extended(g, floor: float, cfg: BrinkProposalConfig, beyond: int, keep: np.ndarray,
+                   slope: float, offset: float, rows: np.ndarray, cols: np.ndarray,
+                   max_skip: int = 2, min_lower: int = 2) -> np.ndarray:
+    """The columns (indices into ``cols``) that continue an edge past its outermost columns
+    ``keep``: in each, the two rows just below the edge's image line v = slope * u + offset
+    are floor (height ``floor`` within ``cfg.floor_tolerance_m``, metres, up) where seen,
+    and at least ``min_lower`` of the ``beyond`` rows above it see something lower than the
+    floor, if less than a drop. The walk outwards from each end stops after more than
+    ``max_skip`` columns in a row that do not."""
+    tol = cfg.floor_tolerance_m
+    line_row = np.floor(slope * cols + offset + 0.5).astype(np.int64) - rows[0]  # row below
+    below = line_row[None, :] + np.arange(1, 3)[:, None]
+    above = line_row[None, :] - np.arange(1, beyond + 1)[:, None]
+    n = len(rows)
+    c = np.arange(len(cols))[None, :]
+    h_below = np.where((below >= 0) & (below < n), g.height[below.clip(0, n - 1), c], np.nan)
+    h_above = np.where((above >= 0) & (above < n), g.height[above.clip(0, n - 1), c], np.nan)
+    with np.errstate(invalid="ignore"):
+        floor_below = (np.isfinite(h_below).any(axis=0)
+                       & ~(np.abs(h_below - floor) > tol).any(axis=0))
+        lower = (h_above < floor - tol).sum(axis=0) >= min_lower
+    ends = _edge_rows(g, floor, cfg, tol, beyond, (beyond + 1) // 2)
+    ends_on_line = (ends >= 0) & (np.abs(rows[np.maximum(ends, 0)] - 0.5 - (slope * cols + offset))
+                                  <= cfg.edge_line_tolerance_px * math.hypot(1.0, slope))
+    extends = ends_on_line | (floor_below & lower & (line_row >= 0) & (line_row < n))
+    out: list[int] = []
+    for start, step in ((int(keep.min()) - 1, -1), (int(keep.max()) + 1, 1)):
+        k, skipped = start, 0
+        while 0 <= k < len(cols) and skipped <= max_skip:
+            if extends[k]:
+                out.append(k)
+                skipped = 0
+            else:
+                skipped += 1
+            k += step
+    return np.array(sorted(out), dtype=np.int64)
 
 
 def _refine_rows(gray: np.ndarray, cols: np.ndarray, v: np.ndarray, radius: int) -> np.ndarray:
