@@ -20,7 +20,9 @@ import argparse
 import dataclasses
 import json
 import logging
+import multiprocessing
 import os
+import platform
 import time
 from pathlib import Path
 
@@ -105,6 +107,59 @@ def _metrics_table(m: dict) -> str:
 {rows}"""
 
 
+def detector_latency(bundle: Path, images: list[Path], repeat: int = 3, threads: int = 1
+                     ) -> dict:
+    """The median time (ms) of one detection (letterbox, network, decoding, NMS) of each of a
+    bundle's detectors, at ``threads`` threads over ``images`` (``repeat`` passes after one
+    warm-up image), with the CPU and onnxruntime it ran on: what the model card reports."""
+    import cv2
+    import numpy as np
+    import onnxruntime
+
+    from stairloc.inference.cpu import read_cpuinfo, vector_extensions
+    from stairloc.inference.detector import YoloOnnxDetector
+
+    frames = [cv2.imread(str(p))[:, :, ::-1].copy() for p in images]
+    ms = {}
+    for precision, name in (("fp32", "detector.onnx"), ("int8", "detector.int8.onnx")):
+        if not (bundle / name).is_file():
+            continue
+        det = YoloOnnxDetector(bundle / name, threads=threads)
+        det.detect(frames[0])
+        times = []
+        for _ in range(repeat):
+            for rgb in frames:
+                t = time.perf_counter()
+                det.detect(rgb)
+                times.append((time.perf_counter() - t) * 1e3)
+        ms[precision] = float(np.median(times))
+    model, flags = read_cpuinfo()
+    return {"ms": ms, "threads": threads, "images": len(frames) * repeat,
+            "cpu": model or platform.processor() or platform.machine(),
+            "extensions": vector_extensions(flags), "onnxruntime": onnxruntime.__version__}
+
+
+def _cpu_name() -> str:
+    from stairloc.inference.cpu import read_cpuinfo
+
+    return read_cpuinfo()[0] or platform.processor() or platform.machine()
+
+
+def _latency_section(lat: dict | None) -> str:
+    if not lat or not lat.get("ms"):
+        return ""
+    ms = ", ".join(f"{k} **{v:.1f} ms**" for k, v in lat["ms"].items())
+    ext = ", ".join(lat["extensions"]) or "none of AVX2, AVX-512, VNNI, AMX, NEON"
+    return f"""
+## Speed
+
+One detection (letterbox, network, decoding, NMS) at {lat['threads']} thread(s), median of
+{lat['images']} runs on the calibration images: {ms}; on {lat['cpu']} ({ext}), onnxruntime
+{lat['onnxruntime']}, measured by `stairloc models` at export. `stairloc bench latency` times the
+whole pipeline on your machine.
+"""
+
+
 def model_card(info: dict) -> str:
     m, synth_val = info["metrics"], info.get("synthetic_val_metrics")
     held_out = weakest = ""
@@ -138,7 +193,7 @@ def model_card(info: dict) -> str:
 
 Note: stairs-rf boxes cover the nearest steps; the synthetic boxes cover the visible flight (for
 a descending flight seen from robot height often only its brink: a strip 12 px high).
-{held_out}
+{held_out}{_latency_section(info.get("latency"))}
 ## Intended use and limits
 
 The region of interest for the line model, so that lines elsewhere in the image are not taken
@@ -156,8 +211,6 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
                         epochs: int = 60, synth_per_config: int = 300, img: int = 320,
                         batch: int = 16, seed: int = 0, workers: int = 1,
                         synth_val_per_config: int = 60, hyp: str | Path | None = None) -> dict:
-    import platform
-
     from stairloc.export.bundle import export_bundle
     from stairloc.training.trainer import TrainArgs, train_resumable
     from stairloc.training.validate import validate_checkpoint
@@ -189,13 +242,21 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
             "hyp": Path(hyp).name if hyp else "configs/train.yaml",
             "synthetic_val_metrics": synth_metrics,
             "train_minutes": sum(h["train_seconds"] for h in history) / 60,
-            "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+            "machine": f"{_cpu_name()}, {os.cpu_count()} cores",
             "synthetic_frames": 2 * synth_per_config,
             "synthetic_val_frames": 2 * synth_val_per_config}
+    # The models alone first, for the speed the card reports (the card is a file of the bundle).
+    probe = work / "speed_probe"
+    export_bundle(run / "best.pt", probe, int8=True, calib=calib)
+    # Timed in a fresh interpreter, clear of what training and export leave in this one
+    # (thread pools, memory): here, right after an export, one run took 22.6 ms a detection
+    # against 18.9 in a fresh process (another 16.4 against 15.9).
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        info["latency"] = pool.apply(detector_latency, (probe, sorted(calib.glob("*.png"))[:10]))
     card = work / "MODEL_CARD.md"
     write_bytes_atomic(card, model_card(info).encode())
-    manifest = export_bundle(run / "best.pt", out, int8=True, calib=calib,
-                             extra_files={"MODEL_CARD.md": card})
+    # The bundle takes the probe's models as they are: the card's speed is theirs.
+    manifest = export_bundle(probe, out, extra_files={"MODEL_CARD.md": card})
     write_json_atomic(work / "default_bundle.json", {"info": info, "bundle": str(out)})
     return manifest
 

@@ -370,6 +370,29 @@ def test_model_card_reports_both_validation_sets():
     assert "mAP@0.5 **0.388**" in held_out
     assert "(held-out synthetic AP50: stair_down 0.007, stair_up 0.769)" in card
     assert "Held-out" not in model_card({**info, "synthetic_val_metrics": None})
+    assert "## Speed" not in card                      # a card of a run from before it
+    lat = {"ms": {"fp32": 11.04, "int8": 7.96}, "threads": 1, "images": 30,
+           "cpu": "AMD EPYC (family 23, model 49)", "extensions": ["AVX2", "FMA"],
+           "onnxruntime": "1.32.0"}
+    speed = " ".join(model_card({**info, "latency": lat}).split("## Speed")[1].split())
+    assert "at 1 thread(s), median of 30 runs" in speed
+    assert "fp32 **11.0 ms**, int8 **8.0 ms**; on AMD EPYC (family 23, model 49) (AVX2, FMA)" \
+        in speed
+
+
+def test_detector_latency_times_each_precision_of_a_bundle(tmp_path):
+    from stairloc.cli.models import detector_latency
+    from stairloc.inference.bundle import default_bundle
+
+    rng = np.random.default_rng(0)
+    images = []
+    for k in range(2):
+        images.append(tmp_path / f"{k}.png")
+        cv2.imwrite(str(images[-1]), rng.integers(0, 255, (120, 160, 3), dtype=np.uint8))
+    lat = detector_latency(default_bundle(), images, repeat=2)
+    assert sorted(lat["ms"]) == ["fp32", "int8"]
+    assert all(0.0 < v < 10_000.0 for v in lat["ms"].values())
+    assert lat["images"] == 4 and lat["threads"] == 1 and lat["cpu"]
 
 
 def test_bench_localization_compares_precisions_of_a_bundle(bundle, tmp_path, capsys):
