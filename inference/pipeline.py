@@ -249,17 +249,21 @@ STAGES = ("pre", "detector", "lines", "geometry")
 
 
 def _band_around(brink: StairEstimate, intr: Intrinsics, margin: int,
-                 roi: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+                 roi: tuple[int, int, int, int]) -> tuple[tuple[int, int, int, int], int]:
     """The rows of ``roi`` (pixels) within ``margin`` of a brink's image segment (its nosing
-    from end to end, camera frame, projected), over all of the region's columns: the lines
-    pick which edge is measured, and depth may show it reaching past their ends."""
+    from end to end, camera frame, projected), over all of the region's columns (the lines
+    pick which edge is measured, and depth may show it reaching past their ends), and the
+    segment's own width plus the margins (pixels): the span its edge is expected to cover."""
     c, d = np.asarray(brink.first_step_m), np.asarray(brink.nosing_direction)
     ends = project(np.stack([c - 0.5 * brink.width_m * d, c + 0.5 * brink.width_m * d]), intr)
     if not np.all(np.isfinite(ends)):
-        return roi
+        return roi, roi[2] - roi[0]
     y0 = np.floor(ends[:, 1].min()) - margin
     y1 = np.ceil(ends[:, 1].max()) + margin
-    return (roi[0], int(max(roi[1], y0)), roi[2], int(min(roi[3], y1)))
+    x0 = max(roi[0], np.floor(ends[:, 0].min()) - margin)
+    x1 = min(roi[2], np.ceil(ends[:, 0].max()) + margin)
+    return ((roi[0], int(max(roi[1], y0)), roi[2], int(min(roi[3], y1))),
+            int(max(1, x1 - x0)))
 
 
 def _stage_sum(timings: dict[str, float]) -> float:
@@ -601,16 +605,17 @@ class Pipeline:
         (``from_lines``), where depth shows it there; else the nearest one in the frame's
         region."""
         cfg = self.config
-        regions = [work.roi]
+        regions: list[tuple[tuple[int, int, int, int], int | None]] = [(work.roi, None)]
         if from_lines is not None:
-            band = _band_around(from_lines, work.intrinsics, cfg.brink.margin_px, work.roi)
+            band, span = _band_around(from_lines, work.intrinsics, cfg.brink.margin_px,
+                                      work.roi)
             if band != work.roi:                  # else the region would be measured twice
-                regions.insert(0, band)
+                regions.insert(0, (band, span))
         gray = cv2.cvtColor(work.rgb, cv2.COLOR_RGB2GRAY)
-        for roi in regions:
+        for roi, span in regions:
             edge = measure_brink_edge(work.depth, work.intrinsics, work.frame, roi, cfg.brink,
                                       cfg.geometry.brink_drop_min_m, cfg.depth.min_range_m,
-                                      cfg.depth.max_range_m, work.segments.xyxy, gray)
+                                      cfg.depth.max_range_m, work.segments.xyxy, gray, span)
             if edge is not None:
                 return estimate_brink(edge, work.depth, work.intrinsics, work.frame,
                                       cfg.geometry, work.depth_cfg)

@@ -241,3 +241,20 @@ def test_a_stairwells_side_wall_beyond_the_edge_does_not_shorten_it(edge, yaw, c
         math.degrees(math.atan(2 * row / width)) + 0.2)       # whole pixel rows, as above
     middle = edge_points(frame, edge, yaw, np.array([centre]))[0]
     assert np.linalg.norm(found.line.midpoint - middle) < (lost + lost_wall) / 2 + 2 * row
+
+
+def test_a_band_wider_than_the_edge_counts_its_columns_against_the_expected_span():
+    # A band around a brink the lines gave spans the whole region's width, so that depth may
+    # carry the edge past the lines' ends; the edge's columns are a share of its expected span
+    # (the lines' extent), not of the band: a narrow opening is still found.
+    frame = camera_frame(8.0, 0.7)
+    depth = floor_depth(frame, 3.0, "drop", 0.5, 0.0, width_m=0.9)
+    tight = _roi_around(frame, 3.0, 0.0, 0.9)
+    band = (0, tight[1], INTR.width, tight[3])
+    assert measure_brink_edge(depth, INTR, frame, band, CFG, 0.10) is None
+    found = measure_brink_edge(depth, INTR, frame, band, CFG, 0.10,
+                               span_px=tight[2] - tight[0])
+    alone = measure_brink_edge(depth, INTR, frame, tight, CFG, 0.10)
+    assert found is not None and alone is not None
+    assert found.line.length == pytest.approx(alone.line.length, abs=0.03)
+    assert np.linalg.norm(found.line.midpoint - alone.line.midpoint) < 0.02

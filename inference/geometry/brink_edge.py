@@ -115,8 +115,8 @@ def _drop_beyond(g, rows_end: np.ndarray, cols: np.ndarray, floor: float, beyond
 def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
                        roi: tuple[int, int, int, int], cfg: BrinkProposalConfig,
                        drop_min_m: float, min_range_m: float = 0.1, max_range_m: float = 10.0,
-                       segments: np.ndarray | None = None, gray: np.ndarray | None = None
-                       ) -> BrinkEdge | None:
+                       segments: np.ndarray | None = None, gray: np.ndarray | None = None,
+                       span_px: int | None = None) -> BrinkEdge | None:
     """The nearest floor edge with a drop beyond it inside ``roi`` (x0, y0, x1, y1, pixels), or
     None: where fewer than ``cfg.edge_min_columns`` of the region's columns end their floor on
     one image line, or where the floor cannot be found.
@@ -127,7 +127,10 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     ``cfg.margin_px`` (at least half its height) below its bottom, so that the floor in front
     of an edge at its bottom is seen. ``segments``: the frame's image segments (N, 4)
     [u0, v0, u1, v1]; those on the edge's image line add their pixels to it. ``gray``: the
-    (H, W) grey image, which places each column's edge to a fraction of a pixel.
+    (H, W) grey image, which places each column's edge to a fraction of a pixel. ``span_px``:
+    the width (pixels) the edge is expected to span, where the region is wider than that (a
+    band around a brink the lines gave, over the whole region's width so that its ends may
+    reach past theirs): ``cfg.edge_min_columns`` is a fraction of it, not of the region.
     """
     h_img, w_img = depth.shape
     x0, y0, x1, y1 = (int(v) for v in roi)
@@ -145,7 +148,9 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
         return None
     ends = _edge_rows(g, floor, cfg, drop_min_m, beyond, (beyond + 1) // 2)
     found = np.flatnonzero(ends >= 0)
-    need = max(5, cfg.edge_min_columns * len(cols))
+    step = max(1, int(cfg.edge_step_px))
+    n_expected = len(cols) if span_px is None else min(len(cols), max(1, int(span_px) // step))
+    need = max(5, cfg.edge_min_columns * n_expected)
     if len(found) < need:
         return None
     # The edge lies between a column's last floor row and the row above it; where the image
