@@ -22,7 +22,6 @@ import json
 import logging
 import multiprocessing
 import os
-import platform
 import time
 from pathlib import Path
 
@@ -114,9 +113,8 @@ def detector_latency(bundle: Path, images: list[Path], repeat: int = 3, threads:
     warm-up image), with the CPU and onnxruntime it ran on: what the model card reports."""
     import cv2
     import numpy as np
-    import onnxruntime
 
-    from stairloc.inference.cpu import read_cpuinfo, vector_extensions
+    from stairloc.benchmarks.machine import machine_record
     from stairloc.inference.detector import YoloOnnxDetector
 
     frames = [cv2.imread(str(p))[:, :, ::-1].copy() for p in images]
@@ -133,16 +131,10 @@ def detector_latency(bundle: Path, images: list[Path], repeat: int = 3, threads:
                 det.detect(rgb)
                 times.append((time.perf_counter() - t) * 1e3)
         ms[precision] = float(np.median(times))
-    model, flags = read_cpuinfo()
+    machine = machine_record()
     return {"ms": ms, "threads": threads, "images": len(frames) * repeat,
-            "cpu": model or platform.processor() or platform.machine(),
-            "extensions": vector_extensions(flags), "onnxruntime": onnxruntime.__version__}
-
-
-def _cpu_name() -> str:
-    from stairloc.inference.cpu import read_cpuinfo
-
-    return read_cpuinfo()[0] or platform.processor() or platform.machine()
+            "cpu": machine["cpu"], "extensions": machine["vector_extensions"],
+            "onnxruntime": machine["onnxruntime"]}
 
 
 def _latency_section(lat: dict | None) -> str:
@@ -211,6 +203,7 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
                         epochs: int = 60, synth_per_config: int = 300, img: int = 320,
                         batch: int = 16, seed: int = 0, workers: int = 1,
                         synth_val_per_config: int = 60, hyp: str | Path | None = None) -> dict:
+    from stairloc.benchmarks.machine import machine_record
     from stairloc.export.bundle import export_bundle
     from stairloc.training.trainer import TrainArgs, train_resumable
     from stairloc.training.validate import validate_checkpoint
@@ -242,7 +235,7 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
             "hyp": Path(hyp).name if hyp else "configs/train.yaml",
             "synthetic_val_metrics": synth_metrics,
             "train_minutes": sum(h["train_seconds"] for h in history) / 60,
-            "machine": f"{_cpu_name()}, {os.cpu_count()} cores",
+            "machine": f"{machine_record()['cpu']}, {os.cpu_count()} cores",
             "synthetic_frames": 2 * synth_per_config,
             "synthetic_val_frames": 2 * synth_val_per_config}
     # The models alone first, for the speed the card reports (the card is a file of the bundle).

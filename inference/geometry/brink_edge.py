@@ -136,10 +136,11 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     x0, y0, x1, y1 = (int(v) for v in roi)
     y1 = min(h_img, y1 + max(cfg.margin_px, (y1 - y0) // 2))
     beyond = max(1, int(cfg.edge_beyond_px))
+    step = max(1, int(cfg.edge_step_px))
     # The rows beyond an edge at the region's top are looked at too: a column is judged on
     # all of its rows beyond the edge, never on the one or two the region's border leaves.
     rows = np.arange(max(0, y0 - beyond), y1)
-    cols = np.arange(max(0, x0), min(w_img, x1), max(1, int(cfg.edge_step_px)))
+    cols = np.arange(max(0, x0), min(w_img, x1), step)
     if len(rows) < 4 or len(cols) < 3:
         return None
     g = _grid_heights(depth, rows, cols, intr, frame, min_range_m, max_range_m)
@@ -148,7 +149,6 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
         return None
     ends = _edge_rows(g, floor, cfg, drop_min_m, beyond, (beyond + 1) // 2)
     found = np.flatnonzero(ends >= 0)
-    step = max(1, int(cfg.edge_step_px))
     n_expected = len(cols) if span_px is None else min(len(cols), max(1, int(span_px) // step))
     need = max(5, cfg.edge_min_columns * n_expected)
     if len(found) < need:
@@ -167,7 +167,7 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     # column there shows a drop. The line itself (its yaw) is the columns' alone: segments a
     # pixel or two off it would tilt it by degrees at 5 m.
     seg_u, seg_v = _pixels_on_line(segments, line[0], line[1], cfg.edge_line_tolerance_px,
-                                   max(1, int(cfg.edge_step_px)))
+                                   step)
     # So do the columns next to the edge's ends with floor up to its line and something lower
     # than the floor beyond, if less than a drop: past a flight's outer end, seen at an
     # angle, the rays beyond the brink meet the stairwell's far side wall just below its top.
