@@ -128,22 +128,47 @@ def test_segments_on_the_edge_extend_it_but_do_not_turn_it():
     assert both.line.length == pytest.approx(2.0, abs=0.03)   # the segment's right end
 
 
-def test_the_grey_image_places_the_edge_between_pixel_rows():
-    frame = camera_frame(6.0, 0.7)
-    edge, yaw = 5.0, 7.0
+def _opening_with_grey(frame, edge, yaw):
+    """A 2 m wide opening's depth, its region, and a grey image: a light floor and a darker
+    lower floor, the step anti-aliased along the edge's exact image line (each pixel's row
+    ``v`` and that line's row ``line_v`` in its column are returned too)."""
     depth = floor_depth(frame, edge, "drop", drop_m=0.4, yaw_deg=yaw, width_m=2.0)
     roi = _roi_around(frame, edge, yaw, 2.0)
-    # Brightness: a light floor and a darker lower floor, the step anti-aliased along the
-    # edge's exact image line.
     ends = project(edge_points(frame, edge, yaw, np.array([-3.0, 3.0])), INTR)
     slope = (ends[1, 1] - ends[0, 1]) / (ends[1, 0] - ends[0, 0])
     v, u = np.mgrid[0:INTR.height, 0:INTR.width].astype(np.float64)
     line_v = ends[0, 1] + (u - ends[0, 0]) * slope
     gray = (60 + 120 * np.clip(v - line_v + 0.5, 0, 1)).astype(np.uint8)
+    return depth, roi, gray, v, line_v
+
+
+def test_the_grey_image_places_the_edge_between_pixel_rows():
+    frame = camera_frame(6.0, 0.7)
+    edge, yaw = 5.0, 7.0
+    depth, roi, gray, _, _ = _opening_with_grey(frame, edge, yaw)
     coarse = measure_brink_edge(depth, INTR, frame, roi, CFG, 0.10)
     fine = measure_brink_edge(depth, INTR, frame, roi, CFG, 0.10, gray=gray)
     err = [abs(wrap_axial_deg(math.degrees(e.yaw) - yaw)) for e in (coarse, fine)]
     assert err[1] < 0.3 and err[1] <= err[0]
+
+
+def test_holes_along_the_edge_do_not_move_it():
+    """A sensor (or the depth model) drops the floor's pixels next to a discontinuity: the
+    floor then ends a few rows short of the edge, by a different number of rows in each
+    column. The grey image still shows the edge, and the search for it spans the holes."""
+    frame = camera_frame(6.0, 0.7)
+    edge, yaw = 5.0, 7.0
+    depth, roi, gray, v, line_v = _opening_with_grey(frame, edge, yaw)
+    holes = np.random.default_rng(3).integers(0, 6, INTR.width)[None, :]   # rows per column
+    depth[(v > line_v) & (v < line_v + holes)] = 0.0
+    found = measure_brink_edge(depth, INTR, frame, roi, CFG, 0.10, gray=gray)
+    assert found is not None
+    assert abs(wrap_axial_deg(math.degrees(found.yaw) - yaw)) < 0.3
+    # The edge's points lie on the true edge, not up to five rows (~0.5 m) short of it.
+    assert np.median(frame.to_ground(found.points) @ np.array([-math.sin(math.radians(yaw)),
+                                                              0.0, math.cos(
+                                                                  math.radians(yaw))])) \
+        == pytest.approx(edge, abs=0.03)
 
 
 def test_a_lone_brink_estimate_from_depth():

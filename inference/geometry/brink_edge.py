@@ -157,7 +157,8 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     # shows it, at the strongest change of brightness within a few rows of that.
     u, v = cols[found].astype(np.float64), rows[ends[found]] - 0.5
     if gray is not None:
-        v = _refine_rows(gray, cols[found], v, cfg.edge_refine_px)
+        v = _refine_rows(gray, cols[found], v, cfg.edge_refine_px,
+                         _holes_above(g.valid, ends[found], found, beyond))
     line = _nearest_line(u, v, need, cfg.edge_line_tolerance_px)
     if line is None:
         return None
@@ -239,26 +240,46 @@ def _ends_extended(g, floor: float, cfg: BrinkProposalConfig, beyond: int, keep:
     return np.array(sorted(out), dtype=np.int64)
 
 
-def _refine_rows(gray: np.ndarray, cols: np.ndarray, v: np.ndarray, radius: int) -> np.ndarray:
+def _holes_above(valid: np.ndarray, ends: np.ndarray, cols: np.ndarray, most: int
+                 ) -> np.ndarray:
+    """Per column ``cols`` of the grid ``valid`` (rows top to bottom), how many rows without
+    depth lie directly above its floor end row ``ends`` (at most ``most``)."""
+    k = np.arange(1, most + 1)
+    rows = ends[:, None] - k[None, :]
+    hole = ~valid[np.maximum(rows, 0), cols[:, None]] & (rows >= 0)
+    return np.cumprod(hole, axis=1).sum(axis=1)
+
+
+def _refine_rows(gray: np.ndarray, cols: np.ndarray, v: np.ndarray, radius: int,
+                 holes: np.ndarray | None = None) -> np.ndarray:
     """Each column's edge row ``v`` (between two pixel rows) moved to the strongest vertical
     change of brightness within ``radius`` rows of it, to a fraction of a pixel (a parabola
-    through the peak and its neighbours); kept where no change stands out."""
+    through the peak and its neighbours); kept where no change stands out.
+
+    ``holes``: per column, the rows without depth just above ``v``; the edge may lie anywhere
+    in them (a depth model or a sensor that drops the pixels at a discontinuity), so the search
+    reaches that much farther up there."""
     h = gray.shape[0]
+    holes = np.zeros(len(v), np.int64) if holes is None else np.asarray(holes, np.int64)
     base = np.rint(v + 0.5).astype(np.int64)                 # the row below the boundary
-    k = np.arange(-radius, radius + 1)
+    k = np.arange(-radius - int(holes.max(initial=0)), radius + 1)
     lower = (base[:, None] + k[None, :]).clip(1, h - 1)      # boundaries between lower-1, lower
     diff = np.abs(gray[lower, cols[:, None]].astype(np.float64)
                   - gray[lower - 1, cols[:, None]].astype(np.float64))
-    best = np.argmax(diff, axis=1)
-    peak = diff[np.arange(len(v)), best]
-    left = diff[np.arange(len(v)), np.maximum(best - 1, 0)]
-    right = diff[np.arange(len(v)), np.minimum(best + 1, len(k) - 1)]
+    window = k[None, :] >= -radius - holes[:, None]
+    diff = np.where(window, diff, np.nan)
+    best = np.nanargmax(diff, axis=1)
+    at = np.arange(len(v))
+    peak = diff[at, best]
+    left = diff[at, np.maximum(best - 1, 0)]
+    right = diff[at, np.minimum(best + 1, len(k) - 1)]
     denom = left - 2 * peak + right
     with np.errstate(divide="ignore", invalid="ignore"):
         offset = np.where(denom < 0, 0.5 * (left - right) / denom, 0.0)
-    inner = (best > 0) & (best < len(k) - 1)
-    stands_out = peak >= 2.0 * np.median(diff, axis=1) + 4.0
-    refined = lower[np.arange(len(v)), best] - 0.5 + np.clip(offset, -0.5, 0.5)
+    first = np.argmax(window, axis=1)
+    inner = (best > first) & (best < len(k) - 1)
+    stands_out = peak >= 2.0 * np.nanmedian(diff, axis=1) + 4.0
+    refined = lower[at, best] - 0.5 + np.clip(np.nan_to_num(offset), -0.5, 0.5)
     return np.where(inner & stands_out, refined, v)
 
 
