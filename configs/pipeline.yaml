@@ -104,6 +104,22 @@ brink:                      # where the detector finds nothing: a floor edge wit
   edge_refine_px: 3         # each column's edge moved to the grey image's step within this many rows
   edge_max_gap_m: 1.0       # wider gaps along the edge split it (unless something stands in front)
 
+rise:                       # where neither the detector nor the brink proposal finds a region:
+  enabled: true             # treads going up from the floor, in depth (an ascending flight)
+  column_step_px: 4         # every 4th column, every row
+  row_gap_px: 2             # a sample is level against the one this many rows below it
+  level_slope: 0.3          # level: height changes by at most this share of the ground distance
+  min_tread_samples: 2      # level samples in a row that make a tread ...
+  min_tread_share: 0.25     # ... and a quarter of the rows the shortest run spans there (not a noisy riser)
+  same_level_m: 0.04        # treads closer in height than this are one
+  rise_tolerance_m: 0.035   # the rises between a column's treads agree within this
+  min_treads: 2             # treads above the floor a column must show (a bench or a kerb has one)
+  min_riser_share: 0.3      # rows between two treads: this share of their riser's (not a ramp)
+  min_columns: 5            # neighbouring columns that show the same steps
+  max_distance_m: 6.0       # farther treads are not looked at
+  margin_px: 20             # region: the treads' pixels plus this
+  confirm_rise_m: 0.04      # an estimate counts only going up, with the proposal's rise within this
+
 gravity:                    # when none is given (--gravity, --imu, --extrinsics): from the scene
   from_scene: true          # false: camera +y is assumed (and trusted)
   patch_fraction: 0.025     # plane patches of this fraction of the image width (16 px at 640)

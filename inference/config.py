@@ -25,6 +25,7 @@ from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.common.yamlfile import read_yaml_mapping
 from stairloc.inference.geometry.brink import BrinkProposalConfig
 from stairloc.inference.geometry.depth import DepthSamplingConfig
+from stairloc.inference.geometry.rise_proposal import RiseProposalConfig
 from stairloc.inference.geometry.scene_gravity import SceneGravityConfig
 from stairloc.inference.geometry.stair import StairGeometryConfig
 from stairloc.inference.lines.depth_edges import DepthEdgesConfig
@@ -104,6 +105,7 @@ class PipelineConfig:
     geometry: StairGeometryConfig = field(default_factory=StairGeometryConfig)
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     brink: BrinkProposalConfig = field(default_factory=BrinkProposalConfig)
+    rise: RiseProposalConfig = field(default_factory=RiseProposalConfig)
     gravity: SceneGravityConfig = field(default_factory=SceneGravityConfig)
 
     def validate(self) -> PipelineConfig:

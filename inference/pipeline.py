@@ -35,6 +35,8 @@ from stairloc.inference.geometry.gravity import (
 )
 from stairloc.inference.geometry.noise import DepthNoise, measure_depth_noise
 from stairloc.inference.geometry.parallel import merge_collinear, select_parallel
+from stairloc.inference.geometry.rise_proposal import RiseProposal, propose_rise_roi
+from stairloc.inference.geometry.rise_proposal import confirms as confirms_rise
 from stairloc.inference.geometry.scene_gravity import estimate_scene_gravity
 from stairloc.inference.geometry.stair import (
     GeometryResult,
@@ -233,6 +235,9 @@ class FrameWork:
     lines_raw: np.ndarray | None = None
     #: The depth brink proposal that gave the region, where the detector found nothing.
     brink: BrinkProposal | None = None
+    #: The depth rise proposal that gave the region, where neither the detector nor the brink
+    #: proposal found one.
+    rise: RiseProposal | None = None
     #: A region carried over from earlier frames of a sequence, for a detector miss
     #: (:mod:`stairloc.inference.region_carry`).
     carried_roi: tuple[int, int, int, int] | None = None
@@ -472,6 +477,16 @@ class Pipeline:
                                                self.config.geometry.brink_drop_min_m)
                 if work.brink is not None:
                     work.roi, work.detection = work.brink.roi, work.brink.as_dict()
+            if work.roi is None and self.config.rise.enabled:
+                self.resolve_gravity(work)
+                geo = self.config.geometry
+                work.rise = propose_rise_roi(work.depth, work.intrinsics, work.frame,
+                                             self.config.rise, geo.rise_range_m,
+                                             geo.run_range_m, cfg.floor_tolerance_m,
+                                             self.config.depth.min_range_m,
+                                             self.config.depth.max_range_m)
+                if work.rise is not None:
+                    work.roi, work.detection = work.rise.roi, work.rise.as_dict()
             if work.roi is None and work.carried_roi is not None:
                 work.roi, work.detection = work.carried_roi, {"source": "carried"}
             if work.roi is None and self.config.detector.whole_image_on_miss:
@@ -583,6 +598,12 @@ class Pipeline:
             estimate = None
             reason = ("the detector found no staircase, and the floor edge that depth shows "
                       "was not confirmed as a descending flight's brink")
+        if work.rise is not None and estimate is not None and not confirms_rise(
+                work.rise, estimate.direction, estimate.rise_m, np.asarray(estimate.first_step_m),
+                work.intrinsics, self.config.rise):
+            estimate = None
+            reason = ("the detector found no staircase, and the steps that depth shows were "
+                      "not confirmed as an ascending flight")
         if estimate is None and work.detection == {"source": "whole-image"}:
             reason = f"the detector found no staircase; over the whole image: {reason}"
         timings["geometry"] = (time.perf_counter() - t) * 1e3

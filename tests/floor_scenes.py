@@ -87,3 +87,53 @@ def edge_row(frame, edge_m: float, u: float) -> float:
         if abs(project(p, INTR)[0, 0] - u) < 1.0:
             return float(project(p, INTR)[0, 1])
     raise AssertionError("column not on the edge")
+
+
+def boxes_depth(frame, boxes: list[tuple[float, float, float, float, float, float]],
+                yaw_deg: float = 0.0, intr: Intrinsics = INTR,
+                max_range_m: float = 10.0) -> np.ndarray:
+    """z-depth of a floor with solid boxes on it, each (ahead0, ahead1, along0, along1,
+    bottom, top): metres ahead and along (see the module docstring, turned by ``yaw_deg``)
+    and heights above the floor. An ascending flight is one box per step, each one rise
+    taller and starting one run farther (:func:`flight_boxes`)."""
+    h = frame.camera_height_m
+    g = _ground_rays(frame, intr)
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    # Per unit of ray: how fast ahead, along and height (up) change.
+    rates = [g[..., 2] * c - g[..., 0] * s, g[..., 0] * c + g[..., 2] * s, -g[..., 1]]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        best = np.where(g[..., 1] > 0, h / g[..., 1], np.inf)          # the floor
+        for a0, a1, l0, l1, b0, b1 in boxes:
+            t_in = np.zeros_like(best)
+            t_out = np.full_like(best, np.inf)
+            for rate, lo, hi, origin in zip(rates, (a0, l0, b0 - h), (a1, l1, b1 - h),
+                                            (0.0, 0.0, 0.0), strict=True):
+                t0, t1 = (lo - origin) / rate, (hi - origin) / rate
+                t_in = np.maximum(t_in, np.where(rate == 0, np.where(lo <= 0 <= hi, 0, np.inf),
+                                                 np.minimum(t0, t1)))
+                t_out = np.minimum(t_out, np.where(rate == 0, np.inf, np.maximum(t0, t1)))
+            hit = (t_in <= t_out) & (t_in > 0)
+            best = np.where(hit & (t_in < best), t_in, best)
+    z = np.where(np.isfinite(best) & (best <= max_range_m), best, 0.0)
+    return z.astype(np.float32)
+
+
+def flight_boxes(first_m: float, rise_m: float, run_m: float, n_steps: int,
+                 width_m: float = 1.2, landing_m: float = 1.0
+                 ) -> list[tuple[float, float, float, float, float, float]]:
+    """An ascending flight's steps as :func:`boxes_depth` boxes: its first riser at
+    ``first_m`` ahead, centred along, a landing ``landing_m`` deep at the top."""
+    end = first_m + n_steps * run_m + landing_m
+    return [(first_m + k * run_m, end, -width_m / 2, width_m / 2, 0.0, (k + 1) * rise_m)
+            for k in range(n_steps)]
+
+
+def demo_frame(name: str):
+    """The ``make demo`` scene ``name`` rendered as the demo does, and its gravity-aligned
+    frame with the camera height: (Frame, GroundFrame)."""
+    from stairloc.cli.demo_scenes import DEMO_SCENES
+    from stairloc.data.synth.render import render
+
+    k, scene = next((k, s) for k, s in enumerate(DEMO_SCENES) if s.name == name)
+    f = render(scene.stair, scene.camera, seed=k)
+    return f, ground_frame_from_gravity(f.gravity_camera, scene.camera.height_m)

@@ -87,14 +87,12 @@ def test_a_descending_flight_the_detector_misses_is_found_from_depth():
     pytest.importorskip("onnxruntime")
     from dataclasses import replace
 
-    from stairloc.cli.demo_scenes import DEMO_SCENES
-    from stairloc.data.synth.render import render
+    from floor_scenes import demo_frame
+
+    from stairloc.inference.bundle import DEFAULT_BUNDLE
     from stairloc.inference.pipeline import Pipeline
 
-    k, scene = next((k, s) for k, s in enumerate(DEMO_SCENES) if s.name == "down-2m-front")
-    f = render(scene.stair, scene.camera, seed=k)
-    g = ground_frame_from_gravity(f.gravity_camera, scene.camera.height_m)
-    from stairloc.inference.bundle import DEFAULT_BUNDLE
+    f, g = demo_frame("down-2m-front")
 
     pipeline = Pipeline.from_bundle(DEFAULT_BUNDLE)
     res = pipeline.localize(f.rgb, f.depth, f.intrinsics, frame=g)

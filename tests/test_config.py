@@ -32,6 +32,8 @@ def test_partial_file_overrides_only_its_fields(tmp_path):
     ("detector:\n  conf_threshold: 1.5\n",
      "detector.conf_threshold: expected a fraction in [0, 1]"),
     ("brink:\n  min_columns: 0\n", "brink.min_columns: expected a fraction in (0, 1]"),
+    ("rise:\n  min_columns: -1\n", "rise.min_columns: expected a positive number"),
+    ("rise:\n  min_riser_share: -0.5\n", "rise.min_riser_share: expected a non-neg"),
     ("lines:\n  depth_edges:\n    mode: sometimes\n",
      "lines.depth_edges.mode: expected one of never, fallback, always"),
     ("geometry:\n  rise_range_m: [0.1, -0.2]\n", "geometry.rise_range_m: expected a positive"),

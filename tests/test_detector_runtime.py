@@ -126,10 +126,16 @@ def test_pipeline_reports_when_the_detector_finds_nothing(tmp_path):
     path = tmp_path / "empty.onnx"
     path.write_bytes(constant_output_model((1, 3, 320, 320), np.zeros((1, 10, 7), np.float32)))
     pipe = Pipeline.from_files(detector=path)
-    res = pipe.localize(frame.rgb, frame.depth, frame.intrinsics)
-    assert not res.detected and "detector found no staircase" in res.reason
     import dataclasses
 
+    # Depth shows this flight's treads going up: they give the region.
+    res = pipe.localize(frame.rgb, frame.depth, frame.intrinsics)
+    assert res.detected and res.detection["source"] == "depth-rise"
+    assert res.estimate.direction == "up"
+    pipe.config = dataclasses.replace(pipe.config, rise=dataclasses.replace(
+        pipe.config.rise, enabled=False))
+    res = pipe.localize(frame.rgb, frame.depth, frame.intrinsics)
+    assert not res.detected and "detector found no staircase" in res.reason
     # With detector.whole_image_on_miss the whole image is the region then, and this plain
     # flight is found in it.
     pipe.config = dataclasses.replace(pipe.config, detector=dataclasses.replace(

@@ -129,7 +129,8 @@ def test_whole_image_on_miss_runs_every_stage_where_the_detector_finds_nothing(f
 
     base = Pipeline().config
     assert not base.detector.whole_image_on_miss                       # off by default
-    cfg = dataclasses.replace(base, brink=dataclasses.replace(base.brink, enabled=False))
+    cfg = dataclasses.replace(base, brink=dataclasses.replace(base.brink, enabled=False),
+                              rise=dataclasses.replace(base.rise, enabled=False))
     plain = Pipeline(cfg, detector=Blind())
     missed = plain.localize(*frames[0])
     assert not missed.detected and missed.reason == "the detector found no staircase"

@@ -102,6 +102,24 @@ brink:
   edge_line_tolerance_px: 3.0
   edge_refine_px: 3
   edge_max_gap_m: 1.0
+rise:
+  enabled: true
+  column_step_px: 4
+  row_gap_px: 2
+  level_slope: 0.3
+  min_tread_samples: 2
+  min_tread_share: 0.25
+  same_level_m: 0.04
+  rise_tolerance_m: 0.035
+  min_treads: 2
+  min_riser_share: 0.3
+  min_columns: 5
+  max_column_gap: 8
+  same_distance_m: 0.6
+  above_share: 0.5
+  max_distance_m: 6.0
+  margin_px: 20
+  confirm_rise_m: 0.04
 gravity:
   from_scene: true
   patch_fraction: 0.025
