@@ -82,6 +82,7 @@ detector:
   iou_threshold: 0.45
   roi_margin: 0.05          # fraction of the box added on each side
   whole_image_on_miss: false  # true: no box and no depth brink -> the whole image (8x slower there)
+  propose_on_refusal: true  # the detector's box gives no stair: a depth proposal's region elsewhere is tried too
   carry_frames: 5           # sequences: no box and no brink -> the last localized flight's region
   carry_margin: 0.15        #   (moved with the camera pose) for this many frames, widened by this
 

@@ -86,6 +86,10 @@ class DetectorConfig:
     #: renders, but a frame without a detection then takes ~8x as long (lines and geometry
     #: over hundreds of whole-image segments), and most frames a robot sees have no stair.
     whole_image_on_miss: bool = False
+    #: Where the detector's box gives no staircase, the depth proposals (``brink``, ``rise``)
+    #: are looked for too, and a region of theirs mostly outside the box is tried: the
+    #: detector boxes clutter while the flight lies elsewhere in view.
+    propose_on_refusal: bool = True
     #: In a sequence (``stairloc nodes`` / ``run``, the ROS 2 node, ``bench nodes``): where the
     #: detector finds no box, the last localized flight's region, moved with the camera pose
     #: where there are poses, for at most this many frames (0: off;

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -238,6 +239,9 @@ class FrameWork:
     #: The depth rise proposal that gave the region, where neither the detector nor the brink
     #: proposal found one.
     rise: RiseProposal | None = None
+    #: A second look at the frame, in a depth proposal's region after the detector's box gave
+    #: no staircase (:meth:`Pipeline._retry_in_proposal`): no third.
+    retried: bool = False
     #: A region carried over from earlier frames of a sequence, for a detector miss
     #: (:mod:`stairloc.inference.region_carry`).
     carried_roi: tuple[int, int, int, int] | None = None
@@ -251,6 +255,15 @@ class FrameWork:
 
 #: The stages of :attr:`LocalizationResult.timings_ms` (ms); "total" is their sum.
 STAGES = ("pre", "detector", "lines", "geometry")
+
+
+def _share_inside(a: tuple[int, int, int, int], b: tuple[int, int, int, int] | None) -> float:
+    """The share of region ``a``'s area (x0, y0, x1, y1, pixels) that lies inside ``b``."""
+    if b is None:
+        return 0.0
+    w = max(0, min(a[2], b[2]) - max(a[0], b[0]))
+    h = max(0, min(a[3], b[3]) - max(a[1], b[1]))
+    return w * h / max(1, (a[2] - a[0]) * (a[3] - a[1]))
 
 
 def _band_around(brink: StairEstimate, intr: Intrinsics, margin: int,
@@ -276,9 +289,10 @@ def _stage_sum(timings: dict[str, float]) -> float:
 
 
 class Pipeline:
-    """The cascade, configured once. Thread-compatible: one instance per thread.
+    """The cascade, configured once. Thread-compatible: one instance per thread, or its three
+    stages each in a thread of their own (:mod:`stairloc.inference.stream`).
 
-    Where the detector (and the brink proposal) find no region, ``detector.whole_image_on_miss``
+    Where the detector (and the depth proposals) find no region, ``detector.whole_image_on_miss``
     of the config runs the lines and the geometry on the whole image anyway.
     """
 
@@ -290,6 +304,9 @@ class Pipeline:
         self.detector = detector
         self.depth_edges = DepthEdgeDetector()
         self.bundle = bundle  # the verified bundle the models came from, if any
+        # The line model runs in the lines stage and, for a second region, in the geometry
+        # stage (:meth:`_retry_in_proposal`); a stream runs those in two threads.
+        self._lines_lock = threading.Lock()
 
     @classmethod
     def from_files(cls, config: str | Path | None = None, lines: str | None = None,
@@ -468,25 +485,8 @@ class Pipeline:
         if not work.roi_given:
             t = time.perf_counter()
             work.roi, work.detection = self._detect_roi(work.rgb)
-            cfg = self.config.brink
-            if work.roi is None and cfg.enabled:
-                self.resolve_gravity(work)
-                work.brink = propose_brink_roi(work.depth, work.intrinsics, work.frame, cfg,
-                                               self.config.depth.min_range_m,
-                                               self.config.depth.max_range_m,
-                                               self.config.geometry.brink_drop_min_m)
-                if work.brink is not None:
-                    work.roi, work.detection = work.brink.roi, work.brink.as_dict()
-            if work.roi is None and self.config.rise.enabled:
-                self.resolve_gravity(work)
-                geo = self.config.geometry
-                work.rise = propose_rise_roi(work.depth, work.intrinsics, work.frame,
-                                             self.config.rise, geo.rise_range_m,
-                                             geo.run_range_m, cfg.floor_tolerance_m,
-                                             self.config.depth.min_range_m,
-                                             self.config.depth.max_range_m)
-                if work.rise is not None:
-                    work.roi, work.detection = work.rise.roi, work.rise.as_dict()
+            if work.roi is None:
+                self._depth_proposal(work)
             if work.roi is None and work.carried_roi is not None:
                 work.roi, work.detection = work.carried_roi, {"source": "carried"}
             if work.roi is None and self.config.detector.whole_image_on_miss:
@@ -495,6 +495,62 @@ class Pipeline:
             work.timings["detector"] = (time.perf_counter() - t) * 1e3
             work.net_ms["detector"] = self.detector.last_net_ms if self.detector else 0.0
         return work
+
+    def _depth_proposal(self, work: FrameWork) -> bool:
+        """Where the detector gives no region (or one the geometry refuted): a descending
+        flight's brink, else an ascending flight's treads, from depth; the region, its
+        ``detection`` and the proposal (for the confirmation) set in ``work``. Whether one
+        was found."""
+        cfg = self.config
+        if not (cfg.brink.enabled or cfg.rise.enabled):
+            return False
+        self.resolve_gravity(work)
+        if cfg.brink.enabled:
+            work.brink = propose_brink_roi(work.depth, work.intrinsics, work.frame, cfg.brink,
+                                           cfg.depth.min_range_m, cfg.depth.max_range_m,
+                                           cfg.geometry.brink_drop_min_m)
+            if work.brink is not None:
+                work.roi, work.detection = work.brink.roi, work.brink.as_dict()
+                return True
+        if cfg.rise.enabled:
+            work.rise = propose_rise_roi(work.depth, work.intrinsics, work.frame, cfg.rise,
+                                         cfg.geometry.rise_range_m, cfg.geometry.run_range_m,
+                                         cfg.brink.floor_tolerance_m, cfg.depth.min_range_m,
+                                         cfg.depth.max_range_m)
+            if work.rise is not None:
+                work.roi, work.detection = work.rise.roi, work.rise.as_dict()
+                return True
+        return False
+
+    def _retry_in_proposal(self, work: FrameWork, result: LocalizationResult
+                           ) -> LocalizationResult:
+        """Where the detector's box gave no staircase: the depth proposal's region, if it is
+        another one (less than half of it inside the box), through the lines and the geometry
+        again; its result if it finds a staircase there, else ``result``. The detector gives
+        boxes on clutter while the flight is elsewhere in view (a brink beyond a bush)."""
+        retry = FrameWork(work.rgb, work.depth, work.intrinsics, work.frame, None, False,
+                          gravity_resolved=True, gravity_trusted=work.gravity_trusted,
+                          retried=True)
+        t = time.perf_counter()
+        found = self._depth_proposal(retry)
+        retry.timings["detector"] = (time.perf_counter() - t) * 1e3
+        if not found or _share_inside(retry.roi, work.roi) >= 0.5:
+            result.timings_ms["detector"] += retry.timings["detector"]
+            result.timings_ms["total"] = _stage_sum(result.timings_ms)
+            return result
+        retry.detection = {**retry.detection, "detector": work.detection}
+        second = self.geometry_stage(self.lines_stage(retry))
+        if not second.detected:
+            for stage, ms in second.timings_ms.items():
+                if stage != "total":
+                    result.timings_ms[stage] = result.timings_ms.get(stage, 0.0) + ms
+            result.timings_ms["total"] = _stage_sum(result.timings_ms)
+            return result
+        for stage, ms in result.timings_ms.items():
+            if stage != "total":
+                second.timings_ms[stage] = second.timings_ms.get(stage, 0.0) + ms
+        second.timings_ms["total"] = _stage_sum(second.timings_ms)
+        return second
 
     def _split_lines(self) -> bool:
         """Whether the line backend runs in parts (input, network, decoding: M-LSD)."""
@@ -522,15 +578,17 @@ class Pipeline:
         if self._split_lines():
             x = self.lines_input(work).lines_input[0]
             t = time.perf_counter()
-            work.lines_raw = None if x is None else self.lines.raw(x)
+            with self._lines_lock:
+                work.lines_raw = None if x is None else self.lines.raw(x)
             net = (time.perf_counter() - t) * 1e3
             work.timings["lines"] += net
             work.net_ms["lines"] = net
             return work
         t = time.perf_counter()
-        work.segments = detect_in_roi(self.lines, work.rgb, work.roi)
+        with self._lines_lock:
+            work.segments = detect_in_roi(self.lines, work.rgb, work.roi)
+            work.net_ms["lines"] = self.lines.last_net_ms
         work.timings["lines"] = (time.perf_counter() - t) * 1e3
-        work.net_ms["lines"] = self.lines.last_net_ms
         return work
 
     def _lines_output(self, work: FrameWork) -> None:
@@ -608,7 +666,7 @@ class Pipeline:
             reason = f"the detector found no staircase; over the whole image: {reason}"
         timings["geometry"] = (time.perf_counter() - t) * 1e3
         timings["total"] = _stage_sum(timings)
-        return LocalizationResult(
+        result = LocalizationResult(
             detected=estimate is not None, reason=reason, roi=work.roi,
             line_backend=self.lines.name, estimate=estimate, segments=work.segments, kept=kept,
             parallel=parallel, timings_ms=timings, detection=work.detection,
@@ -619,6 +677,10 @@ class Pipeline:
                                                          if work.depth_noise else None),
                                    **counts}},
             net_ms=work.net_ms, frame=work.frame)
+        if (estimate is None and not work.retried and self.config.detector.propose_on_refusal
+                and work.detection is not None and "conf" in work.detection):
+            return self._retry_in_proposal(work, result)
+        return result
 
     def _brink_edge(self, work: FrameWork, from_lines: StairEstimate | None) -> GeometryResult:
         """A lone brink from the floor edge that depth shows, or None and the reason

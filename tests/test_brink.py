@@ -198,3 +198,40 @@ def test_grid_heights_match_each_pixels_own_ray(dist):
     assert np.all(np.isnan(g.height[~valid]))
     np.testing.assert_allclose(g.ray_len * z, np.linalg.norm(pts, axis=1).reshape(z.shape),
                                rtol=1e-12)
+
+
+def test_a_detector_box_on_clutter_gives_way_to_the_brink_elsewhere_in_view():
+    """The detector boxes something that is no staircase (a bush) while the flight's brink
+    lies elsewhere: the box gives no staircase, and the depth proposal's region is tried."""
+    pytest.importorskip("onnxruntime")
+    from dataclasses import replace
+
+    from floor_scenes import demo_frame
+
+    from stairloc.inference.bundle import DEFAULT_BUNDLE
+    from stairloc.inference.detector import Detections
+    from stairloc.inference.pipeline import Pipeline
+
+    class OnClutter:
+        names = ("stair_up",)
+        last_net_ms = 0.0
+
+        def detect(self, rgb):                    # the top-left corner: no staircase there
+            return Detections(np.array([[0.0, 0.0, 120.0, 90.0]]), np.array([0.4]),
+                              np.array([0]))
+
+    f, g = demo_frame("down-2m-front")
+    pipeline = Pipeline.from_bundle(DEFAULT_BUNDLE)
+    pipeline.detector = OnClutter()
+    res = pipeline.localize(f.rgb, f.depth, f.intrinsics, frame=g)
+    assert res.detected and res.detection["source"] == "depth-brink"
+    assert res.detection["detector"]["conf"] == pytest.approx(0.4)
+    assert res.estimate.direction == "down"
+    truth = f.truth["stair"]["first_step_m"]
+    assert np.linalg.norm(np.subtract(res.estimate.first_step_m, truth)) < 0.05
+    assert res.timings_ms["total"] == pytest.approx(sum(
+        v for k, v in res.timings_ms.items() if k != "total"))
+    pipeline.config = replace(pipeline.config, detector=replace(pipeline.config.detector,
+                                                                propose_on_refusal=False))
+    off = pipeline.localize(f.rgb, f.depth, f.intrinsics, frame=g)
+    assert not off.detected and off.detection["conf"] == pytest.approx(0.4)

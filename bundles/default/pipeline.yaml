@@ -82,6 +82,7 @@ detector:
   iou_threshold: 0.45
   roi_margin: 0.05
   whole_image_on_miss: false
+  propose_on_refusal: true
   carry_frames: 5
   carry_margin: 0.15
 brink:
