@@ -69,6 +69,8 @@ class FrameScore:
 #: A pipeline reason's start -> the stage it names, for the tally of misses.
 MISS_STAGES = (
     ("the detector found no staircase, and the floor edge", "brink proposal not confirmed"),
+    ("the detector found no staircase, and the steps that depth shows",
+     "rise proposal not confirmed"),
     ("the detector found no staircase", "detector: no box"),
     ("no line segments", "lines: none found"),
     ("no parallel segments", "lines: no parallel set"),

@@ -12,6 +12,8 @@ def test_pipeline_reasons_map_to_their_stage():
     assert miss_stage("the detector found no staircase, and the floor edge that depth shows "
                       "was not confirmed as a descending flight's brink") == \
         "brink proposal not confirmed"
+    assert miss_stage("the detector found no staircase, and the steps that depth shows were "
+                      "not confirmed as an ascending flight") == "rise proposal not confirmed"
     assert miss_stage("only 2 nosing(s) with a consistent rise and run (need 3) and no brink "
                       "with a drop behind it") == "step model: too few nosings"
     assert miss_stage("no segment gave a horizontal 3D line (3 depth)") == \

@@ -113,7 +113,10 @@ def test_confirmation_needs_an_ascending_estimate_of_the_rise_inside_the_region(
     assert not confirms(p, "ambiguous", 0.18, inside, INTR, CFG)
     assert not confirms(p, "up", None, inside, INTR, CFG)
     assert not confirms(p, "up", 0.22, inside, INTR, CFG)
-    assert not confirms(p, "up", 0.18, np.array([1.5, 0.3, 3.0]), INTR, CFG)
+    assert not confirms(p, "up", 0.18, np.array([1.5, 0.3, 3.0]), INTR, CFG)   # beside it
+    below = np.array([0.0, 0.9, 3.0])            # (319.5, 397): hidden steps below the treads
+    assert confirms(p, "up", 0.18, below, INTR, CFG)
+    assert not confirms(p, "up", 0.18, np.array([0.0, -0.6, 3.0]), INTR, CFG)  # above it
 
 
 def test_an_ascending_flight_the_detector_misses_is_found_from_depth():

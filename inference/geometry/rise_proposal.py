@@ -289,11 +289,13 @@ def confirms(proposal: RiseProposal, direction: str, rise_m: float | None,
              first_step_cam: np.ndarray, intr: Intrinsics, cfg: RiseProposalConfig) -> bool:
     """Whether an estimate found in a proposal's region is that flight: it goes up, its rise
     is the proposal's within ``cfg.confirm_rise_m``, and its first step (camera frame, metres)
-    projects into the region."""
+    projects into the region's columns, between its top and as far again below its bottom
+    (steps hidden behind something in front put the first step below the treads seen)."""
     if direction != "up" or rise_m is None:
         return False
     if abs(rise_m - proposal.rise_m) > cfg.confirm_rise_m:
         return False
     px = project(np.asarray(first_step_cam, dtype=np.float64).reshape(1, 3), intr)[0]
     x0, y0, x1, y1 = proposal.roi
-    return bool(np.all(np.isfinite(px)) and x0 <= px[0] <= x1 and y0 <= px[1] <= y1)
+    return bool(np.all(np.isfinite(px)) and x0 <= px[0] <= x1
+                and y0 <= px[1] <= y1 + (y1 - y0))
