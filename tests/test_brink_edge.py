@@ -171,6 +171,23 @@ def test_holes_along_the_edge_do_not_move_it():
         == pytest.approx(edge, abs=0.03)
 
 
+def test_a_few_columns_that_latch_onto_another_edge_do_not_turn_the_brink():
+    """Every seventh column shows a darker mark on the floor two rows before the edge, a
+    stronger change of brightness than the edge itself: its refined row is 2 px off, and is
+    left out of the line (its yaw and the yaw's error)."""
+    frame = camera_frame(6.0, 0.7)
+    edge, yaw = 5.0, 7.0
+    depth, roi, gray, v, line_v = _opening_with_grey(frame, edge, yaw)
+    clean = measure_brink_edge(depth, INTR, frame, roi, CFG, 0.10, gray=gray)
+    marked = gray.copy()
+    columns = (np.arange(INTR.width) % 7 == 0)[None, :]
+    marked[columns & (v >= np.floor(line_v) + 2) & (v < np.floor(line_v) + 3)] = 0
+    found = measure_brink_edge(depth, INTR, frame, roi, CFG, 0.10, gray=marked)
+    assert clean is not None and found is not None
+    assert abs(wrap_axial_deg(math.degrees(found.yaw) - yaw)) < 0.3
+    assert found.yaw_se <= 1.5 * clean.yaw_se
+
+
 def test_a_lone_brink_estimate_from_depth():
     frame = camera_frame(4.0, 0.8)
     depth = floor_depth(frame, 3.5, "drop", drop_m=0.6, yaw_deg=-10.0, width_m=1.4,

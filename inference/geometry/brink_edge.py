@@ -162,6 +162,7 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     line = _nearest_line(u, v, need, cfg.edge_line_tolerance_px)
     if line is None:
         return None
+    line = (line[0], line[1], _without_stray_rows(u, v, line[2], need))
     keep = found[line[2]]
     # Image segments on the edge's line add their pixels to its extent: seen at an angle, the
     # stairwell's side wall beyond the flight's outer end lies hardly below the floor, and no
@@ -238,6 +239,27 @@ def _ends_extended(g, floor: float, cfg: BrinkProposalConfig, beyond: int, keep:
                 skipped += 1
             k += step
     return np.array(sorted(out), dtype=np.int64)
+
+
+def _without_stray_rows(u: np.ndarray, v: np.ndarray, inliers: np.ndarray, need: float
+                        ) -> np.ndarray:
+    """``inliers`` (bool over the columns' edge pixels ``u``, ``v``) less the rows more than
+    three robust sigmas (at least 0.75 px) off the least-squares line of the rest: a column
+    whose refinement latched onto another change of brightness sits 1-2 px off an edge the
+    others place to a tenth of one, and widens the yaw's error by half. No fewer than
+    ``need`` are left."""
+    kept = inliers
+    for _ in range(3):        # the strays pull the first line towards them: fit again
+        if kept.sum() < 3:
+            break
+        a, b = np.polyfit(u[kept], v[kept], 1)
+        res = np.abs(v - (a * u + b))
+        sigma = 1.4826 * float(np.median(res[kept]))
+        again = inliers & (res <= max(3.0 * sigma, 0.75))
+        if again.sum() < need or np.array_equal(again, kept):
+            break
+        kept = again
+    return kept
 
 
 def _holes_above(valid: np.ndarray, ends: np.ndarray, cols: np.ndarray, most: int
