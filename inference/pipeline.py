@@ -540,17 +540,14 @@ class Pipeline:
             return result
         retry.detection = {**retry.detection, "detector": work.detection}
         second = self.geometry_stage(self.lines_stage(retry))
-        if not second.detected:
-            for stage, ms in second.timings_ms.items():
+        kept, other = (second, result) if second.detected else (result, second)
+        # The time of both passes (and of both passes' networks) is the frame's.
+        for into, add in ((kept.timings_ms, other.timings_ms), (kept.net_ms, other.net_ms)):
+            for stage, ms in add.items():
                 if stage != "total":
-                    result.timings_ms[stage] = result.timings_ms.get(stage, 0.0) + ms
-            result.timings_ms["total"] = _stage_sum(result.timings_ms)
-            return result
-        for stage, ms in result.timings_ms.items():
-            if stage != "total":
-                second.timings_ms[stage] = second.timings_ms.get(stage, 0.0) + ms
-        second.timings_ms["total"] = _stage_sum(second.timings_ms)
-        return second
+                    into[stage] = into.get(stage, 0.0) + ms
+        kept.timings_ms["total"] = _stage_sum(kept.timings_ms)
+        return kept
 
     def _split_lines(self) -> bool:
         """Whether the line backend runs in parts (input, network, decoding: M-LSD)."""

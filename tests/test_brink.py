@@ -214,7 +214,7 @@ def test_a_detector_box_on_clutter_gives_way_to_the_brink_elsewhere_in_view():
 
     class OnClutter:
         names = ("stair_up",)
-        last_net_ms = 0.0
+        last_net_ms = 5.0
 
         def detect(self, rgb):                    # the top-left corner: no staircase there
             return Detections(np.array([[0.0, 0.0, 120.0, 90.0]]), np.array([0.4]),
@@ -231,6 +231,7 @@ def test_a_detector_box_on_clutter_gives_way_to_the_brink_elsewhere_in_view():
     assert np.linalg.norm(np.subtract(res.estimate.first_step_m, truth)) < 0.05
     assert res.timings_ms["total"] == pytest.approx(sum(
         v for k, v in res.timings_ms.items() if k != "total"))
+    assert res.net_ms["detector"] == pytest.approx(5.0)     # the first pass's network time
     pipeline.config = replace(pipeline.config, detector=replace(pipeline.config.detector,
                                                                 propose_on_refusal=False))
     off = pipeline.localize(f.rgb, f.depth, f.intrinsics, frame=g)
