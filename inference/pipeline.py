@@ -239,9 +239,6 @@ class FrameWork:
     #: The depth rise proposal that gave the region, where neither the detector nor the brink
     #: proposal found one.
     rise: RiseProposal | None = None
-    #: A second look at the frame, in a depth proposal's region after the detector's box gave
-    #: no staircase (:meth:`Pipeline._retry_in_proposal`): no third.
-    retried: bool = False
     #: A region carried over from earlier frames of a sequence, for a detector miss
     #: (:mod:`stairloc.inference.region_carry`).
     carried_roi: tuple[int, int, int, int] | None = None
@@ -529,8 +526,7 @@ class Pipeline:
         again; its result if it finds a staircase there, else ``result``. The detector gives
         boxes on clutter while the flight is elsewhere in view (a brink beyond a bush)."""
         retry = FrameWork(work.rgb, work.depth, work.intrinsics, work.frame, None, False,
-                          gravity_resolved=True, gravity_trusted=work.gravity_trusted,
-                          retried=True)
+                          gravity_resolved=True, gravity_trusted=work.gravity_trusted)
         t = time.perf_counter()
         found = self._depth_proposal(retry)
         retry.timings["detector"] = (time.perf_counter() - t) * 1e3
@@ -674,7 +670,9 @@ class Pipeline:
                                                          if work.depth_noise else None),
                                    **counts}},
             net_ms=work.net_ms, frame=work.frame)
-        if (estimate is None and not work.retried and self.config.detector.propose_on_refusal
+        # Only a detector's box (it has a confidence) is retried; the second look's region is
+        # a proposal's, so there is no third.
+        if (estimate is None and self.config.detector.propose_on_refusal
                 and work.detection is not None and "conf" in work.detection):
             return self._retry_in_proposal(work, result)
         return result

@@ -94,27 +94,21 @@ def boxes_depth(frame, boxes: list[tuple[float, float, float, float, float, floa
                 max_range_m: float = 10.0) -> np.ndarray:
     """z-depth of a floor with solid boxes on it, each (ahead0, ahead1, along0, along1,
     bottom, top): metres ahead and along (see the module docstring, turned by ``yaw_deg``)
-    and heights above the floor. An ascending flight is one box per step, each one rise
-    taller and starting one run farther (:func:`flight_boxes`)."""
-    h = frame.camera_height_m
-    g = _ground_rays(frame, intr)
+    and heights above the floor, cast by the synthetic renderer's ray caster
+    (:func:`stairloc.data.synth.raycast.cast`). An ascending flight is one box per step, each
+    one rise taller and starting one run farther (:func:`flight_boxes`)."""
+    from stairloc.data.synth.raycast import Box, BoxGroup, cast
+
     c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
-    # Per unit of ray: how fast ahead, along and height (up) change.
-    rates = [g[..., 2] * c - g[..., 0] * s, g[..., 0] * c + g[..., 2] * s, -g[..., 1]]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        best = np.where(g[..., 1] > 0, h / g[..., 1], np.inf)          # the floor
-        for a0, a1, l0, l1, b0, b1 in boxes:
-            t_in = np.zeros_like(best)
-            t_out = np.full_like(best, np.inf)
-            for rate, lo, hi, origin in zip(rates, (a0, l0, b0 - h), (a1, l1, b1 - h),
-                                            (0.0, 0.0, 0.0), strict=True):
-                t0, t1 = (lo - origin) / rate, (hi - origin) / rate
-                t_in = np.maximum(t_in, np.where(rate == 0, np.where(lo <= 0 <= hi, 0, np.inf),
-                                                 np.minimum(t0, t1)))
-                t_out = np.minimum(t_out, np.where(rate == 0, np.inf, np.maximum(t0, t1)))
-            hit = (t_in <= t_out) & (t_in > 0)
-            best = np.where(hit & (t_in < best), t_in, best)
-    z = np.where(np.isfinite(best) & (best <= max_range_m), best, 0.0)
+    # The renderer's world: x right, y forward (ground z), z up; a box's own axes are
+    # (along, ahead, up), turned by the yaw.
+    world_R_ground = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    group = BoxGroup(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), np.zeros(3),
+                     tuple(Box((l0, a0, b0), (l1, a1, b1)) for a0, a1, l0, l1, b0, b1 in boxes))
+    hits = cast(intr.K, intr.width, intr.height, world_R_ground @ frame.R.T,
+                np.array([0.0, 0.0, frame.camera_height_m]), [group], floor_z=0.0)
+    z = hits.depth
+    z = np.where((z > 0) & (z <= max_range_m), z, 0.0)
     return z.astype(np.float32)
 
 

@@ -224,10 +224,8 @@ def propose_rise_roi(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     if floor is None:
         return None
     height = g.height - floor                       # above the floor
-    x = ((cols - intr.cx) / intr.fx)[None, :]
-    y = ((rows - intr.cy) / intr.fy)[:, None]
     # Distance on the ground: the ray's horizontal length per unit of z, times z.
-    horizontal = np.sqrt(np.maximum(x * x + y * y + 1.0 - g.down**2, 0.0))
+    horizontal = np.sqrt(np.maximum(g.ray_len**2 - g.down**2, 0.0))
     dist = horizontal * np.where(g.valid, g.z, np.nan)
     k = max(1, cfg.row_gap_px)
     level = np.zeros_like(g.valid)
