@@ -50,8 +50,8 @@ EPOCHS    ?= 60
 SYNTH     ?= 300
 # 320: the photos are 416, but stairs are large objects; 1.7x faster training and detection.
 IMG       ?= 320
-# HYP: a training config for the detector (default configs/train.yaml, the shipped one's).
-HYP       ?=
+# HYP: the detector's training config (configs/train_scratch.yaml trained the shipped one).
+HYP       ?= configs/train_scratch.yaml
 models: $(BIN)/.stamp-full
 	$(BIN)/stairloc models --stairs-rf $(STAIRS_RF) \
 	    --work runs/models --out bundles/default --epochs $(EPOCHS) --synth $(SYNTH) --img $(IMG) \

@@ -20,6 +20,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import math
 import multiprocessing
 import os
 import time
@@ -106,6 +107,32 @@ def _metrics_table(m: dict) -> str:
 {rows}"""
 
 
+def choose_conf_threshold(photos: dict) -> float:
+    """The detector's confidence threshold for its bundle: its best-F1 confidence on the
+    validation photos (real cameras' images, as the robot's are), rounded down to 0.01.
+
+    Each detector gets its own: one trained differently is confident at other scores (best F1
+    on the photos at 0.18 for one model, 0.28 for another). Not the held-out synthetic frames'
+    (lower: 0.17 for the second model), although a box is only a region that the lines and the
+    depth geometry then confirm or refuse: there that model also boxes a blank grey image
+    (0.19-0.21), and a box, even a refuted one, keeps a sequence's carried region out.
+    """
+    return max(0.01, math.floor(100 * float(photos["best_conf"]) + 1e-9) / 100)
+
+
+def write_bundle_config(path: Path, conf_threshold: float) -> Path:
+    """The packaged pipeline config with the detector's own confidence threshold, for its
+    bundle (which then keeps every field resolved)."""
+    from stairloc.inference.config import default_config_path
+
+    data = yaml.safe_load(default_config_path().read_text()) or {}
+    data.setdefault("detector", {})["conf_threshold"] = conf_threshold
+    header = (f"# the packaged pipeline config; detector.conf_threshold {conf_threshold:g} chosen "
+              f"for this detector by `stairloc models` (its best-F1 confidence on the photos)\n")
+    write_bytes_atomic(path, (header + yaml.safe_dump(data, sort_keys=False)).encode())
+    return path
+
+
 def detector_latency(bundle: Path, images: list[Path], repeat: int = 3, threads: int = 1
                      ) -> dict:
     """The median time (ms) of one detection (letterbox, network, decoding, NMS) of each of a
@@ -177,6 +204,10 @@ def model_card(info: dict) -> str:
   (configs indoor and outdoor) and {STAIRS_RF_CREDIT}.
 - **Licence**: the weights are the project's (Apache-2.0); the stairs-rf photos they were
   trained on are CC BY 4.0 — credit them as above when you redistribute this model.
+- **Confidence threshold** {info.get('conf_threshold', 0.25):g} in the bundle's pipeline.yaml
+  ({'its best-F1 confidence on the validation photos below' if 'conf_threshold' in info
+    else 'the pipeline default'}): the box is the region that the line and depth geometry
+  then confirm or refuse.
 - stairloc {__version__}; reproduce with `make models`.
 
 ## stairs-rf validation photos (60 images, conf 0.001, IoU 0.6)
@@ -238,9 +269,14 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
             "machine": f"{machine_record()['cpu']}, {os.cpu_count()} cores",
             "synthetic_frames": 2 * synth_per_config,
             "synthetic_val_frames": 2 * synth_val_per_config}
+    info["conf_threshold"] = choose_conf_threshold(metrics)
+    log.info("confidence threshold %.2f (best F1 on the photos; on the synthetic frames %s)",
+             info["conf_threshold"],
+             f"{synth_metrics['best_conf']:.2f}" if synth_metrics else "-")
+    bundle_config = write_bundle_config(work / "pipeline.yaml", info["conf_threshold"])
     # The models alone first, for the speed the card reports (the card is a file of the bundle).
     probe = work / "speed_probe"
-    export_bundle(run / "best.pt", probe, int8=True, calib=calib)
+    export_bundle(run / "best.pt", probe, int8=True, calib=calib, config=bundle_config)
     # Timed in a fresh interpreter, clear of what training and export leave in this one
     # (thread pools, memory): here, right after an export, one run took 22.6 ms a detection
     # against 18.9 in a fresh process (another 16.4 against 15.9).
@@ -249,7 +285,8 @@ def make_default_bundle(stairs_rf: str | Path, work: str | Path, out: str | Path
     card = work / "MODEL_CARD.md"
     write_bytes_atomic(card, model_card(info).encode())
     # The bundle takes the probe's models as they are: the card's speed is theirs.
-    manifest = export_bundle(probe, out, extra_files={"MODEL_CARD.md": card})
+    manifest = export_bundle(probe, out, config=bundle_config,
+                             extra_files={"MODEL_CARD.md": card})
     write_json_atomic(work / "default_bundle.json", {"info": info, "bundle": str(out)})
     return manifest
 

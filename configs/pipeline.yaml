@@ -78,7 +78,7 @@ geometry:
   see_through_riser_gaps: true   # ... not counting what one step of the flight shows through its open riser
 
 detector:
-  conf_threshold: 0.25
+  conf_threshold: 0.25      # a bundle made by `stairloc models` carries its detector's own (default: 0.28)
   iou_threshold: 0.45
   roi_margin: 0.05          # fraction of the box added on each side
   whole_image_on_miss: false  # true: no box and no depth brink -> the whole image (8x slower there)

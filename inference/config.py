@@ -76,6 +76,8 @@ class DetectorConfig:
 
     _limits = POSITIVE   # numeric fields without limits of their own
 
+    #: A bundle made by ``stairloc models`` carries its detector's own threshold in its
+    #: pipeline.yaml (the default bundle: 0.28, its best-F1 confidence on the stairs-rf photos).
     conf_threshold: float = field(default=0.25, metadata=limits(FRACTION))
     iou_threshold: float = field(default=0.45, metadata=limits(FRACTION))
     roi_margin: float = field(default=0.05, metadata=limits(NON_NEGATIVE))

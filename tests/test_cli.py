@@ -124,12 +124,15 @@ def _default_bundle_precisions() -> list[str]:
 def test_the_default_detector_finds_the_test_frame_with_a_margin_at_every_precision(
         frame_files, tmp_path):
     """Not a bare detection: a score that sits just above the threshold passes on one CPU and
-    fails on another (int8 kernels differ between AVX2 and AVX-512 VNNI)."""
+    fails on another (int8 kernels differ between AVX2 and AVX-512 VNNI). The threshold is the
+    bundle's own (chosen for its detector)."""
+    from stairloc.inference.bundle import default_bundle
     from stairloc.inference.config import load_config
 
     folder, _ = frame_files
-    threshold = load_config().detector.conf_threshold
-    for precision in _default_bundle_precisions():
+    precisions = _default_bundle_precisions()
+    threshold = load_config(default_bundle() / "pipeline.yaml").detector.conf_threshold
+    for precision in precisions:
         out = tmp_path / f"{precision}.json"
         assert main(["localize", "--rgb", str(folder / "rgb.png"), "--depth",
                      str(folder / "depth.png"), "--intrinsics", str(folder / "cam.yaml"),

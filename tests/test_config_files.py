@@ -1,6 +1,7 @@
 """The shipped YAML files say what the code does: configs/pipeline.yaml, configs/train.yaml and
-the default bundle's pipeline.yaml equal the code's defaults, the bundle's names every field,
-and every scene YAML loads with no unknown key."""
+the default bundle's pipeline.yaml equal the code's defaults (the bundle's but for the
+confidence threshold chosen for its detector, which its model card names), the bundle's names
+every field, and every scene YAML loads with no unknown key."""
 
 from __future__ import annotations
 
@@ -32,7 +33,12 @@ def test_the_default_bundle_ships_every_field_resolved():
         pytest.skip("this checkout has no default bundle (make models)")
     written = yaml.safe_load(path.read_text())
     assert _leaves(written) == _leaves(config_mapping(PipelineConfig()))
-    assert load_config(path) == PipelineConfig()
+    cfg = load_config(path)
+    conf = cfg.detector.conf_threshold
+    assert dataclasses.replace(cfg, detector=dataclasses.replace(
+        cfg.detector, conf_threshold=PipelineConfig().detector.conf_threshold)) == PipelineConfig()
+    card = " ".join((path.parent / "MODEL_CARD.md").read_text().split())
+    assert f"**Confidence threshold** {conf:g} in the bundle's pipeline.yaml" in card
 
 
 def test_a_resolved_config_reads_back_equal(tmp_path):

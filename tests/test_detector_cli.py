@@ -149,12 +149,12 @@ def test_val_scores_an_exported_onnx_model_as_its_checkpoint(rigged_ckpt, tmp_pa
 
 def test_val_of_the_default_bundle_reproduces_its_model_card():
     """The shipped detector scored through onnxruntime, without its checkpoint: the model
-    card's stairs-rf valid mAP@0.5 (0.477, from the checkpoint at the end of training)."""
+    card's stairs-rf valid mAP@0.5 (0.535, from its best.pt checkpoint)."""
     from stairloc.training.validate import validate_checkpoint
 
     data = shared_path("datasets", "stairs-rf", "data.roboflow.yaml")
     m = validate_checkpoint(data, None, bundle="default", precision="fp32")
-    assert m["map50"] == pytest.approx(0.477, abs=0.003)
+    assert m["map50"] == pytest.approx(0.535, abs=0.003)
     assert m["model_precision"] == "fp32" and m["img"] == 320
 
 

@@ -45,3 +45,28 @@ def test_the_model_card_names_the_training_config():
     assert "training config recipe.yaml" in card
     del info["hyp"]                                   # a card of a run from before the option
     assert "training config configs/train.yaml" in models_cli.model_card(info)
+
+
+def test_the_confidence_threshold_is_the_best_f1_confidence_on_the_photos(tmp_path):
+    from stairloc.inference.config import load_config
+
+    assert models_cli.choose_conf_threshold({"best_conf": 0.28}) == 0.28
+    assert models_cli.choose_conf_threshold({"best_conf": 0.176}) == 0.17    # rounded down
+    assert models_cli.choose_conf_threshold({"best_conf": 0.0}) == 0.01      # never zero
+    cfg = load_config(models_cli.write_bundle_config(tmp_path / "p.yaml", 0.28))
+    assert cfg.detector.conf_threshold == 0.28
+    assert cfg.geometry == load_config().geometry               # the rest as packaged
+
+
+def test_the_model_card_names_the_confidence_threshold():
+    info = {"img": 320, "epochs": 60, "seed": 0, "train_minutes": 109.0,
+            "machine": "x86_64, 2 cores", "synthetic_frames": 600, "synthetic_val_frames": 120,
+            "metrics": {"map50": 0.5, "map50_95": 0.2, "precision": 0.5, "recall": 0.5,
+                        "best_conf": 0.2, "per_class": []},
+            "synthetic_val_metrics": None, "conf_threshold": 0.2}
+    card = " ".join(models_cli.model_card(info).split())
+    assert ("Confidence threshold** 0.2 in the bundle's pipeline.yaml (its best-F1 confidence on "
+            "the validation photos below)") in card
+    del info["conf_threshold"]
+    assert "threshold** 0.25 in the bundle's pipeline.yaml (the pipeline default)" in " ".join(
+        models_cli.model_card(info).split())

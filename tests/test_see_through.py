@@ -128,11 +128,17 @@ def corridor(tmp_path_factory):
     return FolderSequence(root)
 
 
+#: The shelf's region in frames 5 and 11 (a detector's box around it plus the margin), given so
+#: that what is tested is the geometry's check, whatever box a detector draws.
+_SHELF_ROI = {5: (284, 127, 402, 250), 11: (273, 111, 416, 278)}
+
+
 @pytest.mark.parametrize("frame_index", [5, 11])
 def test_the_corridor_shelf_is_no_staircase_because_its_back_is_seen(corridor, frame_index):
     """With the check off the shelf is still a flight, so the check is what refuses it. (The
     shelf's lowest board lies on the floor, so the floor-edge rule refuses it too: that rule is
-    off here, to see this check alone, and on in the default pipeline's last assertion.)"""
+    off here, to see this check alone, and on in the default pipeline's last assertion, which
+    also takes the detector's own box.)"""
     from stairloc.inference.pipeline import Pipeline
 
     f = list(corridor)[frame_index]
@@ -143,13 +149,14 @@ def test_the_corridor_shelf_is_no_staircase_because_its_back_is_seen(corridor, f
     cfg = dataclasses.replace(default, geometry=dataclasses.replace(
         default.geometry, ascending_floor_fraction=0.0))
     pipe.config = cfg
-    res = pipe.localize(f.rgb, f.depth, corridor.intrinsics, frame=gframe)
+    roi = _SHELF_ROI[frame_index]
+    res = pipe.localize(f.rgb, f.depth, corridor.intrinsics, frame=gframe, roi=roi)
     assert res.estimate is None
     if frame_index == 5:   # (frame 11 goes on to try depth edges; its last reason is theirs)
         assert "lies beyond them" in res.reason
     pipe.config = dataclasses.replace(cfg, geometry=dataclasses.replace(cfg.geometry,
                                                                         max_see_through=1.0))
-    off = pipe.localize(f.rgb, f.depth, corridor.intrinsics, frame=gframe)
+    off = pipe.localize(f.rgb, f.depth, corridor.intrinsics, frame=gframe, roi=roi)
     assert off.estimate is not None and off.estimate.kind == "steps"
     assert not math.isnan(off.estimate.yaw_deg)
     assert off.extra["diagnostics"]["see_through_pct"] > 10

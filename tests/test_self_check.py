@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import shutil
 from pathlib import Path
 
@@ -187,7 +188,8 @@ def test_a_disagreeing_int8_falls_back_to_fp32_with_one_warning(disagreeing, cap
     assert bundle.precision == "fp32" and bundle.detector.name == "detector.onnx"
     warnings = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
     assert len(warnings) == 1 and "int8 disagrees with fp32 on this CPU" in warnings[0]
-    assert "27% of fp32's boxes reproduced" in warnings[0]
+    reproduced = re.search(r"(\d+)% of fp32's boxes reproduced", warnings[0])
+    assert reproduced and int(reproduced.group(1)) < 90       # below the bundle's 90 %
     with pytest.raises(ModelFormatError, match="int8 models disagree with fp32 on this CPU"):
         load_bundle(disagreeing, "int8")
     assert load_bundle(disagreeing, "fp32").precision == "fp32"

@@ -78,7 +78,7 @@ geometry:
   see_through_min_samples: 20
   see_through_riser_gaps: true
 detector:
-  conf_threshold: 0.25
+  conf_threshold: 0.28
   iou_threshold: 0.45
   roi_margin: 0.05
   whole_image_on_miss: false
