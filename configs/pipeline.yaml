@@ -104,6 +104,7 @@ brink:                      # where the detector finds nothing: a floor edge wit
   edge_line_tolerance_px: 3.0  # the columns' floor ends (and segments added) lie this close to one line
   edge_refine_px: 3         # each column's edge moved to the grey image's step within this many rows
   edge_max_gap_m: 1.0       # wider gaps along the edge split it (unless something stands in front)
+  edge_past_region: 1.0     # the edge's ends are followed past the region's sides by this share of its width
 
 rise:                       # where neither the detector nor the brink proposal finds a region:
   enabled: true             # treads going up from the floor, in depth (an ascending flight)

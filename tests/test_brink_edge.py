@@ -111,6 +111,31 @@ def test_an_object_in_front_of_the_edge_does_not_split_it():
     assert np.linalg.norm(found.line.midpoint - edge_points(frame, 3.0, 0.0, [0.0])[0]) < 0.08
 
 
+@pytest.mark.parametrize("cut", [(0.2, 0.0), (0.0, 0.3), (0.25, 0.25)])
+def test_an_edge_is_followed_past_a_region_that_cuts_it(cut):
+    """A region that leaves out part of the brink (a detector's box, a proposal's) still gives
+    the whole edge, its middle where the opening's is; with the walk past the region off, the
+    cut ends are lost and the middle moves off by half of what is cut."""
+    import dataclasses
+
+    frame = camera_frame(8.0, 0.7)
+    width, yaw = 2.0, 6.0
+    depth = floor_depth(frame, 3.0, "drop", yaw_deg=yaw, width_m=width)
+    left, right = cut
+    roi = _roi_around(frame, 3.0, yaw, width * (1 - left - right),
+                      centre_m=width * (left - right) / 2, margin=0)
+    middle = edge_points(frame, 3.0, yaw, [0.0])[0]
+    found = measure_brink_edge(depth, INTR, frame, roi, CFG, 0.10)
+    assert found is not None
+    assert 0.9 * width <= found.line.length <= width + 0.02
+    assert np.linalg.norm(found.line.midpoint - middle) < 0.06
+    off = measure_brink_edge(depth, INTR, frame, roi,
+                             dataclasses.replace(CFG, edge_past_region=0.0), 0.10)
+    assert off is not None and off.line.length < (1 - left - right + 0.05) * width
+    shift = np.linalg.norm(off.line.midpoint - middle)
+    assert shift > width * abs(left - right) / 2 - 0.06
+
+
 def test_segments_on_the_edge_extend_it_but_do_not_turn_it():
     frame = camera_frame(8.0, 0.7)
     depth = floor_depth(frame, 4.0, "drop", yaw_deg=12.0, width_m=1.6)

@@ -103,6 +103,7 @@ brink:
   edge_line_tolerance_px: 3.0
   edge_refine_px: 3
   edge_max_gap_m: 1.0
+  edge_past_region: 1.0
 rise:
   enabled: true
   column_step_px: 4

@@ -59,6 +59,10 @@ class BrinkProposalConfig:
     edge_line_tolerance_px: float = 3.0
     edge_refine_px: int = field(default=3, metadata=limits(NON_NEGATIVE))  # rows searched
     edge_max_gap_m: float = 1.0      # wider gaps along the edge split it (the widest part kept)
+    #: An edge's ends are followed past the region's sides by up to this share of its width on
+    #: each side (0: not past them): a detector's box or a proposal's region cuts the brink as
+    #: often as the flight's own ends do.
+    edge_past_region: float = field(default=1.0, metadata=limits(NON_NEGATIVE))
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from stairloc.inference.geometry.brink import (
     _edge_rows,
     _floor_of,
     _grid_heights,
+    _Heights,
     _nearest_line,
 )
 from stairloc.inference.geometry.camera import Intrinsics, normalized_rays, project
@@ -143,7 +144,16 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     cols = np.arange(max(0, x0), min(w_img, x1), step)
     if len(rows) < 4 or len(cols) < 3:
         return None
-    g = _grid_heights(depth, rows, cols, intr, frame, min_range_m, max_range_m)
+    # The grid reaches past the region's sides (same columns inside it), for the walk along the
+    # edge beyond its outermost columns; the edge itself is found inside the region.
+    pad = int(cfg.edge_past_region * (x1 - x0))
+    n_left = min(pad, int(cols[0])) // step
+    wide = np.arange(int(cols[0]) - n_left * step, min(w_img, x1 + pad), step)
+    g_wide = _grid_heights(depth, rows, wide, intr, frame, min_range_m, max_range_m)
+    inner = slice(n_left, n_left + len(cols))
+    g = _Heights(*(np.broadcast_to(a, g_wide.z.shape)[:, inner]
+                   for a in (g_wide.z, g_wide.valid, g_wide.down, g_wide.height,
+                             g_wide.ray_len)))
     floor = _floor_of(g, rows, frame, (max(0, y0) + rows[-1]) / 2, cfg.floor_tolerance_m)
     if floor is None:
         return None
@@ -173,8 +183,8 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     # So do the columns next to the edge's ends with floor up to its line and something lower
     # than the floor beyond, if less than a drop: past a flight's outer end, seen at an
     # angle, the rays beyond the brink meet the stairwell's far side wall just below its top.
-    ext_u = cols[_ends_extended(g, floor, cfg, beyond, keep, line[0], line[1], rows,
-                                cols)].astype(np.float64)
+    ext_u = wide[_ends_extended(g_wide, floor, cfg, beyond, keep + n_left, line[0], line[1],
+                                rows, wide)].astype(np.float64)
     seg_u, seg_v = np.concatenate((seg_u, ext_u)), np.concatenate((seg_v,
                                                                    line[0] * ext_u + line[1]))
     points = _floor_plane_points(np.concatenate((u[line[2]], seg_u)),
