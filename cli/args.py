@@ -38,8 +38,9 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
                         "bundle's detector and config stay)")
     add_bundle_args(p)
     p.add_argument("--config", default=None,
-                   help="pipeline YAML (default: the bundle's; configs/pipeline.yaml with "
-                        "--detector DET.onnx)")
+                   help="pipeline YAML: the fields it names replace the bundle's (the rest, "
+                        "the detector's threshold among them, stay the bundle's); with "
+                        "--detector DET.onnx, over the code's defaults (configs/pipeline.yaml)")
     p.add_argument("--threads", type=int, default=None, help="onnxruntime intra-op threads")
 
 

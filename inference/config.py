@@ -154,11 +154,14 @@ def default_config_path() -> Path:
     return Path(str(resources.files("stairloc") / "configs" / "pipeline.yaml"))
 
 
-def load_config(path: str | Path | None = None) -> PipelineConfig:
-    """Read a pipeline YAML (the packaged default when ``path`` is None) and validate it."""
+def load_config(path: str | Path | None = None, base: PipelineConfig | None = None
+                ) -> PipelineConfig:
+    """Read a pipeline YAML (the packaged default when ``path`` is None) and validate it.
+    ``base``: the config whose values the fields the file leaves out keep (a bundle's, under a
+    user's partial config); default: the code's defaults."""
     path = Path(path) if path is not None else default_config_path()
     data = read_yaml_mapping(path, "a pipeline config", ConfigError)
     try:
-        return build_config(PipelineConfig, data, "", MOVED_FIELDS).validate()
+        return build_config(PipelineConfig, data, "", MOVED_FIELDS, base).validate()
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None

@@ -331,12 +331,15 @@ class Pipeline:
                     threads: int | None = None, config: str | Path | None = None,
                     lines: str | None = None) -> Pipeline:
         """Build from a verified bundle (:mod:`stairloc.inference.bundle`): its config, detector
-        and line model for ``precision`` (default: the bundle's). ``config`` / ``lines``
-        override the bundle's."""
+        and line model for ``precision`` (default: the bundle's). ``lines`` replaces the
+        bundle's line model; ``config`` the fields of the bundle's config that it names (the
+        rest, its detector's confidence threshold among them, stay the bundle's)."""
         from stairloc.inference.bundle import check_model_kind, load_bundle
 
         bundle = load_bundle(root, precision)
-        cfg = load_config(config or bundle.config)
+        cfg = load_config(bundle.config)
+        if config is not None:
+            cfg = load_config(config, base=cfg)
         line_det = make_line_detector(lines or bundle.lines, cfg, threads)
         if lines is None and bundle.lines != "lsd":
             check_model_kind(line_det.session, "lines", Path(bundle.lines))

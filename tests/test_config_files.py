@@ -92,3 +92,29 @@ def test_limits_hold_for_values_set_in_code_too():
                                           r"fraction in \(0, 1\]"):
         bad.validate()
     assert cfg.validate() is cfg
+
+
+def test_a_partial_config_over_a_bundle_changes_only_the_fields_it_names(tmp_path):
+    """``--config`` with a bundle: the fields the file names replace the bundle's, the rest
+    (its detector's own confidence threshold among them) stay the bundle's."""
+    from stairloc.inference.bundle import default_bundle
+    from stairloc.inference.pipeline import Pipeline
+
+    bundle = default_bundle()
+    if bundle is None:
+        pytest.skip("this checkout has no default bundle (make models)")
+    own = load_config(bundle / "pipeline.yaml")
+    path = tmp_path / "mine.yaml"
+    path.write_text("geometry:\n  min_nosings: 4\n")
+    pipe = Pipeline.open(config=path)
+    assert pipe.config.geometry.min_nosings == 4
+    assert pipe.config.geometry.max_tilt_deg == own.geometry.max_tilt_deg
+    assert pipe.config == dataclasses.replace(own, geometry=dataclasses.replace(
+        own.geometry, min_nosings=4))
+    assert pipe.detector.conf_threshold == own.detector.conf_threshold
+    path.write_text("detector:\n  conf_threshold: 0.4\n")
+    pipe = Pipeline.open(config=path)
+    assert pipe.detector.conf_threshold == 0.4 and pipe.config.geometry == own.geometry
+    # Without a bundle the same file is read over the code's defaults.
+    assert load_config(path) == dataclasses.replace(PipelineConfig(), detector=dataclasses.replace(
+        PipelineConfig().detector, conf_threshold=0.4))

@@ -80,15 +80,17 @@ def choices(*names: str) -> dict[str, Limits]:
 
 
 def build_config(cls: type, data: Any, where: str = "",
-                 moved: Mapping[str, str] | None = None) -> Any:
+                 moved: Mapping[str, str] | None = None, base: Any = None) -> Any:
     """``cls`` from a parsed YAML mapping (None: the defaults). ``where``: the section's
-    dotted name for errors; ``moved``: old dotted names -> the ones that replaced them."""
+    dotted name for errors; ``moved``: old dotted names -> the ones that replaced them;
+    ``base``: a ``cls`` whose values the fields the mapping leaves out keep (default: the
+    code's defaults)."""
+    defaults = cls() if base is None else base
     if data is None:
-        return cls()
+        return defaults
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where or 'config'}: expected a mapping, got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    defaults = cls()
     rule = getattr(cls, "_limits", ANY)
     kwargs = {}
     for key, value in data.items():
@@ -99,7 +101,8 @@ def build_config(cls: type, data: Any, where: str = "",
             raise ConfigError(f"{name}: unknown field (expected one of {', '.join(fields)})")
         default = getattr(defaults, key)
         if dataclasses.is_dataclass(default):
-            kwargs[key] = build_config(type(default), value, name, moved)
+            kwargs[key] = build_config(type(default), value, name, moved,
+                                       None if base is None else default)
             continue
         if isinstance(default, dict):
             kwargs[key] = _mapping(default, value, name, fields[key].metadata.get("extra_keys",
@@ -111,7 +114,7 @@ def build_config(cls: type, data: Any, where: str = "",
             for item in converted if isinstance(converted, tuple) else (converted,):
                 field_rule.check(item, name)
         kwargs[key] = converted
-    return cls(**kwargs)
+    return cls(**kwargs) if base is None else dataclasses.replace(base, **kwargs)
 
 
 def plain_mapping(obj: Any) -> Any:
