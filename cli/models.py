@@ -121,15 +121,16 @@ def choose_conf_threshold(photos: dict) -> float:
 
 
 def write_bundle_config(path: Path, conf_threshold: float) -> Path:
-    """The packaged pipeline config with the detector's own confidence threshold, for its
-    bundle (which then keeps every field resolved)."""
-    from stairloc.inference.config import default_config_path
+    """The packaged pipeline config with the detector's own confidence threshold, every field
+    resolved, for its bundle."""
+    from stairloc.inference.config import load_config, resolved_config_yaml
 
-    data = yaml.safe_load(default_config_path().read_text()) or {}
-    data.setdefault("detector", {})["conf_threshold"] = conf_threshold
-    header = (f"# the packaged pipeline config; detector.conf_threshold {conf_threshold:g} chosen "
-              f"for this detector by `stairloc models` (its best-F1 confidence on the photos)\n")
-    write_bytes_atomic(path, (header + yaml.safe_dump(data, sort_keys=False)).encode())
+    cfg = load_config()
+    cfg = dataclasses.replace(cfg, detector=dataclasses.replace(
+        cfg.detector, conf_threshold=conf_threshold))
+    source = (f"configs/pipeline.yaml; detector.conf_threshold {conf_threshold:g} chosen for this "
+              f"detector by `stairloc models` (its best-F1 confidence on the photos)")
+    write_bytes_atomic(path, resolved_config_yaml(cfg, source).encode())
     return path
 
 
@@ -180,7 +181,10 @@ whole pipeline on your machine.
 
 
 def model_card(info: dict) -> str:
+    from stairloc.inference.config import DetectorConfig
+
     m, synth_val = info["metrics"], info.get("synthetic_val_metrics")
+    conf = info.get("conf_threshold", DetectorConfig().conf_threshold)
     held_out = weakest = ""
     if synth_val:
         held_out = f"""
@@ -204,7 +208,7 @@ def model_card(info: dict) -> str:
   (configs indoor and outdoor) and {STAIRS_RF_CREDIT}.
 - **Licence**: the weights are the project's (Apache-2.0); the stairs-rf photos they were
   trained on are CC BY 4.0 — credit them as above when you redistribute this model.
-- **Confidence threshold** {info.get('conf_threshold', 0.25):g} in the bundle's pipeline.yaml
+- **Confidence threshold** {conf:g} in the bundle's pipeline.yaml
   ({'its best-F1 confidence on the validation photos below' if 'conf_threshold' in info
     else 'the pipeline default'}): the box is the region that the line and depth geometry
   then confirm or refuse.

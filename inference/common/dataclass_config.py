@@ -101,8 +101,7 @@ def build_config(cls: type, data: Any, where: str = "",
             raise ConfigError(f"{name}: unknown field (expected one of {', '.join(fields)})")
         default = getattr(defaults, key)
         if dataclasses.is_dataclass(default):
-            kwargs[key] = build_config(type(default), value, name, moved,
-                                       None if base is None else default)
+            kwargs[key] = build_config(type(default), value, name, moved, default)
             continue
         if isinstance(default, dict):
             kwargs[key] = _mapping(default, value, name, fields[key].metadata.get("extra_keys",
@@ -114,7 +113,7 @@ def build_config(cls: type, data: Any, where: str = "",
             for item in converted if isinstance(converted, tuple) else (converted,):
                 field_rule.check(item, name)
         kwargs[key] = converted
-    return cls(**kwargs) if base is None else dataclasses.replace(base, **kwargs)
+    return dataclasses.replace(defaults, **kwargs)
 
 
 def plain_mapping(obj: Any) -> Any:

@@ -151,9 +151,8 @@ def measure_brink_edge(depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
     wide = np.arange(int(cols[0]) - n_left * step, min(w_img, x1 + pad), step)
     g_wide = _grid_heights(depth, rows, wide, intr, frame, min_range_m, max_range_m)
     inner = slice(n_left, n_left + len(cols))
-    g = _Heights(*(np.broadcast_to(a, g_wide.z.shape)[:, inner]
-                   for a in (g_wide.z, g_wide.valid, g_wide.down, g_wide.height,
-                             g_wide.ray_len)))
+    g = _Heights(*(a[:, inner] for a in (g_wide.z, g_wide.valid, g_wide.down, g_wide.height,
+                                         g_wide.ray_len)))
     floor = _floor_of(g, rows, frame, (max(0, y0) + rows[-1]) / 2, cfg.floor_tolerance_m)
     if floor is None:
         return None
