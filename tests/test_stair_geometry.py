@@ -422,3 +422,27 @@ def test_a_floor_edge_is_not_an_ascending_flights_first_nosing(fraction):
     down = [_nosing_at(3.0 + 0.28 * k, -0.7 - 0.17 * k) for k in range(3)]
     found, counts = flight(down)
     assert len(found.chain) == 3 and "floor_nosings" not in counts
+
+
+@pytest.mark.parametrize("x, dist, pitch", [(0.8, 3.0, 0.0), (1.0, 4.0, 0.0), (-0.9, 3.5, 0.0),
+                                            (-1.0, 3.0, 15.0), (1.2, 4.5, 10.0)])
+def test_nosings_grown_in_depth_stop_at_the_flights_end_between_side_walls(x, dist, pitch):
+    # Seen from one side, between its side walls, a flight's far wall is seen at a grazing
+    # angle: a surface at the nosing line's depth past the flight's end, but with no tread
+    # and riser on either side of it. Nosings grown from short segments stop at the end.
+    stair = StairSpec("up", origin_xy=(x, dist), n_steps=6, width=1.2)
+    frame = render(stair, CameraSpec(pitch_down_deg=pitch), walls=True)
+    segs = np.array(frame.visible_segments, dtype=np.float64)
+    mid = 0.5 * (segs[:, :2] + segs[:, 2:])
+    short = np.hstack([mid + 0.6 * (segs[:, :2] - mid), mid + 0.6 * (segs[:, 2:] - mid)])
+    res = estimate_stair(short, frame.depth, frame.intrinsics,
+                         ground_frame_from_gravity(frame.gravity_camera, 0.7))
+    e = res.estimate
+    assert e is not None, res.reason
+    a, b = frame.nosings_camera[0]
+    u = (b - a) / np.linalg.norm(b - a)
+    centre = float((np.asarray(e.first_step_m) - (a + b) / 2) @ u)
+    # The widest nosing's ends, seen along the first: inside the flight's (1 cm).
+    assert centre - e.width_m / 2 >= -stair.width / 2 - 0.01
+    assert centre + e.width_m / 2 <= stair.width / 2 + 0.01
+    np.testing.assert_allclose(e.first_step_m, (a + b) / 2, atol=0.02)

@@ -69,6 +69,7 @@ geometry:
   endpoint_sigma_px: 1.5
   max_extension_m: 1.0
   extension_max_gap_px: 8
+  extension_min_step_share: 0.5
   brink_unseen_is_drop: true
   complete_max_steps: 20
   complete_min_support: 0.5

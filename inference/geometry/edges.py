@@ -16,19 +16,32 @@ def edge_support(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
                  depth_cfg: DepthSamplingConfig) -> np.ndarray:
     """For points (N, 3) on a 3D line of unit ``direction`` ((3,), or (N, 3): one line per
     point, so that several lines are judged in one call): does the depth image show an edge
-    through each one?
+    through each one? (:func:`edge_profile`'s first half.)"""
+    return edge_profile(points, direction, depth, intr, tolerance_m, depth_cfg)[0]
+
+
+def edge_profile(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
+                 intr: Intrinsics, tolerance_m: np.ndarray | float,
+                 depth_cfg: DepthSamplingConfig) -> tuple[np.ndarray, np.ndarray]:
+    """For points (N, 3) on 3D lines of unit ``direction`` ((3,) or (N, 3)), camera frame,
+    metres: whether the depth image shows an edge through each one (bool, N), and the depth
+    step across it (N, metres; NaN where a side has no depth): the median depth a few pixels
+    out on the image normal's positive side minus that on its negative side. Along one
+    nosing the step keeps its sign and size (a riser on one side, a tread on the other);
+    where the line runs on past the flight's end across a wall or a box, it does not.
 
     Yes when (a) a pixel within ``depth_cfg.window_px`` of the point's projection, across the
     line, has a depth within ``tolerance_m`` of the point's z (a surface passes through the
     line), and (b) the surfaces a few pixels out on the two sides do not continue one plane
-    through the point (they are not collinear with it in 3D): beyond a brink's end the floor
-    goes on flat, and that is no edge.
+    through the point (they are not collinear with it in 3D, or the farther one lies more than
+    ``tolerance_m`` off the line through the point and the nearer one): beyond a brink's end
+    the floor goes on flat, and that is no edge.
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     h, w = depth.shape
     n = len(pts)
     if n == 0:
-        return np.zeros(0, dtype=bool)
+        return np.zeros(0, dtype=bool), np.zeros(0)
     in_front = pts[:, 2] > depth_cfg.min_range_m
     ref = pts[np.argmax(in_front)] if in_front.any() else np.array([0.0, 0.0, 1.0])
     safe = np.where(in_front[:, None], pts, ref)
@@ -56,14 +69,22 @@ def edge_support(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
     side_offsets = np.arange(depth_cfg.min_offset_px + 1,
                              depth_cfg.min_offset_px + depth_cfg.window_px, dtype=np.float64)
     mid = float(side_offsets.mean())
-    reps, missing = [], np.zeros(n, dtype=bool)
+    reps, sides, missing = [], [], np.zeros(n, dtype=bool)
     for sgn in (1.0, -1.0):
         q = px[:, None, :] + sgn * side_offsets[None, :, None] * normal[:, None, :]
         d = _nanmedian(sample(q), axis=1)
         reps.append(unproject(px + sgn * mid * normal, np.nan_to_num(d), intr))
+        sides.append(d)
         missing |= ~np.isfinite(d)
     va, vb = reps[0] - pts, reps[1] - pts
+    na, nb = np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        cos = np.sum(va * vb, axis=1) / (np.linalg.norm(va, axis=1) * np.linalg.norm(vb, axis=1))
-    edge = ~missing & (cos > -0.97)
-    return through & edge & in_front
+        cos = np.sum(va * vb, axis=1) / (na * nb)
+        # Seen at a grazing angle, a drop's far side lies nearly on the ray through the near
+        # side, but far from the point: its distance off the near side's line tells it from
+        # a floor going on flat.
+        near = np.where((na <= nb)[:, None], va, vb)
+        far = np.where((na <= nb)[:, None], vb, va)
+        off = np.linalg.norm(np.cross(far, near), axis=1) / np.minimum(na, nb)
+    edge = ~missing & ((cos > -0.97) | (off > tol))
+    return through & edge & in_front, np.where(in_front, sides[0] - sides[1], np.nan)

@@ -31,7 +31,7 @@ from stairloc.inference.geometry.depth import (
     sample_behind,
     sample_segments_depth,
 )
-from stairloc.inference.geometry.edges import edge_support
+from stairloc.inference.geometry.edges import edge_profile, edge_support
 from stairloc.inference.geometry.fitting import (
     LineFit,
     axial_mean,
@@ -86,6 +86,12 @@ class StairGeometryConfig:
     max_extension_m: float = field(default=1.0, metadata=limits(NON_NEGATIVE))
     #: Unsupported pixels in a row that end the growth of a nosing.
     extension_max_gap_px: int = 8
+    #: A pixel past a nosing's detected ends supports it only where the depth step across it
+    #: (tread beyond, riser or floor before) keeps the sign and at least this share of the size
+    #: it has along the detected part: past a flight's end, a side wall seen at a grazing
+    #: angle or a box beside the flight has a surface at the line's depth but no such step
+    #: (0: not checked).
+    extension_min_step_share: float = field(default=0.5, metadata=limits(FRACTION))
     #: Beyond a brink, no depth within range counts as "lower than the ray at maximum range".
     brink_unseen_is_drop: bool = True
     #: Nosings the step model predicts past the last detected one that are looked for in depth.
@@ -157,7 +163,7 @@ class StairEstimate:
     #: The step model's rise and run (None for a lone brink), metres.
     rise_m: float | None
     run_m: float | None
-    #: The widest nosing's length, metres.
+    #: The widest nosing's extent along the nosings' direction on the ground, metres.
     width_m: float
     #: Steps from the first nosing to the last one found (1 for a lone brink).
     n_steps: int
@@ -352,15 +358,19 @@ def _line_tolerance(z: np.ndarray, cfg: StairGeometryConfig,
 
 
 def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
-                     cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig) -> list[Nosing]:
+                     cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig,
+                     same_step: bool = True) -> list[Nosing]:
     """Grow each nosing's 3D extent along its line while the depth image still shows its edge.
 
     Line detectors often stop short of an edge's ends where contrast fades; the depth does not.
     From each end, step along the 3D line by one pixel's worth; ``extension_max_gap_px`` steps
     in a row without :func:`~stairloc.inference.geometry.edges.edge_support` end the growth
-    (a gap that short, say behind a railing post, is bridged). Every nosing's steps on both
-    sides are judged in one call (a call costs about half a millisecond however many points),
-    its first steps first.
+    (a gap that short, say behind a railing post, is bridged). ``same_step`` (a step flight's
+    nosings): a step supports the growth only where the depth step across the line also keeps
+    what it is along the detected part (``extension_min_step_share``); a brink's drop varies
+    with what lies beyond it, and is not held to it. Every nosing's steps on both sides are
+    judged in one call (a call costs about half a millisecond however many points), its first
+    steps first.
     """
     sides = []                                    # (nosing index, side, t (all steps))
     for i, nosing in enumerate(nosings):
@@ -373,6 +383,8 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
                               + line.extent[side]))
     ends = [list(n.line.extent) for n in nosings]
     gap = cfg.extension_max_gap_px
+    steps_ref = (_depth_steps_along(nosings, depth, intr, cfg, depth_cfg) if same_step
+                 else [0.0] * len(nosings))
     # Growth mostly stops within a few pixels: every side's first steps are judged together,
     # and only the sides still growing at the end of them are judged over their whole length.
     # (Whether a step ends the growth depends only on the steps before it.)
@@ -383,12 +395,17 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
                               for i, _, t in pending])
         dirs = np.concatenate([np.broadcast_to(nosings[i].line.direction, (len(t), 3))
                                for i, _, t in pending])
-        supported_all = edge_support(pts, dirs, depth, intr,
-                                     _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
+        supported_all, step_all = edge_profile(
+            pts, dirs, depth, intr, _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
         bounds = np.cumsum([0] + [len(t) for _, _, t in pending])
         still = []
         for (i, side, t), lo, hi in zip(pending, bounds[:-1], bounds[1:], strict=True):
             supported = supported_all[lo:hi]
+            if steps_ref[i] != 0.0:
+                with np.errstate(invalid="ignore"):
+                    supported = supported & (step_all[lo:hi] / pts[lo:hi, 2] ** 2
+                                             * np.sign(steps_ref[i])
+                                             >= cfg.extension_min_step_share * abs(steps_ref[i]))
             misses = np.convolve(~supported, np.ones(gap, dtype=int), mode="full")[:len(t)]
             stop = np.flatnonzero(misses >= gap)
             if not len(stop) and len(t) < len(full[i, side]):
@@ -407,6 +424,40 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
             continue
         grown = LineFit(line.centroid, line.direction, (e0, e1), line.rms, line.n)
         out.append(dataclasses.replace(nosing, line=grown))
+    return out
+
+
+def _depth_steps_along(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
+                       cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig,
+                       samples: int = 32) -> list[float]:
+    """Each nosing's typical depth step across its line over its depth squared (1/m, signed,
+    see :func:`~stairloc.inference.geometry.edges.edge_profile`; a surface's depth changes
+    across a few pixels in proportion to z^2): the median over ``samples`` points of its
+    detected extent that show its edge. A nosing whose own step is not known (too few such
+    points, or a step within the depth noise) takes the smallest of the others' when they all
+    share a sign; else 0.0, and it is not checked (nor any without a share to check)."""
+    if cfg.extension_min_step_share <= 0 or not nosings:
+        return [0.0] * len(nosings)
+    u = (np.arange(samples) + 0.5) / samples
+    pts = np.concatenate([n.line.centroid + (n.line.extent[0] + u[:, None] * (
+        n.line.extent[1] - n.line.extent[0])) * n.line.direction for n in nosings])
+    dirs = np.repeat(np.stack([n.line.direction for n in nosings]), samples, axis=0)
+    supported, steps = edge_profile(pts, dirs, depth, intr,
+                                    _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
+    out = []
+    for k, nosing in enumerate(nosings):
+        sel = slice(k * samples, (k + 1) * samples)
+        ok = supported[sel] & np.isfinite(steps[sel])
+        good = steps[sel][ok] / pts[sel][ok, 2] ** 2
+        ref = float(np.median(good)) if len(good) >= samples // 4 else 0.0
+        z = float(nosing.line.midpoint[2])
+        out.append(ref if abs(ref) * z**2 > float(depth_cfg.sigma(z)) else 0.0)
+    known = [r for r in out if r != 0.0]
+    if known and (all(r > 0 for r in known) or all(r < 0 for r in known)):
+        # A nosing too far, too short or too noisy for its own: the flight's smallest (the
+        # step over z^2 changes slowly from one nosing to the next).
+        weakest = min(known, key=abs)
+        out = [r if r != 0.0 else weakest for r in out]
     return out
 
 
@@ -795,7 +846,8 @@ def _grow_flight(flight: _Flight, depth: np.ndarray, intr: Intrinsics, frame: Gr
                                           run_axis_g, cfg, depth_cfg)
         counts["completed"] = len(chain)
         n_steps = indices[-1] - indices[0] + 1
-    chain = _extend_by_depth(chain, depth, intr, cfg, depth_cfg)
+    chain = _extend_by_depth(chain, depth, intr, cfg, depth_cfg,
+                             same_step=flight.kind == "steps")
     if flight.kind == "steps" and not _overlapping(chain, frame, nosing_dir_g,
                                                    cfg.min_nosing_overlap):
         counts["step_model"] = len(chain)
@@ -942,7 +994,9 @@ def _estimate(flight: _Flight, frame: GroundFrame, intr: Intrinsics, nosing_dir_
     R = _stair_rotation(frame, nosing_dir_g)
     height_first, height_se, (direction, from_height, from_trend) = _heights_and_direction(
         flight, frame, cfg)
-    widths = [n.line.length for n in chain]
+    # Widths along the flight's nosing direction: a line that runs off it (a riser's side
+    # edge among the completed nosings) may be long in 3D and still span little of the flight.
+    widths = [hi - lo for lo, hi in (nosing_span(n, frame, nosing_dir_g) for n in chain)]
     w_idx = int(np.argmax(widths))
     first = _centred_on(chain[0], chain[w_idx], frame, nosing_dir_g)
     first_se = _first_step_se(chain[0], intr, cfg)
