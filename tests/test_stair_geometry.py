@@ -410,6 +410,15 @@ def test_a_floor_edge_is_not_an_ascending_flights_first_nosing(fraction):
         assert heights == [0.17, 0.34, 0.51] and counts["floor_nosings"] == 1
     else:
         assert heights == [0.0, 0.17, 0.34, 0.51]       # the floor edge taken as a nosing
+    # Several floor edges close together before the flight (the riser's foot, a crease, a
+    # shadow's edge): fitted again without one, the chain takes in the next; none stays.
+    floor = [_nosing_at(2.66, -0.7), _nosing_at(2.69, -0.7), _nosing_at(2.64, -0.7)]
+    found, counts = flight(floor + steps)
+    heights = [round(n.h + 0.7, 2) for n in found.chain]
+    if fraction:
+        assert heights == [0.17, 0.34, 0.51] and counts["floor_nosings"] == 3
+    else:
+        assert heights[0] == 0.0
     # A crate's foot on the floor and two of its boards above: no staircase once the foot is
     # not a nosing.
     boards = [_nosing_at(4.63, -0.70), _nosing_at(5.09, -0.56), _nosing_at(5.51, -0.44)]

@@ -809,12 +809,18 @@ def _find_flight(nosings: list[Nosing], segments: np.ndarray, depth: np.ndarray,
         # An ascending flight has no nosing on the floor: its first is a rise above it. A floor
         # edge (a crease, the foot of a crate or a bench) taken for the first nosing is left
         # out and the rest fitted again.
-        floor_level = cfg.ascending_floor_fraction * model.rise_m
-        on_floor = [n for n in chain if frame.camera_height_m + n.h < floor_level]
-        if on_floor:
+        # The chain fitted again may take in another floor edge: left out too, until none.
+        left_out: list[Nosing] = []
+        while model is not None and model.rise_m > 0:
+            floor_level = cfg.ascending_floor_fraction * model.rise_m
+            on_floor = [n for n in chain if frame.camera_height_m + n.h < floor_level]
+            if not on_floor:
+                break
+            left_out += on_floor
             model, chain = _step_chain([n for n in nosings
-                                        if all(n is not f for f in on_floor)], cfg)
-            counts["floor_nosings"] = len(on_floor)
+                                        if all(n is not f for f in left_out)], cfg)
+        if left_out:
+            counts["floor_nosings"] = len(left_out)
     if len(chain) >= cfg.min_nosings:
         return _Flight(chain, model, "steps", None, model.n_steps)
     # A descending flight seen from a level camera: little more than its brink. Accept the
