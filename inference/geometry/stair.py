@@ -383,11 +383,12 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
                               + line.extent[side]))
     ends = [list(n.line.extent) for n in nosings]
     gap = cfg.extension_max_gap_px
-    steps_ref = (_depth_steps_along(nosings, depth, intr, cfg, depth_cfg) if same_step
-                 else [0.0] * len(nosings))
+    check_step = same_step and cfg.extension_min_step_share > 0 and bool(sides)
+    steps_ref = [0.0] * len(nosings)
     # Growth mostly stops within a few pixels: every side's first steps are judged together,
     # and only the sides still growing at the end of them are judged over their whole length.
-    # (Whether a step ends the growth depends only on the steps before it.)
+    # (Whether a step ends the growth depends only on the steps before it.) The first call
+    # also samples the detected parts, for the depth step they keep.
     pending = [(i, side, t[:4 * gap]) for i, side, t in sides]
     full = {(i, side): t for i, side, t in sides}
     while pending:
@@ -395,8 +396,16 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
                               for i, _, t in pending])
         dirs = np.concatenate([np.broadcast_to(nosings[i].line.direction, (len(t), 3))
                                for i, _, t in pending])
+        n_ext = len(pts)
+        if check_step:
+            ref_pts, ref_dirs = _detected_samples(nosings)
+            pts, dirs = np.concatenate([pts, ref_pts]), np.concatenate([dirs, ref_dirs])
         supported_all, step_all = edge_profile(
             pts, dirs, depth, intr, _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
+        if check_step:
+            steps_ref = _depth_steps_along(nosings, pts[n_ext:], supported_all[n_ext:],
+                                           step_all[n_ext:], depth_cfg)
+            check_step = False
         bounds = np.cumsum([0] + [len(t) for _, _, t in pending])
         still = []
         for (i, side, t), lo, hi in zip(pending, bounds[:-1], bounds[1:], strict=True):
@@ -427,29 +436,34 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
     return out
 
 
-def _depth_steps_along(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
-                       cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig,
-                       samples: int = 32) -> list[float]:
-    """Each nosing's typical depth step across its line over its depth squared (1/m, signed,
-    see :func:`~stairloc.inference.geometry.edges.edge_profile`; a surface's depth changes
-    across a few pixels in proportion to z^2): the median over ``samples`` points of its
-    detected extent that show its edge. A nosing whose own step is not known (too few such
-    points, or a step within the depth noise) takes the smallest of the others' when they all
-    share a sign; else 0.0, and it is not checked (nor any without a share to check)."""
-    if cfg.extension_min_step_share <= 0 or not nosings:
-        return [0.0] * len(nosings)
-    u = (np.arange(samples) + 0.5) / samples
+#: Points of a nosing's detected extent sampled for the depth step it keeps.
+_STEP_SAMPLES = 32
+
+
+def _detected_samples(nosings: list[Nosing]) -> tuple[np.ndarray, np.ndarray]:
+    """``_STEP_SAMPLES`` points evenly along each nosing's extent, and each one's line
+    direction (both (N, 3), camera frame, metres), nosing after nosing."""
+    u = (np.arange(_STEP_SAMPLES) + 0.5) / _STEP_SAMPLES
     pts = np.concatenate([n.line.centroid + (n.line.extent[0] + u[:, None] * (
         n.line.extent[1] - n.line.extent[0])) * n.line.direction for n in nosings])
-    dirs = np.repeat(np.stack([n.line.direction for n in nosings]), samples, axis=0)
-    supported, steps = edge_profile(pts, dirs, depth, intr,
-                                    _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
+    dirs = np.repeat(np.stack([n.line.direction for n in nosings]), _STEP_SAMPLES, axis=0)
+    return pts, dirs
+
+
+def _depth_steps_along(nosings: list[Nosing], pts: np.ndarray, supported: np.ndarray,
+                       steps: np.ndarray, depth_cfg: DepthSamplingConfig) -> list[float]:
+    """Each nosing's typical depth step across its line over its depth squared (1/m, signed,
+    see :func:`~stairloc.inference.geometry.edges.edge_profile`; a surface's depth changes
+    across a few pixels in proportion to z^2), from :func:`_detected_samples`' points and
+    their edge support and steps: the median over the points that show its edge. A nosing
+    whose own step is not known (too few such points, or a step within the depth noise) takes
+    the smallest of the others' when they all share a sign; else 0.0, and it is not checked."""
     out = []
     for k, nosing in enumerate(nosings):
-        sel = slice(k * samples, (k + 1) * samples)
+        sel = slice(k * _STEP_SAMPLES, (k + 1) * _STEP_SAMPLES)
         ok = supported[sel] & np.isfinite(steps[sel])
         good = steps[sel][ok] / pts[sel][ok, 2] ** 2
-        ref = float(np.median(good)) if len(good) >= samples // 4 else 0.0
+        ref = float(np.median(good)) if len(good) >= _STEP_SAMPLES // 4 else 0.0
         z = float(nosing.line.midpoint[2])
         out.append(ref if abs(ref) * z**2 > float(depth_cfg.sigma(z)) else 0.0)
     known = [r for r in out if r != 0.0]
