@@ -455,3 +455,20 @@ def test_nosings_grown_in_depth_stop_at_the_flights_end_between_side_walls(x, di
     assert centre - e.width_m / 2 >= -stair.width / 2 - 0.01
     assert centre + e.width_m / 2 <= stair.width / 2 + 0.01
     np.testing.assert_allclose(e.first_step_m, (a + b) / 2, atol=0.02)
+
+
+def test_a_brink_seen_at_a_grazing_angle_grows_from_a_short_segment():
+    # 4 m ahead of a camera 1.2 m high, the far side of the brink (the steps below) lies
+    # nearly on the near floor's viewing ray: not collinear with the floor only by a few
+    # degrees, but far off its line. A segment on the brink's middle 40 % grows to its ends.
+    stair = StairSpec("down", origin_xy=(0.0, 4.0), width=1.4)
+    frame = render(stair, CameraSpec(height_m=1.2), walls=True)
+    seg = np.array(frame.visible_segments, dtype=np.float64)[:1]
+    mid = 0.5 * (seg[:, :2] + seg[:, 2:])
+    short = np.hstack([mid + 0.4 * (seg[:, :2] - mid), mid + 0.4 * (seg[:, 2:] - mid)])
+    res = estimate_stair(short, frame.depth, frame.intrinsics,
+                         ground_frame_from_gravity(frame.gravity_camera, 1.2))
+    e = res.estimate
+    assert e is not None and e.kind == "brink", res.reason
+    assert e.width_m > 1.1                        # the segment alone spans 0.56 m
+    np.testing.assert_allclose(e.first_step_m, frame.nosings_camera[0].mean(axis=0), atol=0.03)

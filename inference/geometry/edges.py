@@ -85,6 +85,9 @@ def edge_profile(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
         # a floor going on flat.
         near = np.where((na <= nb)[:, None], va, vb)
         far = np.where((na <= nb)[:, None], vb, va)
-        off = np.linalg.norm(np.cross(far, near), axis=1) / np.minimum(na, nb)
+        shortest = np.minimum(na, nb)
+        off = np.where(shortest > 1e-6,
+                       np.linalg.norm(np.cross(far, near), axis=1) / np.maximum(shortest, 1e-6),
+                       0.0)
     edge = ~missing & ((cos > -0.97) | (off > tol))
     return through & edge & in_front, np.where(in_front, sides[0] - sides[1], np.nan)
