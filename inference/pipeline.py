@@ -375,11 +375,17 @@ class Pipeline:
 
     def models_record(self) -> dict[str, Any]:
         """Which models ran, for a result's ``models`` field: the line backend's name, the
-        detector file, and the bundle folder and precision where one was used."""
+        detector file, and the bundle folder, its manifest digest (which names every file's
+        hash, so a record says which models ran wherever the folder was) and the precision
+        where one was used."""
         out: dict[str, Any] = {"lines": self.lines.name,
                                "detector": str(self.detector.path) if self.detector else None}
         if self.bundle is not None:
-            out.update(bundle=str(self.bundle.root), precision=self.bundle.precision)
+            from stairloc.inference.bundle import DIGEST_FIELD
+
+            out.update(bundle=str(self.bundle.root),
+                       bundle_sha256=self.bundle.manifest.get(DIGEST_FIELD),
+                       precision=self.bundle.precision)
         return out
 
     def _detect_roi(self, rgb: np.ndarray) -> tuple[tuple[int, int, int, int] | None,

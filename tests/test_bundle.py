@@ -14,7 +14,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnx")
 
 from stairloc.cli import main  # noqa: E402
-from stairloc.inference.bundle import int8_parity, load_bundle, sha256_file  # noqa: E402
+from stairloc.inference.bundle import int8_parity, load_bundle, read_manifest, sha256_file  # noqa: E402
 from stairloc.inference.common.errors import ModelFormatError  # noqa: E402
 from stairloc.inference.pipeline import Pipeline  # noqa: E402
 from stairloc.inference.self_check import int8_pays  # noqa: E402
@@ -188,6 +188,8 @@ def test_cli_localize_with_bundle_and_one_line_errors(bundle, tmp_path, capsys):
                  "--json", str(out)]) == 0
     record = json.loads(out.read_text())
     assert record["models"]["bundle"] == str(bundle) and record["models"]["precision"] == "fp32"
+    # The record names the models by the manifest's digest too, wherever the folder was.
+    assert record["models"]["bundle_sha256"] == read_manifest(bundle)["manifest_sha256"]
     assert record["models"]["lines"] == "lsd" and record["line_backend"] == "lsd"
     capsys.readouterr()
     code = main(["localize", *frame, "--bundle", str(tmp_path / "nope"), "--json", str(out)])
