@@ -383,7 +383,7 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
                               + line.extent[side]))
     ends = [list(n.line.extent) for n in nosings]
     gap = cfg.extension_max_gap_px
-    check_step = same_step and cfg.extension_min_step_share > 0 and bool(sides)
+    check_step = same_step and cfg.extension_min_step_share > 0
     steps_ref = [0.0] * len(nosings)
     # Growth mostly stops within a few pixels: every side's first steps are judged together,
     # and only the sides still growing at the end of them are judged over their whole length.
