@@ -4,7 +4,8 @@ Configurations ``1m-front 3m-front 3m-left 3m-right 5m-front 5m-left 5m-right`` 
 first nosing's distance along the level camera's z; "left" = the camera 1 m to the left of the
 staircase, which then stands at camera x = +1 m), each for the indoor and the outdoor scene
 configs, upstairs and downstairs, with a level camera and with the camera pitched down 15 deg
-(the true gravity is given to the pipeline); plus scenes without stairs. Each frame is a fresh
+(the true gravity is given to the pipeline, and the camera height unless
+``--no-camera-height``); plus scenes without stairs. Each frame is a fresh
 seed. Errors are estimate - truth in the camera frame; yaw errors wrapped to (-90, 90].
 Statistics are over frames where a staircase was reported with its first step within 0.5 m of
 the truth; the others are misses. Truth comes from the scene model (data/synth/truth.py).
@@ -107,10 +108,13 @@ def _roi_from_truth(frame: Frame, margin: float = 0.05) -> tuple[int, int, int, 
     return box_to_roi(s["bbox_xyxy"], margin, frame.intrinsics.width, frame.intrinsics.height)
 
 
-def score_frame(pipeline: Pipeline, frame: Frame, gt_roi: bool) -> FrameScore:
-    """Run the pipeline on one frame (the true gravity and camera height given) and score it."""
+def score_frame(pipeline: Pipeline, frame: Frame, gt_roi: bool,
+                camera_height: bool = True) -> FrameScore:
+    """Run the pipeline on one frame (the true gravity given, and the camera height unless
+    ``camera_height`` is False) and score it."""
     cam = frame.camera
-    gframe = ground_frame_from_gravity(frame.gravity_camera, cam.height_m)
+    gframe = ground_frame_from_gravity(frame.gravity_camera,
+                                       cam.height_m if camera_height else None)
     roi = _roi_from_truth(frame) if gt_roi else None
     res = pipeline.localize(frame.rgb, frame.depth, frame.intrinsics, frame=gframe, roi=roi)
     ms = res.timings_ms["total"]
@@ -220,6 +224,9 @@ class BenchSpec:
     placements: tuple[str, ...] | None = None
     sensor: str | None = None            # the renderer's depth sensor model (None: configs')
     open_risers: bool = False            # every flight with open risers
+    #: False: the pipeline is given gravity but not the camera height (as a user who passes
+    #: no --camera-height).
+    camera_height: bool = True
 
 
 @dataclass
@@ -317,7 +324,8 @@ def run_benchmark(variants: list[Variant], spec: BenchSpec,
                                  lateral_m=lateral, pitch_deg=pitch, with_stairs=True)
             frame = render_scene(scene)
             for k, v in enumerate(variants):
-                scores[k].append(score_frame(v.pipeline, frame, spec.gt_roi))
+                scores[k].append(score_frame(v.pipeline, frame, spec.gt_roi,
+                                             spec.camera_height))
             seed += 1
             bar.update(1)
         for k in range(len(variants)):
@@ -334,7 +342,8 @@ def run_benchmark(variants: list[Variant], spec: BenchSpec,
              "false_positives": {kind: {"reported": t[0], "frames": t[1]}
                                  for kind, t in fp[k].items()},
              "gt_roi": spec.gt_roi, "sensor": spec.sensor or "analytic",
-             "open_risers": spec.open_risers, "models": v.models,
+             "open_risers": spec.open_risers, "camera_height_given": spec.camera_height,
+             "models": v.models,
              "wall_s": wall, "machine": machine,
              "version": __version__} for k, v in enumerate(variants)]
 
@@ -361,7 +370,7 @@ def _false_positives(variants: list[Variant], spec: BenchSpec,
         seed += 1
         for k, v in enumerate(variants):
             tally = fp[k].setdefault(kind or "plain", [0, 0])
-            tally[0] += score_frame(v.pipeline, frame, False).reported
+            tally[0] += score_frame(v.pipeline, frame, False, spec.camera_height).reported
             tally[1] += 1
     return fp, len(free)
 
@@ -410,7 +419,9 @@ def markdown_table(record: dict[str, Any]) -> str:
     lines.append(f"False positives on {record['no_stair_frames']} stair-free frames: "
                  f"{'-' if fpr is None else f'{100 * fpr:.0f}%'}{per_kind}; line backend "
                  f"{record['models'].get('lines')}; gt-roi {record['gt_roi']}; depth sensor "
-                 f"{record.get('sensor', 'analytic')}.")
+                 f"{record.get('sensor', 'analytic')}"
+                 + ("; no camera height given" if record.get("camera_height_given") is False
+                    else "") + ".")
     return "\n".join(lines)
 
 

@@ -37,6 +37,8 @@ def _register_localization(bench: argparse._SubParsersAction) -> None:
     q.add_argument("--gt-roi", action="store_true", help="use the true box instead of a detector")
     q.add_argument("--open-risers", action="store_true",
                    help="every flight with open risers (tread slabs on stringers)")
+    q.add_argument("--no-camera-height", action="store_true",
+                   help="give the pipeline gravity but not the camera height")
     q.add_argument("--lookalike-frames", type=int, default=None, metavar="N",
                    help="stair-free frames per look-alike kind (stripes, shelf, bench, kerb, "
                         "single_step, ramp, railing; default 3 per scene kind, 1 with --quick)")
@@ -238,7 +240,8 @@ def cmd_bench_localization(args: argparse.Namespace) -> int:
     frames = 2 if args.quick and args.frames == 10 else args.frames
     spec = BenchSpec(frames=frames, quick=args.quick, gt_roi=args.gt_roi, seed=args.seed,
                      placements=placements, sensor=args.sensor,
-                     lookalike_frames=args.lookalike_frames, open_risers=args.open_risers)
+                     lookalike_frames=args.lookalike_frames, open_risers=args.open_risers,
+                     camera_height=not args.no_camera_height)
     record, table = bench_localization(variants, spec, args.json)
     print(table)
     if args.json:

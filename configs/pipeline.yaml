@@ -60,6 +60,7 @@ geometry:
   ascending_floor_fraction: 0.5  # with a camera height: an ascending flight's nosing lower than this share of its rise above the floor is a floor edge, left out (0: off)
   hidden_step_tolerance: 0.25  # with a camera height: a first nosing seen k rises (within this share of one) above the floor has k-1 hidden steps below it ...
   max_hidden_steps: 3       # ... the first step is reported at the lowest, up to this many (0: off)
+  floor_from_depth: true    # no camera height given: an ascending flight's floor seen in depth in front of it stands in for one
   direction_epsilon_m: 0.05 # the paper's epsilon: |height| below it is "level"
   brink_drop_min_m: 0.10    # a brink needs the surface beyond it this much lower
   brink_band_px: [4, 24]    # pixels beyond the brink looked at

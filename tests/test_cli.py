@@ -151,7 +151,10 @@ def test_localize_with_npy_depth_ros_intrinsics_and_roi(frame_files, tmp_path):
     assert code == 0
     rec = json.loads(out.read_text())
     assert rec["detected"] and rec["roi"] == [200, 120, 500, 400]
-    assert rec["height_m"] is None and rec["direction"] == "up"   # from the trend alone
+    # No camera height given: the first step's height is read off the floor in front of the
+    # flight (a rise of 0.17 m), so the direction comes from the height and the trend.
+    assert abs(rec["height_m"] - 0.17) < 0.01 and rec["direction"] == "up"
+    assert rec["direction_from_height"] == "up" and rec["direction_from_trend"] == "up"
 
 
 def test_no_stair_is_a_result_not_an_error(frame_files, tmp_path):

@@ -103,10 +103,78 @@ def test_downstairs_seen_from_close_shows_its_steps():
     assert abs(e.rise_m - 0.16) < 0.005 and abs(e.run_m - 0.30) < 0.005
 
 
-def test_direction_from_trend_alone_without_camera_height():
-    _, res = _localize(StairSpec("up", origin_xy=(0.0, 2.5)), CameraSpec(), height=False)
+def _without_height(stair, camera, segments=None, floor_from_depth=True, depth=None):
+    """estimate_stair with gravity but no camera height; ``segments``: which of the frame's
+    visible nosing segments the lines give (default: all)."""
+    frame = render(stair, camera)
+    segs = np.array(frame.visible_segments if segments is None else segments(frame))
+    gframe = ground_frame_from_gravity(frame.gravity_camera, None)
+    d = frame.depth if depth is None else depth(frame.depth)
+    cfg = StairGeometryConfig(floor_from_depth=floor_from_depth)
+    return frame, estimate_stair(segs, d, frame.intrinsics, gframe, cfg)
+
+
+def test_direction_from_trend_alone_without_camera_height_or_floor():
+    _, res = _without_height(StairSpec("up", origin_xy=(0.0, 2.5)), CameraSpec(),
+                             floor_from_depth=False)
     e = res.estimate
     assert e.direction == "up" and e.direction_from_height is None and e.height_m is None
+
+
+@pytest.mark.parametrize("depth", [None, "noisy"])
+def test_the_floor_in_front_stands_in_for_a_missing_camera_height(depth):
+    """No camera height: the floor seen in depth in front of the flight gives the first
+    nosing's height and the steps hidden below the first nosing the lines found."""
+    stair, camera = StairSpec("up", origin_xy=(0.0, 2.5)), CameraSpec()
+    damage = None if depth is None else (lambda d: _corrupt(d, seed=5))
+    frame, res = _without_height(stair, camera, depth=damage)
+    e = res.estimate
+    assert e.direction_from_height == "up" and e.direction_from_trend == "up"
+    assert abs(e.height_m - stair.rise) < 0.02
+    assert abs(res.counts["floor_from_depth_cm"] - 100 * camera.height_m) <= 2
+    # The lines miss the two lowest nosings: the floor still counts them.
+    frame, found = _without_height(stair, camera, segments=lambda f: f.visible_segments[2:],
+                                   depth=damage)
+    _, lost = _without_height(stair, camera, segments=lambda f: f.visible_segments[2:],
+                              floor_from_depth=False, depth=damage)
+    truth = frame.nosings_camera[0].mean(axis=0)
+    assert np.linalg.norm(np.subtract(found.estimate.first_step_m, truth)) < 0.03
+    assert abs(found.estimate.height_m - stair.rise) < 0.02
+    assert np.linalg.norm(np.subtract(lost.estimate.first_step_m, truth)) > 0.3
+    assert lost.estimate.height_m is None
+
+
+def test_a_floor_edge_taken_for_the_first_nosing_goes_without_a_camera_height():
+    """A crease on the floor a run in front of the flight, where a step below the first would
+    have its nosing, among the segments; no height: the floor in front is level with it, so it
+    is left out as with a height."""
+    from stairloc.inference.geometry.camera import project
+
+    stair, camera = StairSpec("up", origin_xy=(0.0, 2.5)), CameraSpec()
+
+    def with_foot(f):
+        d = f.nosings_camera[0, 1] - f.nosings_camera[0, 0]
+        run = np.cross(d, f.gravity_camera)
+        run *= np.sign(run[2]) / np.linalg.norm(run)                  # level, away from us
+        foot = f.nosings_camera[0] + stair.rise * f.gravity_camera - stair.run * run
+        return [project(foot, f.intrinsics).reshape(-1), *f.visible_segments]
+
+    frame, res = _without_height(stair, camera, segments=with_foot)
+    _, off = _without_height(stair, camera, segments=with_foot, floor_from_depth=False)
+    truth = frame.nosings_camera[0].mean(axis=0)
+    assert res.counts.get("floor_nosings") == 1
+    assert np.linalg.norm(np.subtract(res.estimate.first_step_m, truth)) < 0.03
+    assert np.linalg.norm(np.subtract(off.estimate.first_step_m, truth)) > 0.1
+
+
+def test_no_floor_in_view_leaves_the_height_unknown():
+    """A low camera pitched up, close to the flight: the image ends on the treads (one run
+    deep each), no floor is reported and no height made up from a tread."""
+    stair = StairSpec("up", origin_xy=(0.0, 1.2), n_steps=8)
+    camera = CameraSpec(height_m=0.7, pitch_down_deg=-15.0)
+    _, res = _without_height(stair, camera, segments=lambda f: f.visible_segments[1:])
+    assert res.estimate is not None, res.reason
+    assert "floor_from_depth_cm" not in res.counts and res.estimate.height_m is None
 
 
 def _corrupt(depth, seed=0):
@@ -194,8 +262,10 @@ def test_lowest_nosings_missed_by_the_lines_are_found_in_depth_down_to_the_floor
     np.testing.assert_allclose(with_height.first_step_m, first, atol=0.02)
     assert with_height.n_steps == len(frame.visible_segments)
     assert abs(with_height.height_m - stair.rise) < 0.01
+    # Without a height (and the floor in view not looked for: see the next test), it is not.
     without = estimate_stair(segs, frame.depth, frame.intrinsics,
-                             ground_frame_from_gravity(frame.gravity_camera, None)).estimate
+                             ground_frame_from_gravity(frame.gravity_camera, None),
+                             StairGeometryConfig(floor_from_depth=False)).estimate
     np.testing.assert_allclose(without.first_step_m, third, atol=0.02)
 
 

@@ -276,3 +276,32 @@ def test_open_risers_benchmark_builds_every_flight_open(tmp_path, monkeypatch):
                                out)
         assert seen == [open_risers] * 2                     # up and down, level
         assert json.loads(out.read_text())["open_risers"] is open_risers
+
+
+def test_the_benchmark_can_withhold_the_camera_height(tmp_path, monkeypatch):
+    """``--no-camera-height``: every frame's ground frame has the true gravity and no height."""
+    import stairloc.benchmarks.localization as loc
+    from stairloc.inference.pipeline import Pipeline
+
+    heights = []
+    pipeline = Pipeline()
+    real = pipeline.localize
+
+    def spy(*args, frame=None, **kwargs):
+        heights.append(frame.camera_height_m)
+        return real(*args, frame=frame, **kwargs)
+
+    monkeypatch.setattr(pipeline, "localize", spy)
+    for given in (True, False):
+        heights.clear()
+        out = tmp_path / f"h{given}.json"
+        loc.bench_localization([loc.Variant("lsd", pipeline, {"lines": "lsd"})],
+                               loc.BenchSpec(frames=1, quick=True, gt_roi=True,
+                                             no_stair_frames=1, lookalike_frames=0,
+                                             placements=("3m-front",), camera_height=given),
+                               out)
+        assert len(heights) == 3                             # up, down and a stair-free frame
+        assert all((h is not None and h > 0) if given else h is None for h in heights)
+        record = json.loads(out.read_text())
+        assert record["camera_height_given"] is given
+        assert ("no camera height given" in loc.markdown_table(record)) is not given

@@ -66,6 +66,7 @@ geometry:
   ascending_floor_fraction: 0.5
   hidden_step_tolerance: 0.25
   max_hidden_steps: 3
+  floor_from_depth: true
   endpoint_sigma_px: 1.5
   max_extension_m: 1.0
   extension_max_gap_px: 8

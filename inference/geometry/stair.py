@@ -40,6 +40,7 @@ from stairloc.inference.geometry.fitting import (
     ransac_axial,
     wrap_axial,
 )
+from stairloc.inference.geometry.floor import FloorEstimate, floor_in_front
 from stairloc.inference.geometry.gravity import GroundFrame, matrix_to_quaternion
 from stairloc.inference.geometry.see_through import nosing_span, see_through_share
 from stairloc.inference.geometry.steps import StepModel, fit_step_model
@@ -80,6 +81,11 @@ class StairGeometryConfig:
     #: reported where the step model puts the lowest, up to ``max_hidden_steps`` (0: never).
     hidden_step_tolerance: float = field(default=0.25, metadata=limits(FRACTION))
     max_hidden_steps: int = field(default=3, metadata=limits(NON_NEGATIVE))
+    #: With no camera height given, an ascending flight's floor is looked for in depth in front
+    #: of it (:mod:`~stairloc.inference.geometry.floor`) and stands in for the floor under the
+    #: camera: the floor edge rule, the steps looked for back down to it and the steps hidden
+    #: below the first nosing seen then work as with a height (False: not looked for).
+    floor_from_depth: bool = True
     #: Pixel uncertainty of a segment end, for the errors of widths and midpoints.
     endpoint_sigma_px: float = 1.5
     #: How far (metres) a nosing may be grown past its detected ends where depth still shows it.
@@ -158,7 +164,9 @@ class StairEstimate:
     quaternion_xyzw: list[float]
     #: "up", "down" or "ambiguous".
     direction: str
-    #: The first nosing's height above the floor under the camera (None without a height), m.
+    #: The first nosing's height above the floor under the camera, m; with no camera height
+    #: given, above the floor seen in depth in front of an ascending flight
+    #: (:mod:`~stairloc.inference.geometry.floor`), else None.
     height_m: float | None
     #: The step model's rise and run (None for a lone brink), metres.
     rise_m: float | None
@@ -758,6 +766,9 @@ class _Flight:
     kind: str                       # "steps" or "brink"
     drop: float | None              # metres below a brink (brinks only)
     n_steps: int
+    #: 1-sigma error (metres) of the floor's height where it was found in depth rather than
+    #: given as the camera height (0 otherwise).
+    floor_se: float = 0.0
 
 
 def _ground_yaw(lines: list[_SegmentLine], cfg: StairGeometryConfig
@@ -855,6 +866,20 @@ def _find_flight(nosings: list[Nosing], segments: np.ndarray, depth: np.ndarray,
     return _Flight(chain, model, "brink", drop, model.n_steps if model is not None else 1)
 
 
+def _floor_in_front(flight: _Flight, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
+                    run_axis_g: np.ndarray, depth_cfg: DepthSamplingConfig
+                    ) -> FloorEstimate | None:
+    """The floor in depth in front of an ascending flight's first nosing seen, across the
+    flight's width (the extent of all its nosings along the first one's line), or None."""
+    first, model = flight.chain[0], flight.model
+    d = first.line.direction
+    t = np.concatenate([(n.line.centroid + np.outer(n.line.extent, n.line.direction)
+                         - first.line.centroid) @ d for n in flight.chain])
+    return floor_in_front(first.line.centroid, d, (float(t.min()), float(t.max())),
+                          first.h, model.rise_m, model.run_m, first.s, depth, intr, frame,
+                          run_axis_g, depth_cfg)
+
+
 def _grow_flight(flight: _Flight, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
                  nosing_dir_g: np.ndarray, run_axis_g: np.ndarray, cfg: StairGeometryConfig,
                  depth_cfg: DepthSamplingConfig, counts: dict[str, int]) -> _Flight | str:
@@ -911,7 +936,7 @@ def _heights_and_direction(flight: _Flight, frame: GroundFrame, cfg: StairGeomet
     height_first = height_next = height_se = None
     if frame.camera_height_m is not None:
         height_first = frame.camera_height_m + chain[0].h
-        height_se = chain[0].h_se
+        height_se = math.hypot(chain[0].h_se, flight.floor_se)
         if len(chain) > 1:
             height_next = frame.camera_height_m + chain[1].h
     trend = model.rise_m if model is not None and len(chain) > 1 else None
@@ -957,7 +982,19 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     counts["nosings"] = len(nosings)
     flight = _find_flight(nosings, segments, depth, intr, frame, run_axis_g, cfg, depth_cfg,
                           counts)
+    floor_se = 0.0
+    if (not isinstance(flight, str) and frame.camera_height_m is None and cfg.floor_from_depth
+            and flight.kind == "steps" and flight.model.rise_m > 0):
+        floor = _floor_in_front(flight, depth, intr, frame, run_axis_g, depth_cfg)
+        if floor is not None:
+            counts["floor_from_depth_cm"] = round(-100 * floor.height_m)
+            frame = dataclasses.replace(frame, camera_height_m=-floor.height_m)
+            floor_se = floor.se_m
+            # The floor edge rule, with this floor: a first "nosing" level with it goes.
+            flight = _find_flight(nosings, segments, depth, intr, frame, run_axis_g, cfg,
+                                  depth_cfg, counts)
     if not isinstance(flight, str):
+        flight = dataclasses.replace(flight, floor_se=floor_se)
         flight = _grow_flight(flight, depth, intr, frame, nosing_dir_g, run_axis_g, cfg,
                               depth_cfg, counts)
     if isinstance(flight, str):
