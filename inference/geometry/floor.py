@@ -4,8 +4,8 @@ Why: an ascending flight's lowest nosings are often missed by the lines (seen ag
 floor, behind something, or below the image's edge on a camera pitched up), and only a floor
 tells how many: with a camera height the step model looks back down to it and counts the steps
 hidden below the first nosing seen. A user who gives no ``--camera-height`` lost both, and the
-first step came out a step or two up the flight (a camera 0.7 m high pitched up 15 deg, 1.5 m
-from the flight: 30-60 cm off on 6 of 21 flights).
+first step came out a step or two up the flight (31 ascending flights seen level or pitched down
+15 deg from 0.7 m, 1.5-4 m away: 8 more than 20 cm off, against 3 with the height given).
 
 How (ground frame: gravity-aligned, origin at the camera; ``s`` along the run, ``h`` up;
 metres): depth is sampled in the image below the first nosing, between its ends; the points
