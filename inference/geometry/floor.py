@@ -41,30 +41,27 @@ _MAX_SAMPLES = 3000
 
 @dataclass(frozen=True)
 class FloorEstimate:
-    """The floor's height relative to the camera (metres, up: negative below it), its 1-sigma
-    error and how many depth points showed it."""
+    """The floor's height relative to the camera (metres, up: negative below it) and its
+    1-sigma error."""
 
     height_m: float
     se_m: float
-    points: int
 
 
-def floor_in_front(first_centroid: np.ndarray, first_direction: np.ndarray,
-                   first_extent: tuple[float, float], first_h: float, rise_m: float,
-                   run_m: float, s_first: float, depth: np.ndarray, intr: Intrinsics,
-                   frame: GroundFrame, run_axis_g: np.ndarray, depth_cfg: DepthSamplingConfig,
-                   step_px: int = 2, min_points: int = 20, min_share: float = 0.1
-                   ) -> FloorEstimate | None:
-    """The floor in front of an ascending flight whose first nosing seen lies on the 3D line
-    ``first_centroid + t * first_direction`` (camera frame, metres; ``first_direction`` level),
-    the flight spanning t in ``first_extent`` (metres: the flight's width, which may reach past
-    the first nosing's own segments), at height ``first_h`` and run distance ``s_first``
+def floor_in_front(ends: np.ndarray, first_h: float, rise_m: float, run_m: float,
+                   s_first: float, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
+                   nosing_dir_g: np.ndarray, run_axis_g: np.ndarray,
+                   depth_cfg: DepthSamplingConfig, step_px: int = 2, min_points: int = 20,
+                   min_share: float = 0.1) -> FloorEstimate | None:
+    """The floor in front of an ascending flight whose first nosing seen runs between ``ends``
+    ((2, 3), camera frame, metres: on its line where the flight's width begins and ends, which
+    may reach past its own segments), at height ``first_h`` and run distance ``s_first``
     (ground frame, metres), with the flight's ``rise_m`` (> 0) and ``run_m``; None where depth
     shows no floor there.
 
-    ``run_axis_g``: the level run direction in the ground frame (away from the camera)."""
+    ``nosing_dir_g``, ``run_axis_g``: the flight's level nosing and run directions in the
+    ground frame (the run away from the camera)."""
     h_img, w_img = depth.shape
-    ends = first_centroid[None, :] + np.array(first_extent)[:, None] * first_direction[None, :]
     px = project(ends, intr)
     if not np.all(np.isfinite(px)):
         return None
@@ -87,10 +84,8 @@ def floor_in_front(first_centroid: np.ndarray, first_direction: np.ndarray,
     pts = np.full(z.shape + (3,), np.nan)
     pts[valid] = unproject(np.column_stack((uu[valid], vv[valid])), z[valid], intr)
     g = frame.to_ground(pts.reshape(-1, 3)).reshape(pts.shape)
-    s, h = g @ run_axis_g, -g[..., 1]
-    lateral = np.cross([0.0, 1.0, 0.0], run_axis_g)
-    t = g @ lateral
-    t_first = frame.to_ground(ends) @ lateral
+    s, h, t = g @ run_axis_g, -g[..., 1], g @ nosing_dir_g
+    t_first = frame.to_ground(ends) @ nosing_dir_g
     # Level surfaces only: down a column, the height changes little against the run distance
     # (a riser's heights span a whole rise at one distance and would blur the levels).
     level = np.zeros(z.shape, dtype=bool)
@@ -104,12 +99,11 @@ def floor_in_front(first_centroid: np.ndarray, first_direction: np.ndarray,
     with np.errstate(invalid="ignore"):
         front = (valid & level & (t >= t_first.min()) & (t <= t_first.max())
                  & (s < s_first - run_m / 3.0) & (h < first_h + 0.5 * rise_m))
-    pts = pts[front]
     hf = h[front]
     if len(hf) < min_points:
         return None
     # Bins a little wider than the depth noise at the points' distance (and 2 cm at least).
-    sigma = float(depth_cfg.sigma(float(np.median(pts[:, 2]))))
+    sigma = float(depth_cfg.sigma(float(np.median(z[front]))))
     width = max(0.02, 2.0 * sigma)
     bins = np.arange(hf.min() - width, hf.max() + 2.0 * width, width)
     counts, edges = np.histogram(hf, bins)
@@ -127,5 +121,5 @@ def floor_in_front(first_centroid: np.ndarray, first_direction: np.ndarray,
                 return None
             spread = float(np.std(near))
             return FloorEstimate(float(np.median(near)),
-                                 max(spread / np.sqrt(len(near)), 0.005), len(near))
+                                 max(spread / np.sqrt(len(near)), 0.005))
     return None

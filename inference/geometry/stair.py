@@ -867,17 +867,21 @@ def _find_flight(nosings: list[Nosing], segments: np.ndarray, depth: np.ndarray,
 
 
 def _floor_in_front(flight: _Flight, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
-                    run_axis_g: np.ndarray, depth_cfg: DepthSamplingConfig
-                    ) -> FloorEstimate | None:
+                    nosing_dir_g: np.ndarray, run_axis_g: np.ndarray,
+                    depth_cfg: DepthSamplingConfig) -> FloorEstimate | None:
     """The floor in depth in front of an ascending flight's first nosing seen, across the
-    flight's width (the extent of all its nosings along the first one's line), or None."""
+    flight's width (its nosings' spans along it, :func:`nosing_span`), or None."""
     first, model = flight.chain[0], flight.model
-    d = first.line.direction
-    t = np.concatenate([(n.line.centroid + np.outer(n.line.extent, n.line.direction)
-                         - first.line.centroid) @ d for n in flight.chain])
-    return floor_in_front(first.line.centroid, d, (float(t.min()), float(t.max())),
-                          first.h, model.rise_m, model.run_m, first.s, depth, intr, frame,
-                          run_axis_g, depth_cfg)
+    spans = [nosing_span(n, frame, nosing_dir_g) for n in flight.chain]
+    line = first.line
+    along = float(frame.to_ground(line.direction[None])[0] @ nosing_dir_g)
+    if abs(along) < 0.5:                     # a first "nosing" running along the run
+        return None
+    start = float(frame.to_ground(line.centroid[None])[0] @ nosing_dir_g)
+    t = (np.array([min(lo for lo, _ in spans), max(hi for _, hi in spans)]) - start) / along
+    return floor_in_front(line.centroid + np.outer(t, line.direction), first.h, model.rise_m,
+                          model.run_m, first.s, depth, intr, frame, nosing_dir_g, run_axis_g,
+                          depth_cfg)
 
 
 def _grow_flight(flight: _Flight, depth: np.ndarray, intr: Intrinsics, frame: GroundFrame,
@@ -982,19 +986,18 @@ def estimate_stair(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics, fr
     counts["nosings"] = len(nosings)
     flight = _find_flight(nosings, segments, depth, intr, frame, run_axis_g, cfg, depth_cfg,
                           counts)
-    floor_se = 0.0
     if (not isinstance(flight, str) and frame.camera_height_m is None and cfg.floor_from_depth
             and flight.kind == "steps" and flight.model.rise_m > 0):
-        floor = _floor_in_front(flight, depth, intr, frame, run_axis_g, depth_cfg)
+        floor = _floor_in_front(flight, depth, intr, frame, nosing_dir_g, run_axis_g, depth_cfg)
         if floor is not None:
             counts["floor_from_depth_cm"] = round(-100 * floor.height_m)
             frame = dataclasses.replace(frame, camera_height_m=-floor.height_m)
-            floor_se = floor.se_m
             # The floor edge rule, with this floor: a first "nosing" level with it goes.
             flight = _find_flight(nosings, segments, depth, intr, frame, run_axis_g, cfg,
                                   depth_cfg, counts)
+            if not isinstance(flight, str):
+                flight = dataclasses.replace(flight, floor_se=floor.se_m)
     if not isinstance(flight, str):
-        flight = dataclasses.replace(flight, floor_se=floor_se)
         flight = _grow_flight(flight, depth, intr, frame, nosing_dir_g, run_axis_g, cfg,
                               depth_cfg, counts)
     if isinstance(flight, str):
