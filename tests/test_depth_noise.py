@@ -31,8 +31,11 @@ def _noisy(inv: np.ndarray, sigma_inv: float, seed: int = 0) -> np.ndarray:
        sigma=st.floats(2e-4, 1e-2), seed=st.integers(0, 1000))
 def test_a_tilted_plane_gives_its_noise(a, bu, bv, sigma, seed):
     inv = _plane_inverse_depth(a, bu, bv)
-    if inv.min() < 0.12:                  # keep the whole plane within 0.1-8 m
-        inv = inv - inv.min() + 0.12
+    # Keep the whole plane within 0.1-8 m, its noise included (5 sigma): noise that carries a
+    # pixel past the 10 m range makes it a hole, and one window short.
+    floor = 0.12 + 5.0 * sigma
+    if inv.min() < floor:
+        inv = inv - inv.min() + floor
     noise = measure_depth_noise(_noisy(inv, sigma, seed), None, 0.1, 10.0)
     assert noise is not None and noise.windows == (H // 7) * (W // 7)
     assert noise.noise_z2 == pytest.approx(sigma, rel=0.06)
