@@ -71,6 +71,7 @@ geometry:
   max_extension_m: 1.0      # a nosing grows past its detected ends while depth shows it ...
   extension_max_gap_px: 8   # ... bridging gaps up to this many pixels (a railing post)
   extension_min_step_share: 0.5  # ... only where the depth step across it keeps its sign and this share of its size (0: off)
+  extension_behind_occluders: true  # a step flight's nosings grow on behind a box or post in front of them to the edge beyond
   complete_max_steps: 20    # nosings the step model predicts beyond the last one, sought in depth
   complete_min_support: 0.5 # share of a predicted nosing's samples that must show an edge
   min_nosing_overlap: 0.3   # consecutive nosings share this much of the shorter one's extent

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from stairloc.data.synth.render import CameraSpec, render
 from stairloc.data.synth.staircase import StairSpec
-from stairloc.inference.geometry.camera import Intrinsics
+from stairloc.inference.geometry.camera import Intrinsics, project
 from stairloc.inference.geometry.depth import DepthSamplingConfig
 from stairloc.inference.geometry.fitting import wrap_axial_deg
 from stairloc.inference.geometry.gravity import ground_frame_from_gravity
@@ -527,6 +527,43 @@ def test_nosings_grown_in_depth_stop_at_the_flights_end_between_side_walls(x, di
     np.testing.assert_allclose(e.first_step_m, (a + b) / 2, atol=0.02)
 
 
+@pytest.mark.parametrize("behind", [True, False])
+def test_nosings_grow_on_behind_a_post_but_not_past_a_box_hiding_the_end(behind):
+    # A post 0.7 m in front of the flight hides a band of every nosing right of its middle;
+    # segments on the nosings' left halves grow past the post to the flight's right end only
+    # where growth goes on behind what stands in front (otherwise the flight ends at the
+    # post and its first step lies some 25 cm to the left).
+    from stairloc.data.synth.raycast import Box
+
+    stair = StairSpec("up", origin_xy=(0.0, 3.0), n_steps=5, width=1.2)
+    post = Box((0.05, -0.8, 0.0), (0.2, -0.65, 1.6), "metal", "distractor")
+    cfg = StairGeometryConfig(extension_behind_occluders=behind)
+    gframe = ground_frame_from_gravity((0.0, 1.0, 0.0), 0.7)
+
+    def first_step(boxes):
+        frame = render(stair, CameraSpec(), extra_boxes=boxes)
+        a, b = frame.nosings_camera[:, 0], frame.nosings_camera[:, 1]
+        ends = np.stack([a, a + 0.4 * (b - a)], axis=1).reshape(-1, 3)
+        segs = project(ends, frame.intrinsics).reshape(-1, 4)
+        res = estimate_stair(segs, frame.depth, frame.intrinsics, gframe, cfg)
+        assert res.estimate is not None, res.reason
+        return res.estimate, frame.nosings_camera[0].mean(axis=0)
+
+    e, centre = first_step((post,))
+    if behind:
+        np.testing.assert_allclose(e.first_step_m, centre, atol=0.02)
+        assert e.width_m == pytest.approx(1.2, abs=0.03)
+    else:
+        assert e.first_step_m[0] - centre[0] < -0.15 and e.width_m < 0.9
+    # A box in front hiding the flight's right third: the flight is as wide as its widest
+    # nosing is seen up to the box, never grown on past it.
+    box = Box((0.1, -0.9, 0.0), (1.2, -0.6, 1.4), "cloth", "distractor")
+    frame = render(stair, CameraSpec(), extra_boxes=(box,))
+    seen = max(n["visible_fraction"] for n in frame.truth["stair"]["nosings"]) * stair.width
+    e, _ = first_step((box,))
+    assert seen < 0.85 and seen - 0.05 < e.width_m < seen + 0.02
+
+
 def test_a_brink_seen_at_a_grazing_angle_grows_from_a_short_segment():
     # 4 m ahead of a camera 1.2 m high, the far side of the brink (the steps below) lies
     # nearly on the near floor's viewing ray: not collinear with the floor only by a few
@@ -542,3 +579,19 @@ def test_a_brink_seen_at_a_grazing_angle_grows_from_a_short_segment():
     assert e is not None and e.kind == "brink", res.reason
     assert e.width_m > 1.1                        # the segment alone spans 0.56 m
     np.testing.assert_allclose(e.first_step_m, frame.nosings_camera[0].mean(axis=0), atol=0.03)
+
+
+def test_growth_takes_up_an_edge_behind_an_occluder_only_where_it_shows_again():
+    from stairloc.inference.geometry.stair import _seen_again
+
+    before = np.arange(0, 6)
+    hidden = np.arange(6, 30)
+    # Past the occluder, the steps next to its outline (within 5) do not count; 10 steps that
+    # show the edge again do (at least the gap of 8), a lone one or two do not.
+    again = np.arange(33, 45)
+    np.testing.assert_array_equal(_seen_again(np.concatenate([before, again]), hidden, 8, 5),
+                                  np.concatenate([before, np.arange(35, 45)]))
+    np.testing.assert_array_equal(_seen_again(np.concatenate([before, [31, 40, 41]]), hidden,
+                                              8, 5), before)
+    # Nothing hidden: every supporting step stands.
+    np.testing.assert_array_equal(_seen_again(again, np.zeros(0, int), 8, 5), again)

@@ -71,6 +71,7 @@ geometry:
   max_extension_m: 1.0
   extension_max_gap_px: 8
   extension_min_step_share: 0.5
+  extension_behind_occluders: true
   brink_unseen_is_drop: true
   complete_max_steps: 20
   complete_min_support: 0.5

@@ -16,6 +16,7 @@ import numpy as np
 from stairloc.data.synth.raycast import (
     FLOOR_PLANE,
     NO_HIT,
+    Box,
     all_boxes,
     camera_rays,
     cast,
@@ -179,15 +180,17 @@ def render_scene(scene: Scene, clean: bool = False) -> Frame:
 
 
 def render(stair: StairSpec, camera: Camera | None = None, seed: int = 0,
-           sensor: SensorConfig | None = None, walls: bool = False) -> Frame:
-    """A frame of one staircase alone (``walls``: between its side walls): clean (exact depth;
+           sensor: SensorConfig | None = None, walls: bool = False,
+           extra_boxes: tuple[Box, ...] = ()) -> Frame:
+    """A frame of one staircase alone (``walls``: between its side walls; ``extra_boxes``:
+    more boxes in the staircase frame, such as a post in front of it): clean (exact depth;
     for tests and the demo), or with ``sensor``'s depth (analytic noise or active stereo; the
     colour stays clean)."""
     stair = dataclasses.replace(stair, tread_surface="concrete", riser_surface="concrete",
                                 floor_surface="tiles")
     camera = camera or Camera()
     light = Light(np.array([0.3, -0.5, 0.8]) / math.sqrt(0.98), 0.65, 0.35, 1.0)
-    boxes = stair.boxes() + (stair.side_walls("plaster") if walls else [])
+    boxes = stair.boxes() + (stair.side_walls("plaster") if walls else []) + list(extra_boxes)
     scene = Scene(stair, (stair.frame_group(boxes),), stair.direction == "up", "tiles",
                   light, camera, sensor or SensorConfig(), 0.0, seed, 0.0, 0.0, 0.0, "outdoor")
     return render_scene(scene, clean=sensor is None)

@@ -5,6 +5,8 @@ Points in the camera frame (OpenCV optical), metres; pixels (u, v).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from stairloc.inference.geometry.camera import Intrinsics, project, unproject
@@ -16,19 +18,33 @@ def edge_support(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
                  depth_cfg: DepthSamplingConfig) -> np.ndarray:
     """For points (N, 3) on a 3D line of unit ``direction`` ((3,), or (N, 3): one line per
     point, so that several lines are judged in one call): does the depth image show an edge
-    through each one? (:func:`edge_profile`'s first half.)"""
-    return edge_profile(points, direction, depth, intr, tolerance_m, depth_cfg)[0]
+    through each one? (:func:`edge_profile`'s ``supported``.)"""
+    return edge_profile(points, direction, depth, intr, tolerance_m, depth_cfg).supported
+
+
+class EdgeProfile(NamedTuple):
+    """What the depth image shows at points on 3D lines (each (N,))."""
+
+    #: An edge passes through the point.
+    supported: np.ndarray
+    #: The depth step across the line (metres; NaN where a side has no depth): the median
+    #: depth a few pixels out on the image normal's positive side minus that on its negative
+    #: side.
+    step: np.ndarray
+    #: Something stands in front of the point: every pixel with depth across the line there
+    #: (at least ``depth_cfg.min_side_valid`` of them) is nearer than the point by more than
+    #: the tolerance. The line may go on behind it.
+    occluded: np.ndarray
 
 
 def edge_profile(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
                  intr: Intrinsics, tolerance_m: np.ndarray | float,
-                 depth_cfg: DepthSamplingConfig) -> tuple[np.ndarray, np.ndarray]:
+                 depth_cfg: DepthSamplingConfig) -> EdgeProfile:
     """For points (N, 3) on 3D lines of unit ``direction`` ((3,) or (N, 3)), camera frame,
-    metres: whether the depth image shows an edge through each one (bool, N), and the depth
-    step across it (N, metres; NaN where a side has no depth): the median depth a few pixels
-    out on the image normal's positive side minus that on its negative side. Along one
-    nosing the step keeps its sign and size (a riser on one side, a tread on the other);
-    where the line runs on past the flight's end across a wall or a box, it does not.
+    metres: whether the depth image shows an edge through each one, the depth step across it
+    and whether something hides it (:class:`EdgeProfile`). Along one nosing the step keeps its
+    sign and size (a riser on one side, a tread on the other); where the line runs on past the
+    flight's end across a wall or a box, it does not.
 
     Yes when (a) a pixel within ``depth_cfg.window_px`` of the point's projection, across the
     line, has a depth within ``tolerance_m`` of the point's z (a surface passes through the
@@ -41,7 +57,7 @@ def edge_profile(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
     h, w = depth.shape
     n = len(pts)
     if n == 0:
-        return np.zeros(0, dtype=bool), np.zeros(0)
+        return EdgeProfile(np.zeros(0, dtype=bool), np.zeros(0), np.zeros(0, dtype=bool))
     in_front = pts[:, 2] > depth_cfg.min_range_m
     ref = pts[np.argmax(in_front)] if in_front.any() else np.array([0.0, 0.0, 1.0])
     safe = np.where(in_front[:, None], pts, ref)
@@ -65,6 +81,9 @@ def edge_profile(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
     tol = np.broadcast_to(np.asarray(tolerance_m, dtype=np.float64), (n,))
     with np.errstate(invalid="ignore"):
         through = (np.abs(vals - pts[:, 2, None]) <= tol[:, None]).any(axis=1)
+        seen = np.isfinite(vals)
+        occluded = ((seen.sum(axis=1) >= depth_cfg.min_side_valid)
+                    & ~(seen & (vals >= pts[:, 2, None] - tol[:, None])).any(axis=1))
 
     side_offsets = np.arange(depth_cfg.min_offset_px + 1,
                              depth_cfg.min_offset_px + depth_cfg.window_px, dtype=np.float64)
@@ -90,4 +109,5 @@ def edge_profile(points: np.ndarray, direction: np.ndarray, depth: np.ndarray,
                        np.linalg.norm(np.cross(far, near), axis=1) / np.maximum(shortest, 1e-6),
                        0.0)
     edge = ~missing & ((cos > -0.97) | (off > tol))
-    return through & edge & in_front, np.where(in_front, sides[0] - sides[1], np.nan)
+    return EdgeProfile(through & edge & in_front, np.where(in_front, sides[0] - sides[1], np.nan),
+                       occluded & in_front)

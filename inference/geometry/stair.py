@@ -98,6 +98,9 @@ class StairGeometryConfig:
     #: angle or a box beside the flight has a surface at the line's depth but no such step
     #: (0: not checked).
     extension_min_step_share: float = field(default=0.5, metadata=limits(FRACTION))
+    #: A step flight's nosings grow on behind what stands in front of them (every depth
+    #: across the line nearer) and join the edge beyond (see :func:`_extend_by_depth`).
+    extension_behind_occluders: bool = True
     #: Beyond a brink, no depth within range counts as "lower than the ray at maximum range".
     brink_unseen_is_drop: bool = True
     #: Nosings the step model predicts past the last detected one that are looked for in depth.
@@ -367,13 +370,20 @@ def _line_tolerance(z: np.ndarray, cfg: StairGeometryConfig,
 
 def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
                      cfg: StairGeometryConfig, depth_cfg: DepthSamplingConfig,
-                     same_step: bool = True) -> list[Nosing]:
+                     same_step: bool = True, behind_occluders: bool = False) -> list[Nosing]:
     """Grow each nosing's 3D extent along its line while the depth image still shows its edge.
 
     Line detectors often stop short of an edge's ends where contrast fades; the depth does not.
     From each end, step along the 3D line by one pixel's worth; ``extension_max_gap_px`` steps
     in a row without :func:`~stairloc.inference.geometry.edges.edge_support` end the growth
-    (a gap that short, say behind a railing post, is bridged). ``same_step`` (a step flight's
+    (a gap that short, say behind a railing post, is bridged). With ``behind_occluders`` (a
+    step flight's nosings) and ``extension_behind_occluders``, steps where something stands in
+    front of the line (a box, a pillar: every depth across it nearer) are no gap: the growth
+    goes on behind it and takes up the edge where it shows again with the same depth step
+    (:func:`_seen_again`), but ends where it was last seen if it does not (a flight whose end
+    a box hides is not made wider than it is seen). A brink's drop is not held to one size,
+    so nothing would tell its edge beyond a box from the box's own foot: a brink is not grown
+    behind occluders. ``same_step`` (a step flight's
     nosings): a step supports the growth only where the depth step across the line also keeps
     what it is along the detected part (``extension_min_step_share``); a brink's drop varies
     with what lies beyond it, and is not held to it. Every nosing's steps on both sides are
@@ -408,8 +418,10 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
         if check_step:
             ref_pts, ref_dirs = _detected_samples(nosings)
             pts, dirs = np.concatenate([pts, ref_pts]), np.concatenate([dirs, ref_dirs])
-        supported_all, step_all = edge_profile(
+        supported_all, step_all, hidden_all = edge_profile(
             pts, dirs, depth, intr, _line_tolerance(pts[:, 2], cfg, depth_cfg), depth_cfg)
+        if not (cfg.extension_behind_occluders and behind_occluders):
+            hidden_all = np.zeros_like(supported_all)
         if check_step:
             steps_ref = _depth_steps_along(nosings, pts[n_ext:], supported_all[n_ext:],
                                            step_all[n_ext:], depth_cfg)
@@ -423,13 +435,16 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
                     supported = supported & (step_all[lo:hi] / pts[lo:hi, 2] ** 2
                                              * np.sign(steps_ref[i])
                                              >= cfg.extension_min_step_share * abs(steps_ref[i]))
-            misses = np.convolve(~supported, np.ones(gap, dtype=int), mode="full")[:len(t)]
+            misses = np.convolve(~supported & ~hidden_all[lo:hi], np.ones(gap, dtype=int),
+                                 mode="full")[:len(t)]
             stop = np.flatnonzero(misses >= gap)
             if not len(stop) and len(t) < len(full[i, side]):
                 still.append((i, side, full[i, side]))
                 continue
             n_ok = (stop[0] - gap + 1) if len(stop) else len(supported)
             good = np.flatnonzero(supported[:max(n_ok, 0)])
+            good = _seen_again(good, np.flatnonzero(hidden_all[lo:hi][:max(n_ok, 0)]), gap,
+                               depth_cfg.window_px)
             if len(good):
                 ends[i][side] = float(t[good[-1]])
         pending = still
@@ -442,6 +457,21 @@ def _extend_by_depth(nosings: list[Nosing], depth: np.ndarray, intr: Intrinsics,
         grown = LineFit(line.centroid, line.direction, (e0, e1), line.rms, line.n)
         out.append(dataclasses.replace(nosing, line=grown))
     return out
+
+
+def _seen_again(good: np.ndarray, hidden: np.ndarray, gap: int, margin: int) -> np.ndarray:
+    """The growth steps (indices, ascending) that support a nosing, of those in ``good``,
+    once growth has gone on behind something in front of it (at the steps ``hidden``): past
+    the first hidden step, a step within ``margin`` steps of a hidden one does not count (the
+    occluder's own outline and foot are edges near the line's depth), and the others only
+    where at least ``gap`` of them show the edge again (a single step seen past a side wall
+    the line ran into is no nosing)."""
+    if not len(hidden) or not len(good):
+        return good
+    before = good[good < hidden[0]]
+    after = good[good > hidden[0]]
+    after = after[np.abs(after[:, None] - hidden[None, :]).min(axis=1) > margin]
+    return np.concatenate([before, after]) if len(after) >= gap else before
 
 
 #: Points of a nosing's detected extent sampled for the depth step it keeps.
@@ -896,7 +926,8 @@ def _grow_flight(flight: _Flight, depth: np.ndarray, intr: Intrinsics, frame: Gr
         counts["completed"] = len(chain)
         n_steps = indices[-1] - indices[0] + 1
     chain = _extend_by_depth(chain, depth, intr, cfg, depth_cfg,
-                             same_step=flight.kind == "steps")
+                             same_step=flight.kind == "steps",
+                             behind_occluders=flight.kind == "steps")
     if flight.kind == "steps" and not _overlapping(chain, frame, nosing_dir_g,
                                                    cfg.min_nosing_overlap):
         counts["step_model"] = len(chain)
