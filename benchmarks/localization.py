@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -65,6 +66,10 @@ class FrameScore:
     #: False where the frame's staircase lies wholly out of view (no nosing in the image): it
     #: counts neither as found nor as missed (a report there is tallied on its own).
     in_view: bool = True
+    #: The first step's error along the true first nosing (metres, signed): where on the
+    #: step edge, which a frame that sees part of the nosing cannot know; the rest of
+    #: ``first_err`` is the distance from that edge.
+    first_along: float | None = None
 
 
 #: A pipeline reason's start -> the stage it names, for the tally of misses.
@@ -132,12 +137,15 @@ def score_frame(pipeline: Pipeline, frame: Frame, gt_roi: bool,
     mean_err = (np.asarray(e.position_m) - np.asarray(truth["position_m"])
                 if truth["position_m"] is not None else None)
     two = truth["n_visible_nosings"] >= 2
+    nosing = np.subtract(truth["nosings"][0]["p1_m"], truth["nosings"][0]["p0_m"])
+    along = float(first_err @ nosing / max(float(np.linalg.norm(nosing)), 1e-9))
     return FrameScore(
         True, True, e.direction == truth["direction"], mean_err, first_err,
         wrap_axial_deg(e.yaw_deg - truth["yaw_deg"]),
         (e.rise_m - truth["rise_m"]) if two and e.rise_m is not None else None,
         (e.run_m - truth["run_m"]) if two and e.run_m is not None else None,
-        (e.width_m - truth["width_m"]) if e.width_m is not None else None, ms)
+        (e.width_m - truth["width_m"]) if e.width_m is not None else None, ms,
+        first_along=along)
 
 
 def _stats(values: list[np.ndarray]) -> dict[str, list[float] | None]:
@@ -199,6 +207,7 @@ def _frame_record(s: FrameScore) -> dict[str, Any]:
 
     return {"in_view": s.in_view, "reported": s.reported, "detected": s.detected,
             "miss": s.miss, "first_step_err_m": rounded(s.first_err),
+            "first_step_along_m": None if s.first_along is None else round(s.first_along, 4),
             "mean_point_err_m": rounded(s.mean_err),
             "yaw_err_deg": None if s.yaw_err is None else round(float(s.yaw_err), 3)}
 
@@ -278,12 +287,17 @@ def build_variants(lines: list[str | None], precisions: list[str | None], *,
 
 def overall(scores: list[FrameScore]) -> dict[str, Any]:
     """One line for all frames with a staircase: rates, and median / 90th-percentile errors
-    (first step: Euclidean, cm; yaw: absolute, degrees) over the detected ones. Frames whose
-    staircase is wholly out of view are counted apart (``out_of_view``)."""
+    (first step: Euclidean, cm, and split into along the true first nosing and off it; yaw:
+    absolute, degrees) over the detected ones. Frames whose staircase is wholly out of view
+    are counted apart (``out_of_view``)."""
     timed = scores
     scores, hidden = _in_view(scores)
     det = [s for s in scores if s.detected]
     first = [float(np.linalg.norm(s.first_err)) * 100 for s in det]
+    split = [(abs(s.first_along) * 100,
+              math.sqrt(max(float(s.first_err @ s.first_err) - s.first_along**2, 0.0)) * 100)
+             for s in det if s.first_along is not None]
+    along, off = [a for a, _ in split], [o for _, o in split]
     yaw = [abs(s.yaw_err) for s in det if s.yaw_err is not None]
 
     def pct(v: list[float], q: float) -> float | None:
@@ -294,6 +308,10 @@ def overall(scores: list[FrameScore]) -> dict[str, Any]:
             "direction_accuracy": (sum(bool(s.direction_ok) for s in det) / len(det)
                                    if det else None),
             "first_step_err_median_cm": pct(first, 50), "first_step_err_p90_cm": pct(first, 90),
+            "first_step_along_median_cm": pct(along, 50),
+            "first_step_along_p90_cm": pct(along, 90),
+            "first_step_off_nosing_median_cm": pct(off, 50),
+            "first_step_off_nosing_p90_cm": pct(off, 90),
             "yaw_abs_err_median_deg": pct(yaw, 50), "yaw_abs_err_p90_deg": pct(yaw, 90),
             "ms_per_frame": float(np.mean([s.ms for s in timed])) if timed else None,
             "misses": misses(scores)}
@@ -433,7 +451,11 @@ def _overall_text(o: dict[str, Any]) -> str:
     return (f"detected {o['detected']}/{o['frames']} ({100 * o['detection_rate']:.0f}%), "
             f"direction right {acc}, first-step error median "
             f"{f(o['first_step_err_median_cm'], ' cm')} "
-            f"(p90 {f(o['first_step_err_p90_cm'], ' cm')}),"
+            f"(p90 {f(o['first_step_err_p90_cm'], ' cm')}; along the nosing "
+            f"{f(o.get('first_step_along_median_cm'), '')} / "
+            f"{f(o.get('first_step_along_p90_cm'), ' cm')}, off it "
+            f"{f(o.get('first_step_off_nosing_median_cm'), '')} / "
+            f"{f(o.get('first_step_off_nosing_p90_cm'), ' cm')}),"
             f" |yaw error| median {f(o['yaw_abs_err_median_deg'], ' deg')} "
             f"(p90 {f(o['yaw_abs_err_p90_deg'], ' deg')})")
 

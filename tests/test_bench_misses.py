@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from stairloc.benchmarks.localization import OFF_TARGET, FrameScore, miss_stage, misses
 
@@ -58,3 +59,18 @@ def test_a_staircase_wholly_out_of_view_is_neither_found_nor_missed():
     assert c["per_frame"][0]["first_step_err_m"] == [0.0, 0.0, 0.0]
     assert c["per_frame"][1]["miss"] == "detector: no box"
     assert c["per_frame"][1]["first_step_err_m"] is None
+
+
+def test_the_first_step_error_is_split_along_the_nosing_and_off_it():
+    from stairloc.benchmarks.localization import overall
+
+    def score(err, along):
+        return FrameScore(True, True, True, None, np.asarray(err, dtype=float), 0.0, None, None,
+                          None, 1.0, first_along=along)
+
+    # 30 cm to the side along a nosing that runs along camera x, 4 cm short of it; and a
+    # frame 3 cm off the edge alone.
+    o = overall([score([-0.30, 0.0, -0.04], -0.30), score([0.0, 0.03, 0.0], 0.0)])
+    assert o["first_step_along_p90_cm"] == pytest.approx(27.0)      # of 0 and 30 cm
+    assert o["first_step_off_nosing_median_cm"] == pytest.approx(3.5)  # of 4 and 3 cm
+    assert o["first_step_err_p90_cm"] == pytest.approx(27.54, abs=0.01)  # of 30.27 and 3
