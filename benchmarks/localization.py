@@ -452,10 +452,10 @@ def _overall_text(o: dict[str, Any]) -> str:
             f"direction right {acc}, first-step error median "
             f"{f(o['first_step_err_median_cm'], ' cm')} "
             f"(p90 {f(o['first_step_err_p90_cm'], ' cm')}; along the nosing "
-            f"{f(o.get('first_step_along_median_cm'), '')} / "
-            f"{f(o.get('first_step_along_p90_cm'), ' cm')}, off it "
-            f"{f(o.get('first_step_off_nosing_median_cm'), '')} / "
-            f"{f(o.get('first_step_off_nosing_p90_cm'), ' cm')}),"
+            f"{f(o['first_step_along_median_cm'], '')} / "
+            f"{f(o['first_step_along_p90_cm'], ' cm')}, off it "
+            f"{f(o['first_step_off_nosing_median_cm'], '')} / "
+            f"{f(o['first_step_off_nosing_p90_cm'], ' cm')}),"
             f" |yaw error| median {f(o['yaw_abs_err_median_deg'], ' deg')} "
             f"(p90 {f(o['yaw_abs_err_p90_deg'], ' deg')})")
 
