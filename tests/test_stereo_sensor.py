@@ -3,6 +3,7 @@ compare it with real sensors."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -16,7 +17,13 @@ from stairloc.benchmarks.depth_stats import (
 from stairloc.cli import main
 from stairloc.data.synth.render import render_scene
 from stairloc.data.synth.scene import load_synth_config, sample_scene
-from stairloc.data.synth.stereo import align_to_colour, ir_intrinsics, match
+from stairloc.data.synth.stereo import (
+    align_to_colour,
+    calibrate_subpixel,
+    ir_intrinsics,
+    match,
+    surface_interior,
+)
 from stairloc.inference.common.errors import ConfigError
 from stairloc.inference.geometry.camera import Intrinsics
 
@@ -85,6 +92,59 @@ def test_a_stereo_render_is_fixed_by_its_seed(stereo_frame):
     again = render_scene(sample_scene(cfg, 1, direction="up", distance_m=1.5, pitch_deg=10.0,
                                       with_stairs=True))
     assert np.array_equal(again.depth, stereo_frame.depth)
+
+
+def _robust_sigma(x: np.ndarray) -> float:
+    return 1.4826 * float(np.median(np.abs(x - np.median(x))))
+
+
+def test_calibration_scales_the_matchers_subpixel_error_and_keeps_mismatches():
+    rng = np.random.default_rng(3)
+    h, w = 120, 200
+    true = np.full((h, w), 10.0)
+    # The matcher's error: correlated over a few pixels, 0.25 px, pulled towards whole pixels.
+    err = cv2.GaussianBlur(rng.normal(0.0, 1.0, (h, w)), (0, 0), 2.0)
+    err *= 0.25 / _robust_sigma(err)
+    err[40:44, 50:60] = 2.0                       # a mismatch by two pixels
+    disp = (true + err).astype(np.float32)
+    disp[0:5, :] = 0.0                            # no match
+    interior = np.ones((h, w), bool)
+    interior[:, 150:] = False                     # near an edge: the matcher's own
+    out = calibrate_subpixel(disp, true, interior, 0.08)
+    inner = interior.copy()
+    inner[0:5, :] = False
+    inner[40:44, 50:60] = False
+    assert _robust_sigma(out[inner] - 10.0) == pytest.approx(0.08, rel=0.05)
+    # Its pattern is kept: the calibrated error is the matcher's, scaled.
+    assert np.corrcoef(out[inner] - 10.0, err[inner])[0, 1] > 0.99
+    assert np.array_equal(out[40:44, 50:60], disp[40:44, 50:60])
+    assert np.array_equal(out[:, 150:], disp[:, 150:])
+    assert (out[0:5, :] == 0).all()
+    # A target at or above the matcher's own spread changes nothing.
+    assert np.allclose(calibrate_subpixel(disp, true, interior, 0.5), disp)
+
+
+def test_surface_interior_keeps_away_from_creases_and_jumps():
+    h, w = 60, 80
+    depth = np.full((h, w), 2.0)
+    depth[:, 40:] = 3.0                            # a jump at column 40
+    normal = np.zeros((h, w, 3))
+    normal[..., 2] = -1.0
+    normal[30:, :, 1] = 1.0                        # a crease at row 30
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    depth[5, 5] = 0.0                              # a pixel without a hit
+    inside = surface_interior(depth, normal, guard_px=3)
+    row = inside[15]
+    assert row[20] and row[50]
+    assert not row[36:44].any() and row[35] and row[44]
+    col = inside[:, 20]
+    assert not col[26:34].any() and col[25] and col[34]
+    assert not inside[2:9, 2:9].any() and inside[15, 10]
+    # A floor seen at a grazing angle (depth growing 3 % a row) is one surface.
+    floor = 2.0 * 1.03 ** np.arange(h)[:, None] * np.ones((1, w))
+    flat = np.zeros((h, w, 3))
+    flat[..., 1] = -1.0
+    assert surface_interior(floor, flat, guard_px=3)[4:-4, 4:-4].all()
 
 
 def test_transition_width_of_steps_ramps_and_noise():

@@ -37,7 +37,8 @@ class SensorConfig:
     """A D455-like depth camera and colour-camera effects. ``model``: ``analytic`` perturbs the
     exact depth (:mod:`stairloc.data.synth.sensor`); ``stereo`` matches two rendered IR views
     with the emitter's dots (:mod:`stairloc.data.synth.stereo`; the ``rgb_offset_m``,
-    ``emitter_*`` and ``ir_noise`` fields are its)."""
+    ``emitter_*``, ``ir_noise`` and ``stereo_raw_subpixel`` fields are its, and it scales its
+    matcher's sub-pixel error to ``disparity_noise_px``, the analytic model's noise)."""
 
     model: str = "analytic"
     baseline_m: float = 0.095
@@ -56,6 +57,9 @@ class SensorConfig:
     emitter_dot_spacing_px: float = 6.0  # one projected dot per spacing² pixels on average
     emitter_power: float = 2.0           # dot irradiance at 1 m, relative to ambient light 1
     ir_noise: float = 0.01               # IR read noise, fraction of full scale
+    #: stereo: true keeps the matcher's own sub-pixel error (0.22-0.27 px) on surfaces; false
+    #: scales it to disparity_noise_px (stereo.calibrate_subpixel)
+    stereo_raw_subpixel: bool = False
 
 
 @dataclass(frozen=True)

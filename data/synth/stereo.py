@@ -17,7 +17,11 @@ to the colour camera opens behind foreground edges. So here:
    the square of the distance; auto-exposed, 8-bit, with read noise (the emitter's own
    shadows are not traced);
 3. OpenCV's semi-global matcher (StereoSGBM) finds the disparity with sub-pixel precision;
-   depth = f b / d in the left IR camera;
+   its sub-pixel error on surfaces (0.22-0.27 px: the parabola it fits to the costs pulls
+   towards whole pixels) is scaled to ``disparity_noise_px`` (0.08 px, Intel's figure for the
+   D4xx matcher on textured surfaces), :func:`calibrate_subpixel`; near edges, at creases and
+   where it mismatched by a pixel or more its disparity is kept as it is
+   (``stereo_raw_subpixel: true`` keeps it everywhere); depth = f b / d in the left IR camera;
 4. that depth is reprojected into the colour camera as the SDK's alignment does: every depth
    pixel lands where its 3D point projects, the nearest winning, and colour pixels that no
    depth pixel reaches stay holes.
@@ -114,6 +118,62 @@ def match(left: np.ndarray, right: np.ndarray, n_disp: int) -> np.ndarray:
     return np.where(raw > 0, raw, 0.0).astype(np.float32)
 
 
+#: Pixels within this many of a crease or depth edge of the exact scene keep the matcher's own
+#: disparity (its window straddles two surfaces there: the edge smear is the matcher's).
+EDGE_GUARD_PX = SGBM_BLOCK // 2 + 1
+#: Errors up to SMALL_PX are scaled; from GROSS_PX on (mismatches) kept; a linear blend between.
+SMALL_PX, GROSS_PX = 0.5, 1.0
+
+
+def surface_interior(depth: np.ndarray, normal: np.ndarray, guard_px: int = EDGE_GUARD_PX
+                     ) -> np.ndarray:
+    """Pixels (H, W) bool of a cast view at least ``guard_px`` from a crease (the surface
+    normal changes), a depth jump (more than 5 % between neighbours) or a pixel without a hit."""
+    hit = depth > 0
+    edge = ~hit
+    for axis in (0, 1):
+        a = [slice(None)] * 2
+        b = [slice(None)] * 2
+        a[axis], b[axis] = slice(1, None), slice(None, -1)
+        za, zb = depth[tuple(a)], depth[tuple(b)]
+        jump = np.abs(za - zb) > 0.05 * np.maximum(np.minimum(za, zb), 1e-6)
+        crease = np.abs(normal[tuple(a)] - normal[tuple(b)]).sum(axis=-1) > 1e-3
+        e = jump | crease
+        edge[tuple(a)] |= e
+        edge[tuple(b)] |= e
+    k = 2 * guard_px + 1
+    near = cv2.dilate(edge.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+    return hit & ~near
+
+
+def calibrate_subpixel(disp: np.ndarray, true_disp: np.ndarray, interior: np.ndarray,
+                       target_px: float) -> np.ndarray:
+    """The matcher's disparity (pixels, 0 = none) with its sub-pixel error on surface interiors
+    scaled so that its robust spread (1.4826 x MAD of the errors below ``GROSS_PX``) is
+    ``target_px``; errors of a pixel or more, and everything outside ``interior``, unchanged.
+
+    The scaling keeps the error's pattern (its spatial correlation, the pull towards whole
+    pixels) and shrinks its size: OpenCV's parabola sub-pixel step errs about three times as
+    much as a D4xx's matcher does, and that alone would make every stereo render's surfaces
+    rougher than real ones.
+    """
+    err = disp - true_disp
+    use = interior & (disp > 0) & (true_disp > 0)
+    small = use & (np.abs(err) < GROSS_PX)
+    if small.sum() < 100:
+        return disp
+    e = err[small]
+    sigma = 1.4826 * float(np.median(np.abs(e - np.median(e))))
+    k = min(1.0, target_px / max(sigma, 1e-6))
+    mag = np.abs(err)
+    blend = np.clip((mag - SMALL_PX) / (GROSS_PX - SMALL_PX), 0.0, 1.0)
+    scaled = np.sign(err) * ((1 - blend) * k * mag
+                             + blend * (k * SMALL_PX + (mag - SMALL_PX)
+                                        * (GROSS_PX - k * SMALL_PX) / (GROSS_PX - SMALL_PX)))
+    scaled = np.where(mag >= GROSS_PX, err, scaled)
+    return np.where(use, true_disp + scaled, disp).astype(np.float32)
+
+
 def ir_intrinsics(colour: Intrinsics, hfov_deg: float) -> Intrinsics:
     """The IR imagers' pinhole: the colour image's size, a horizontal field of ``hfov_deg``,
     square pixels, centred."""
@@ -144,12 +204,20 @@ def stereo_depth(scene: Scene) -> np.ndarray:
     emitter_w = left_w + 0.5 * s.baseline_m * x_axis
     floor_z = 0.0 if scene.floor_plane else None
     rng = np.random.default_rng([scene.seed, 11])
-    views = []
+    views, casts = [], []
     for pos in (left_w, right_w):
         hits = cast(ir.K, ir.width, ir.height, R, pos, list(scene.groups), floor_z=floor_z)
         views.append(_ir_image(scene, hits, ir, emitter_w, rng))
+        casts.append(hits)
     n_disp = disparity_search(ir.fx, s.baseline_m, s.min_range_m)
     disp = match(views[0], views[1], n_disp)
+    if not s.stereo_raw_subpixel:
+        left = casts[0]
+        with np.errstate(divide="ignore"):
+            true_disp = np.where(left.depth > 0,
+                                 ir.fx * s.baseline_m / np.maximum(left.depth, 1e-6), 0.0)
+        disp = calibrate_subpixel(disp, true_disp, surface_interior(left.depth, left.normal),
+                                  s.disparity_noise_px)
     with np.errstate(divide="ignore"):
         depth_left = np.where(disp > 0, ir.fx * s.baseline_m / np.maximum(disp, 1e-6), 0.0)
     depth = align_to_colour(depth_left, ir, cam.intrinsics, s.rgb_offset_m)
