@@ -120,6 +120,11 @@ class PipelineConfig:
         check_defaults(self)
         if self.depth.min_range_m >= self.depth.max_range_m:
             raise ConfigError("depth.min_range_m must be below depth.max_range_m")
+        near, far = self.depth.surface_band_px
+        if (near, far) != (0, 0) and not self.depth.min_offset_px <= near <= far:
+            raise ConfigError(f"depth.surface_band_px: expected [near, far] with "
+                              f"depth.min_offset_px ({self.depth.min_offset_px}) <= near <= far,"
+                              f" or [0, 0] (off), got [{near}, {far}]")
         for name in ("rise_range_m", "run_range_m"):
             lo, hi = getattr(self.geometry, name)
             if not 0 < lo < hi:

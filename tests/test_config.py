@@ -38,6 +38,9 @@ def test_partial_file_overrides_only_its_fields(tmp_path):
      "lines.depth_edges.mode: expected one of never, fallback, always"),
     ("geometry:\n  rise_range_m: [0.1, -0.2]\n", "geometry.rise_range_m: expected a positive"),
     ("geometry:\n  complete_max_steps: -1\n", "geometry.complete_max_steps: expected a non-neg"),
+    ("depth:\n  surface_band_px: [8, 4]\n", "depth.surface_band_px: expected [near, far] with"),
+    ("depth:\n  surface_band_px: [1, 4]\n", "depth.surface_band_px: expected [near, far] with"),
+    ("depth:\n  surface_band_px: [4]\n", "depth.surface_band_px: expected a list of 2"),
 ])
 def test_bad_fields_are_named(tmp_path, text, field):
     p = tmp_path / "c.yaml"

@@ -178,13 +178,13 @@ def test_without_the_snap_the_crease_offset_costs_the_first_step():
     # The snap onto the depth profile's break is what puts the first nosing right: without it
     # the segment lies on the riser and its depth is read off the tread's extension. (It came
     # out a whole step off, 0.1 m and more, until a floor edge could no longer be an ascending
-    # flight's first nosing; it is still 9 cm off, against 2.5 cm with the snap.)
+    # flight's first nosing; then 9 cm off, against 2.5 cm with the snap; with the depth read
+    # from the surface beside each segment, depth.surface_band_px, not found at all.)
     stair, camera = SCENES[0]
     frame = render(stair, camera)
-    res = _depth_only(frame, snap_px=0)
-    e = res.estimate
-    assert e is not None
-    assert np.linalg.norm(np.asarray(e.first_step_m) - frame.nosings_camera[0].mean(axis=0)) > 0.05
+    e = _depth_only(frame, snap_px=0).estimate
+    assert e is None or np.linalg.norm(
+        np.asarray(e.first_step_m) - frame.nosings_camera[0].mean(axis=0)) > 0.05
 
 
 @pytest.mark.parametrize("mode,found", [("fallback", True), ("always", True), ("never", False)])

@@ -122,3 +122,68 @@ def test_a_tread_seen_at_a_grazing_angle_is_no_jump():
     _, got = sample_segment_depth(z, np.array([20.0, 160.0, 280.0, 160.0]), STOP)
     assert len(got) == 261
     np.testing.assert_allclose(got, 300.0 * 0.7 / 60.0, rtol=0.01)
+
+
+def _smeared_riser(rng: np.random.Generator) -> np.ndarray:
+    """A riser 2.0 m away below row 100 in front of a tread at 2.3 m above it; the three rows
+    below the edge smeared towards the far depth by an amount that changes along the edge (a
+    stereo matcher's window), and 3 mm of noise everywhere."""
+    depth = np.where(np.arange(200)[:, None] < 100, 2.3, 2.0) * np.ones((1, 200))
+    share = 0.5 + 0.4 * np.sin(np.arange(200) / 9.0)
+    for k, row in enumerate((100, 101, 102)):
+        depth[row] = 2.0 + 0.15 * share * (1.0 - k / 3.0)
+    return depth + rng.normal(0.0, 0.003, depth.shape)
+
+
+def test_the_surface_beside_a_smeared_edge_gives_its_depth():
+    depth = _smeared_riser(np.random.default_rng(4))
+    seg = np.array([30.0, 99.5, 170.0, 99.5])
+    _, at_edge = sample_segment_depth(depth, seg, DepthSamplingConfig(surface_band_px=(0, 0)))
+    _, surface = sample_segment_depth(depth, seg, DepthSamplingConfig(surface_band_px=(4, 12)))
+    # Read beside the edge, the smear moves the depth along the nosing by centimetres ...
+    assert np.ptp(at_edge) > 0.03
+    # ... the riser fitted as one plane 4-12 px away does not.
+    assert len(surface) == len(at_edge)
+    assert np.abs(surface - 2.0).max() < 0.005 and np.std(surface) < 0.002
+
+
+def test_the_surface_is_not_taken_where_it_disagrees_with_the_edge():
+    depth = _smeared_riser(np.random.default_rng(5))
+    # From 4 px below the edge on, another surface, bending away from the camera (a crease).
+    depth[104:] = 2.0 + 0.04 * (np.arange(104, 200)[:, None] - 103)
+    seg = np.array([30.0, 99.5, 170.0, 99.5])
+    _, at_edge = sample_segment_depth(depth, seg, DepthSamplingConfig(surface_band_px=(0, 0)))
+    _, surface = sample_segment_depth(depth, seg, DepthSamplingConfig(surface_band_px=(4, 12)))
+    assert np.array_equal(at_edge, surface)
+
+
+def test_a_band_across_a_crease_is_no_surface():
+    # A riser 8 px high below the edge, then (from row 108) a tread coming towards the camera:
+    # the band 4-12 px below the edge holds both, so no plane stands in for the edge's samples
+    # (which, 2-6 px away, lie on the riser and its smeared edge).
+    depth = np.where(np.arange(200)[:, None] < 100, 2.3, 2.0) * np.ones((1, 200))
+    rows = np.arange(108, 200)[:, None]
+    depth[108:] = 2.0 - 0.01 * (rows - 107)
+    share = 0.5 + 0.4 * np.sin(np.arange(200) / 9.0)              # a smeared edge
+    for k, row in enumerate((100, 101, 102, 103)):
+        depth[row] += 0.3 * share * (1.0 - k / 4.0)
+    seg = np.array([30.0, 99.5, 170.0, 99.5])
+    _, at_edge = sample_segment_depth(depth, seg, DepthSamplingConfig(surface_band_px=(0, 0)))
+    _, surface = sample_segment_depth(depth, seg, DepthSamplingConfig(surface_band_px=(4, 12)))
+    assert np.abs(at_edge - 2.0).max() > 0.005
+    assert np.array_equal(at_edge, surface)
+    # On the riser alone (the band 4-7 px away) the plane is taken.
+    _, near = sample_segment_depth(depth, seg, DepthSamplingConfig(surface_band_px=(4, 7)))
+    assert np.abs(near - 2.0).max() < 1e-6
+
+
+def test_samples_past_the_surfaces_side_keep_their_own_depth():
+    # The segment runs 10 px past the riser's side onto a wall 2.6 m away: those samples keep
+    # the wall's depth (for the line fit to leave out), the rest take the riser's plane.
+    depth = _smeared_riser(np.random.default_rng(6))
+    depth[95:, 160:] = 2.6 + np.random.default_rng(7).normal(0.0, 0.003, (105, 40))
+    seg = np.array([30.0, 99.5, 170.0, 99.5])
+    pix, z = sample_segment_depth(depth, seg, DepthSamplingConfig(surface_band_px=(4, 12)))
+    on_riser = pix[:, 0] < 155
+    assert np.abs(z[on_riser] - 2.0).max() < 0.005
+    assert (np.abs(z[pix[:, 0] > 162] - 2.6) < 0.02).all()

@@ -138,7 +138,9 @@ def test_the_corridor_shelf_is_no_staircase_because_its_back_is_seen(corridor, f
     """With the check off the shelf is still a flight, so the check is what refuses it. (The
     shelf's lowest board lies on the floor, so the floor-edge rule refuses it too: that rule is
     off here, to see this check alone, and on in the default pipeline's last assertion, which
-    also takes the detector's own box.)"""
+    also takes the detector's own box. The depth is read beside each sample here, as when the
+    check was made: with the surface beside each segment, ``depth.surface_band_px``, frame 5's
+    shelf has only two nosings a step apart and the step model refuses it first.)"""
     from stairloc.inference.pipeline import Pipeline
 
     f = list(corridor)[frame_index]
@@ -147,7 +149,8 @@ def test_the_corridor_shelf_is_no_staircase_because_its_back_is_seen(corridor, f
     pipe = Pipeline.open(precision="int8")
     default = pipe.config
     cfg = dataclasses.replace(default, geometry=dataclasses.replace(
-        default.geometry, ascending_floor_fraction=0.0))
+        default.geometry, ascending_floor_fraction=0.0), depth=dataclasses.replace(
+        default.depth, surface_band_px=(0, 0)))
     pipe.config = cfg
     roi = _SHELF_ROI[frame_index]
     res = pipe.localize(f.rgb, f.depth, corridor.intrinsics, frame=gframe, roi=roi)

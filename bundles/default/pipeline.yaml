@@ -11,6 +11,9 @@ depth:
   noise_from_frame: false
   snap_px: 0
   stop_at_jump: false
+  surface_band_px:
+  - 4
+  - 8
 lines:
   backend: lsd
   min_length_px: 15.0

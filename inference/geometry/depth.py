@@ -10,7 +10,10 @@ the edge with a robust (Theil-Sen) slope (optionally stopping each side's run at
 depth jump on it: the next nosing of a far flight may lie within it). Where the two sides
 disagree by more than a depth jump, the nearer side is the nosing (the edge belongs to the
 foreground surface); where they agree, the side whose depth changes least across the edge (the
-surface facing the camera) is used.
+surface facing the camera) is used. Then (``surface_band_px``) each segment's chosen surface is
+fitted as one plane over the whole segment, a few pixels away from the edge where a stereo
+matcher smears it, and extrapolated to the edge, where that plane is one surface and agrees
+with the samples.
 
 Pixels: (u, v) = (column, row). Depths: metres along camera z; 0, NaN, inf, or values outside
 [min_range, max_range] are holes.
@@ -58,6 +61,11 @@ class DepthSamplingConfig:
     #: pixels apart) right, but on the benchmark lost one flight of 109 and let a bench with a
     #: backrest in front of a shelf through in 2 of 80 corridor frames (docs/method.md).
     stop_at_jump: bool = False
+    #: Each segment's depth from the surface beside it (:func:`_from_surfaces`): one plane
+    #: fitted to the chosen side's pixels this many pixels from the edge, [near, far], and
+    #: extrapolated to it, so a matcher's smear next to the edge does not tilt the nosing;
+    #: [0, 0]: off (the depth read beside each sample alone, as before 2026-12-18).
+    surface_band_px: tuple[int, int] = field(default=(4, 8), metadata=limits(NON_NEGATIVE))
 
     def sigma(self, z: np.ndarray | float) -> np.ndarray | float:
         """1-sigma depth noise (metres) at depth z (metres)."""
@@ -241,15 +249,20 @@ def sample_segment_depth(depth: np.ndarray, segment: np.ndarray,
 
 
 def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
-                          cfg: DepthSamplingConfig = DepthSamplingConfig()
-                          ) -> list[tuple[np.ndarray, np.ndarray]]:
+                          cfg: DepthSamplingConfig = DepthSamplingConfig(),
+                          with_floor: bool = False) -> list[tuple]:
     """Robust depth at ~1 px steps along each image segment, all segments in one pass.
 
     Args:
         depth: (H, W) depth image, metres (z), holes as 0 / NaN / out of range.
         segments: (N, 4) [u0, v0, u1, v1] in pixels of that image.
+        with_floor: also return, per segment, the least per-sample depth error (metres) its
+            samples stand for: where they come from a fitted surface (``surface_band_px``) they
+            lie on one line whatever the noise, so a line through them must not report a
+            smaller residual than this (0 where the samples are read beside the edge).
     Returns:
-        Per segment, (pixels (n, 2), depth (n,)) of the samples that got a depth (maybe empty).
+        Per segment, (pixels (n, 2), depth (n,)) of the samples that got a depth (maybe empty),
+        and the floor (metres) as a third item with ``with_floor``.
     """
     segments = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
     if len(segments) == 0:
@@ -300,8 +313,138 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
         out = np.where(np.isfinite(glimpse) & (glimpse < out - jump), np.nan, out)
         ok = np.isfinite(out) & (out >= cfg.min_range_m) & (out <= cfg.max_range_m)
     cuts = np.cumsum(counts)[:-1]
-    return [(p[k], o[k]) for p, o, k in zip(np.split(pts, cuts), np.split(out, cuts),
-                                             np.split(ok, cuts), strict=True)]
+    floor = np.zeros(len(counts))
+    if cfg.surface_band_px[1] > 0:
+        side = np.where(ok & (out == da), 1, np.where(ok & (out == db), -1, 0))
+        out, floor = _from_surfaces(depth, pts, normal, counts, out, ok, side, cfg)
+    parts = [(p[k], o[k]) for p, o, k in zip(np.split(pts, cuts), np.split(out, cuts),
+                                              np.split(ok, cuts), strict=True)]
+    if with_floor:
+        return [(p, o, float(f)) for (p, o), f in zip(parts, floor, strict=True)]
+    return parts
+
+
+
+
+def _plane_fits(terms: np.ndarray, keep: np.ndarray, starts: np.ndarray, enough: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per segment, the least-squares plane 1/z = a u + b v + c through the pixels ``keep``
+    (T, B) of its rows: (coefficients (N, 3), pixels used (N,), solvable (N,)). ``terms``
+    (T, B, 9): u u, u v, u, v v, v, 1, u/z, v/z, 1/z per pixel."""
+    sums = np.add.reduceat(np.einsum("tb,tbk->tk", keep.astype(np.float64), terms),
+                           starts, axis=0)
+    n_seg = len(starts)
+    normal_eq = np.empty((n_seg, 3, 3))
+    for k, (i, j) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        normal_eq[:, i, j] = normal_eq[:, j, i] = sums[:, k]
+    n_kept = sums[:, 5]
+    solvable = enough & (n_kept >= 10) & (np.abs(np.linalg.det(normal_eq)) > 1e-9)
+    eye = np.broadcast_to(np.eye(3), normal_eq.shape)
+    coef = np.linalg.solve(np.where(solvable[:, None, None], normal_eq, eye),
+                           np.where(solvable[:, None], sums[:, 6:], 0.0)[..., None])[..., 0]
+    return coef, n_kept, solvable
+
+
+def _segment_median(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Per segment, the median ignoring NaN of its rows' values (T, k) (rows stacked segment
+    after segment, ``counts`` rows each): (N,), NaN where a segment has none."""
+    flat = values.reshape(len(values), -1)
+    k = flat.shape[1]
+    sizes = counts * k
+    padded = np.full((len(counts), int(sizes.max())), np.nan)
+    seg = np.repeat(np.arange(len(counts)), sizes)
+    padded[seg, np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes, sizes)] = (
+        flat.reshape(-1))
+    return _nanmedian(padded, axis=1)
+
+
+def _from_surfaces(depth: np.ndarray, pts: np.ndarray, normal: np.ndarray, counts: np.ndarray,
+                   out: np.ndarray, ok: np.ndarray, side: np.ndarray, cfg: DepthSamplingConfig
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The segments' edge depths ``out`` (T,) replaced by the surface beside each segment, where
+    that surface is measured (all segments at once; rows stacked segment after segment), and
+    per segment (N,) the per-sample depth error (metres) those samples stand for, 0 where a
+    segment keeps its own: the plane's residual spread at the segment's depth over the square
+    root of the band pixels per sample (a line through that many independent samples with
+    that error has the plane's slope error).
+
+    A stereo matcher smears a depth edge over its window, and its error changes along the
+    segment, so depths read a few pixels from the edge tilt the nosing's 3D line. The surface on
+    the side most of a segment's samples chose (``side``: +1 along ``normal``, -1 against it;
+    the nearer surface, or the one facing the camera) is fitted as one plane over the whole
+    segment, ``surface_band_px`` pixels from the edge (each row of pixels stopping at the first
+    depth jump), in inverse depth (affine in the pixel coordinates on a plane, its noise the
+    same at every depth), robustly (three rounds, residuals within 3 sigma), and extrapolated
+    to the edge. A segment keeps its own samples where its band is not one plane (the band's
+    residuals, averaged at each distance from the edge, bend: a riser a few pixels high and the
+    tread below its foot), where the plane disagrees with them by more than a depth jump
+    (median), or where its band has too few pixels; and a sample off the plane by more than 3
+    sigma of noise and than its segment's usual difference keeps its own depth."""
+    n_seg = len(counts)
+    owner = np.repeat(np.arange(n_seg), counts)
+    n_a = np.bincount(owner, weights=side > 0, minlength=n_seg)
+    n_b = np.bincount(owner, weights=side < 0, minlength=n_seg)
+    sign = np.where(n_a >= n_b, 1.0, -1.0)[owner]
+    lo, hi = cfg.surface_band_px
+    offs = np.arange(cfg.min_offset_px, hi + 1, dtype=np.float64)
+    q = pts[:, None, :] + (sign[:, None] * offs[None, :])[..., None] * normal[:, None, :]
+    col = np.rint(q[..., 0]).astype(np.int64)
+    row = np.rint(q[..., 1]).astype(np.int64)
+    band = offs >= lo
+    vals = _until_a_jump(_read_depth(depth, col, row, cfg), cfg)[:, band]
+    u, v = col[:, band].astype(np.float64), row[:, band].astype(np.float64)
+    good = np.isfinite(vals)
+    with np.errstate(divide="ignore"):
+        inv = np.where(good, 1.0 / np.where(good, vals, 1.0), 0.0)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    enough = (np.maximum(n_a, n_b) >= 5) & (
+        np.add.reduceat(good.sum(axis=1), starts) >= np.maximum(10, 2 * counts))
+    # Per pixel: the normal equations' terms (u u, u v, u, v v, v, 1) and right side (u, v, 1)
+    # times 1/z, summed per segment over the pixels kept.
+    terms = np.stack((u * u, u * v, u, v * v, v, np.ones_like(u), u * inv, v * inv, inv),
+                     axis=-1)
+    keep = good
+    for _ in range(3):
+        coef, n_kept, solvable = _plane_fits(terms, keep, starts, enough)
+        enough &= solvable
+        c = coef[owner]
+        r = inv - (c[:, 0:1] * u + c[:, 1:2] * v + c[:, 2:3])
+        # The residuals' spread: 1.25 x their mean absolute value (sigma, for Gaussian noise).
+        spread = 1.25 * np.add.reduceat(np.where(keep, np.abs(r), 0.0).sum(axis=1),
+                                        starts) / np.maximum(n_kept, 1.0)
+        sigma = np.maximum(spread, 0.25 * cfg.noise_z2)
+        keep = good & (np.abs(r) <= 3.0 * sigma[owner][:, None])
+    # One plane leaves no trend with the distance from the edge: the mean residual at each
+    # distance stays within 4 of its own standard errors (pixels along a segment counted five
+    # to one: a matcher's errors are correlated over its window) and half a sensor sigma.
+    k = keep.astype(np.float64)
+    n_at = np.add.reduceat(k, starts, axis=0)                           # (N, B)
+    mean_at = np.add.reduceat(np.where(keep, r, 0.0), starts, axis=0) / np.maximum(n_at, 1.0)
+    se_at = sigma[:, None] / np.sqrt(np.maximum(n_at / 5.0, 1.0))
+    bent = np.any((n_at >= 5) & (np.abs(mean_at) > np.maximum(4.0 * se_at,
+                                                              0.5 * cfg.noise_z2)), axis=1)
+    c = coef[owner]
+    pred_inv = c[:, 0] * pts[:, 0] + c[:, 1] * pts[:, 1] + c[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pred = np.where(pred_inv > 0, 1.0 / pred_inv, np.nan)
+    both = ok & np.isfinite(pred) & enough[owner]
+    n_both = np.bincount(owner, weights=both, minlength=n_seg)
+    z = np.nan_to_num(_segment_median(np.where(both, out, np.nan)[:, None], counts), nan=1.0)
+    miss = _segment_median(np.where(both, np.abs(pred - out), np.nan)[:, None], counts)
+    with np.errstate(invalid="ignore"):
+        agree = ~bent & (n_both >= 5) & (miss <= cfg.jump(z))
+    per_sample = np.maximum(n_kept / np.maximum(counts, 1), 1.0)
+    floor = np.where(agree, sigma * z**2 / np.sqrt(per_sample), 0.0)
+    # Per sample too: where the segment runs off its surface (past the flight's side onto a
+    # wall), its own depth stays, so the line through it still sees where the nosing ends. An
+    # outlier: off the plane by more than 3 sigma of the sensor's noise and than the segment's
+    # usual difference (a smeared edge differs all along it) by 4 of its spreads.
+    diff = np.abs(pred - out)
+    usual = 1.4826 * _segment_median(np.where(both, np.abs(diff - miss[owner]), np.nan)[:, None],
+                                     counts)
+    with np.errstate(invalid="ignore"):
+        same = diff <= np.maximum(3.0 * cfg.sigma(out), (miss + 4.0 * usual)[owner])
+    return np.where(both & agree[owner] & same, pred, out), floor
 
 
 def sample_behind(depth: np.ndarray, segment: np.ndarray, direction: np.ndarray,

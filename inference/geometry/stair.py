@@ -266,10 +266,10 @@ def _measure_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics,
     "not_straight" or "not_horizontal"."""
     outcome: list[_SegmentLine | str] = ["depth"] * len(segments)
     max_tilt = math.sin(math.radians(cfg.max_tilt_deg))
-    samples = sample_segments_depth(depth, segments, depth_cfg)
+    samples = sample_segments_depth(depth, segments, depth_cfg, with_floor=True)
     n_samples = np.maximum(2, np.ceil(np.hypot(segments[:, 2] - segments[:, 0],
                                                segments[:, 3] - segments[:, 1]))) + 1
-    n_depth = np.array([len(d) for _, d in samples])
+    n_depth = np.array([len(d) for _, d, _ in samples])
     enough = n_depth >= np.maximum(cfg.min_points_per_segment,
                                    cfg.min_depth_fraction * n_samples)
     ids = np.flatnonzero(enough).tolist()
@@ -283,6 +283,7 @@ def _measure_lines(segments: np.ndarray, depth: np.ndarray, intr: Intrinsics,
     straight = []
     for k, pts, (fit, inl) in zip(ids, point_sets, fit_lines_robust(point_sets, thresholds),
                                   strict=True):
+        fit = _with_rms_floor(fit, samples[k][2])
         if inl.sum() < max(cfg.min_points_per_segment, 0.5 * len(pts)):
             outcome[k] = "not_straight"
         elif abs(float(fit.direction @ frame.gravity)) > max_tilt:
@@ -617,10 +618,12 @@ def _measured_nosings(accepted: list[tuple[int, np.ndarray]], model: StepModel,
         return {}
     seen_all = [seen for _, seen in accepted]
     segs = np.stack([project(seen[[0, -1]], intr).reshape(-1) for seen in seen_all])
-    samples = sample_segments_depth(depth, segs, depth_cfg)
-    measurable = [a for a, (_, d) in enumerate(samples) if len(d) >= cfg.min_points_per_segment]
+    samples = sample_segments_depth(depth, segs, depth_cfg, with_floor=True)
+    floors = [0.0] * len(accepted)
+    measurable = [a for a, (_, d, _) in enumerate(samples)
+                  if len(d) >= cfg.min_points_per_segment]
     if measurable:
-        measured = [unproject(*samples[a], intr) for a in measurable]
+        measured = [unproject(*samples[a][:2], intr) for a in measurable]
         fits = fit_lines_robust(measured, _line_tolerance(
             ragged_median([samples[a][1] for a in measurable]), cfg, depth_cfg))
         for a, pts, (_, inl) in zip(measurable, measured, fits, strict=True):
@@ -631,10 +634,21 @@ def _measured_nosings(accepted: list[tuple[int, np.ndarray]], model: StepModel,
             tol = _step_tolerance(cfg, float(np.mean(pts[inl, 2])))
             if max(abs(s_off), abs(h_off)) <= tol:
                 seen_all[a] = pts[inl]
-    kept = [(k, seen) for (k, _), seen in zip(accepted, seen_all, strict=True)
+                floors[a] = samples[a][2]
+    kept = [(k, seen, f) for (k, _), seen, f in zip(accepted, seen_all, floors, strict=True)
             if len(seen) >= 2]
-    return {k: Nosing.from_points(seen, [], fit, frame, run_axis_g)
-            for (k, seen), fit in zip(kept, fit_lines([seen for _, seen in kept]), strict=True)}
+    return {k: Nosing.from_points(seen, [], _with_rms_floor(fit, f), frame, run_axis_g)
+            for (k, seen, f), fit in zip(kept, fit_lines([seen for _, seen, _ in kept]),
+                                         strict=True)}
+
+
+def _with_rms_floor(fit: LineFit, floor_m: float) -> LineFit:
+    """``fit`` with its residual at least ``floor_m`` (metres): points whose depth comes from a
+    fitted surface lie on one line, and their line's errors must still say what the surface
+    fit's did (:func:`~stairloc.inference.geometry.depth.sample_segments_depth`)."""
+    if floor_m <= fit.rms:
+        return fit
+    return LineFit(fit.centroid, fit.direction, fit.extent, floor_m, fit.n)
 
 
 def _per_pixel_mean(chain: list[Nosing], intr: Intrinsics, samples: int = 256
