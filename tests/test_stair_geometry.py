@@ -620,3 +620,25 @@ def test_growth_takes_up_an_edge_behind_an_occluder_only_where_it_shows_again():
                                               8, 5), before)
     # Nothing hidden: every supporting step stands.
     np.testing.assert_array_equal(_seen_again(again, np.zeros(0, int), 8, 5), again)
+
+
+def test_a_nosing_from_surface_depth_keeps_its_lines_error():
+    # Two pieces of one nosing whose depth came from a fitted surface: their points lie exactly
+    # on one line, but each line carries the surface's error as its residual; the nosing made
+    # of them must still report it (its s and h errors), not the zero residual of its points.
+    from stairloc.inference.geometry import stair as geometry
+    from stairloc.inference.geometry.fitting import LineFit
+
+    intr = Intrinsics(382.0, 382.0, 319.5, 239.5, 640, 480)
+    gframe = ground_frame_from_gravity(np.array([0.0, 1.0, 0.0]), 0.7)
+    lines = []
+    for k, (x0, x1) in enumerate(((-0.6, -0.1), (0.1, 0.6))):
+        pts = np.column_stack((np.linspace(x0, x1, 80), np.full(80, 0.5), np.full(80, 3.0)))
+        fit = LineFit(pts.mean(axis=0), np.array([1.0, 0.0, 0.0]), (x0 - pts[:, 0].mean(),
+                      x1 - pts[:, 0].mean()), 0.004, 80)
+        lines.append(geometry._SegmentLine(k, pts, fit, 0.0))
+    segs = np.array([[*project(ln.points[[0, -1]], intr).reshape(-1)] for ln in lines])
+    (nosing,) = geometry._nosings(lines, segs, intr, gframe, np.array([0.0, 0.0, 1.0]),
+                                  StairGeometryConfig())
+    assert nosing.line.rms == pytest.approx(0.004)
+    assert nosing.s_se == pytest.approx(0.004 / np.sqrt(160))

@@ -323,12 +323,23 @@ def _nosings(lines: list[_SegmentLine], segments: np.ndarray, intr: Intrinsics,
         members_of.append([i for i in grp if h[i] >= top - cfg.same_nosing_height_m])
     point_sets = [np.concatenate([lines[i].points for i in members]) for members in members_of]
     nosings = [Nosing.from_points(pts, [lines[i].seg_id for i in members],
-                                  _clipped_to_segments(fit, segments[[lines[i].seg_id
-                                                                      for i in members]], intr),
+                                  _clipped_to_segments(_with_rms_floor(fit, _members_rms(
+                                      [lines[i].line for i in members])),
+                                      segments[[lines[i].seg_id for i in members]], intr),
                                   frame, run_axis_g)
                for members, pts, fit in zip(members_of, point_sets, fit_lines(point_sets),
                                             strict=True)]
     return nosings
+
+
+def _members_rms(fits: list[LineFit]) -> float:
+    """The residual (metres) of the lines ``fits`` taken together, each with its own residual
+    (which holds the floor of a line whose depth came from a surface, :func:`_with_rms_floor`):
+    the root of their point-weighted mean square. A nosing refitted to its segments' points
+    keeps at least that."""
+    n = np.array([f.n for f in fits], dtype=np.float64)
+    rms = np.array([f.rms for f in fits])
+    return float(np.sqrt(np.sum(n * rms**2) / max(float(n.sum()), 1.0)))
 
 
 def _clipped_to_segments(line: LineFit, segments: np.ndarray, intr: Intrinsics) -> LineFit:
