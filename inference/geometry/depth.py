@@ -118,15 +118,19 @@ def _nanmedian(a: np.ndarray, axis: int = 1) -> np.ndarray:
     return np.where(n > 0, med, np.nan)
 
 
+def _blocks_median(flat: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """The median ignoring NaN of each block of ``flat`` (1-D; blocks of ``sizes`` values one
+    after another), all in one pass: (len(sizes),), NaN where a block has no value."""
+    padded = np.full((len(sizes), int(sizes.max())), np.nan)
+    padded[np.repeat(np.arange(len(sizes)), sizes),
+           np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes, sizes)] = flat
+    return _nanmedian(padded, axis=1)
+
+
 def ragged_median(values: list[np.ndarray]) -> np.ndarray:
     """The median of each 1-D array of ``values`` (non-empty, no NaN), all in one pass: what
     ``np.median`` gives each, bit for bit, without a call per array."""
-    counts = np.array([len(v) for v in values])
-    padded = np.full((len(values), int(counts.max())), np.nan)
-    padded[np.repeat(np.arange(len(values)), counts),
-           np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)] = (
-        np.concatenate(values))
-    return _nanmedian(padded, axis=1)
+    return _blocks_median(np.concatenate(values), np.array([len(v) for v in values]))
 
 
 def _side_at_edge(values: np.ndarray, offsets: np.ndarray, min_valid: int, noise_z2: float
@@ -324,8 +328,6 @@ def sample_segments_depth(depth: np.ndarray, segments: np.ndarray,
     return parts
 
 
-
-
 def _plane_fits(terms: np.ndarray, keep: np.ndarray, starts: np.ndarray, enough: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per segment, the least-squares plane 1/z = a u + b v + c through the pixels ``keep``
@@ -349,13 +351,7 @@ def _segment_median(values: np.ndarray, counts: np.ndarray) -> np.ndarray:
     """Per segment, the median ignoring NaN of its rows' values (T, k) (rows stacked segment
     after segment, ``counts`` rows each): (N,), NaN where a segment has none."""
     flat = values.reshape(len(values), -1)
-    k = flat.shape[1]
-    sizes = counts * k
-    padded = np.full((len(counts), int(sizes.max())), np.nan)
-    seg = np.repeat(np.arange(len(counts)), sizes)
-    padded[seg, np.arange(int(sizes.sum())) - np.repeat(np.cumsum(sizes) - sizes, sizes)] = (
-        flat.reshape(-1))
-    return _nanmedian(padded, axis=1)
+    return _blocks_median(flat.reshape(-1), counts * flat.shape[1])
 
 
 def _from_surfaces(depth: np.ndarray, pts: np.ndarray, normal: np.ndarray, counts: np.ndarray,

@@ -657,9 +657,7 @@ def _with_rms_floor(fit: LineFit, floor_m: float) -> LineFit:
     """``fit`` with its residual at least ``floor_m`` (metres): points whose depth comes from a
     fitted surface lie on one line, and their line's errors must still say what the surface
     fit's did (:func:`~stairloc.inference.geometry.depth.sample_segments_depth`)."""
-    if floor_m <= fit.rms:
-        return fit
-    return LineFit(fit.centroid, fit.direction, fit.extent, floor_m, fit.n)
+    return fit if floor_m <= fit.rms else dataclasses.replace(fit, rms=floor_m)
 
 
 def _per_pixel_mean(chain: list[Nosing], intr: Intrinsics, samples: int = 256
