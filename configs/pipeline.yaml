@@ -13,7 +13,7 @@ depth:                      # depth read along each segment
   noise_from_frame: false   # true: noise_z2 raised to what each frame's flat surfaces show
   snap_px: 0                # >0: samples move up to this far across a segment onto a depth edge
   stop_at_jump: false       # true: each side's pixels stop at the first depth jump on it
-  surface_band_px: [4, 8]   # a segment's depth from one plane fitted to the surface this far beside it ([0, 0]: off)
+  surface_band_px: [0, 0]   # e.g. [4, 8]: a segment's depth from one plane fitted to the surface this far beside it
 
 lines:
   backend: lsd              # 'lsd' (OpenCV, no weights) or the path of an M-LSD ONNX model

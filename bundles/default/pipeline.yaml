@@ -12,8 +12,8 @@ depth:
   snap_px: 0
   stop_at_jump: false
   surface_band_px:
-  - 4
-  - 8
+  - 0
+  - 0
 lines:
   backend: lsd
   min_length_px: 15.0

@@ -64,8 +64,10 @@ class DepthSamplingConfig:
     #: Each segment's depth from the surface beside it (:func:`_from_surfaces`): one plane
     #: fitted to the chosen side's pixels this many pixels from the edge, [near, far], and
     #: extrapolated to it, so a matcher's smear next to the edge does not tilt the nosing;
-    #: [0, 0]: off (the depth read beside each sample alone, as before 2026-12-18).
-    surface_band_px: tuple[int, int] = field(default=(4, 8), metadata=limits(NON_NEGATIVE))
+    #: [0, 0]: off, the default (the depth read beside each sample alone): on exact depth a
+    #: band 4-8 px wide still reaches past a short riser's foot into the tread below it (a
+    #: flight 3.5 m away with 14 cm rises gets a run 3.4 cm long), docs/method.md.
+    surface_band_px: tuple[int, int] = field(default=(0, 0), metadata=limits(NON_NEGATIVE))
 
     def sigma(self, z: np.ndarray | float) -> np.ndarray | float:
         """1-sigma depth noise (metres) at depth z (metres)."""
